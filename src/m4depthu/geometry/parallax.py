@@ -1,0 +1,174 @@
+"""Depth <-> motion parallax for a camera with known motion (the core geometry of M4Depth).
+
+The "virtual camera" has the orientation of the previous camera and the position of the current
+one. For a current pixel with offsets (U, V) from the principal point, its ray direction in the
+virtual camera is ``r = R @ (U/fx, V/fy, 1)``; ``z_V = r_z`` and ``(i_V, j_V) = (fx r_x/r_z,
+fy r_y/r_z)`` are its pixel offsets in the virtual camera. With ``delta = (fx tx - tz i_V,
+fy ty - tz j_V)`` and ``s = |delta|``, a point at depth z appears in the previous image at
+``(i_V, j_V) + rho * delta / s`` where the parallax is ``rho = s / (z z_V + tz)`` pixels, hence
+``z = a / rho + c`` with ``a = s / z_V`` and ``c = -tz / z_V``.
+
+Shapes: maps (B, 1, H, W); rotation (B, 4) quaternion (w, x, y, z) current -> previous;
+translation (B, 3) metres (current centre in the previous camera frame); focal (B, 2) and
+principal (B, 2) in pixels of the map. Depth in metres, parallax in pixels of the map.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+
+from m4depthu.geometry.camera import pixel_offsets
+from m4depthu.geometry.rotation import quaternion_to_rotation_matrix
+
+UNCERTAINTY_MODES = ("relative", "probabilistic")
+
+
+class VirtualCamera(NamedTuple):
+    """Per-pixel quantities of the virtual camera, each (B, 1, H, W)."""
+
+    i_v: torch.Tensor  # column offset in the virtual camera, pixels
+    j_v: torch.Tensor  # row offset in the virtual camera, pixels
+    z_v: torch.Tensor  # depth of the unit-depth ray in the virtual camera ("alpha")
+    delta_x: torch.Tensor  # fx tx - tz i_V
+    delta_y: torch.Tensor  # fy ty - tz j_V
+    s: torch.Tensor  # |delta|
+    tz: torch.Tensor  # (B, 1, 1, 1) forward translation
+
+
+def virtual_camera(
+    height: int,
+    width: int,
+    rotation: torch.Tensor,
+    translation: torch.Tensor,
+    focal: torch.Tensor,
+    principal: torch.Tensor,
+) -> VirtualCamera:
+    """Virtual-camera quantities for every pixel of a (height, width) map."""
+    u, v = pixel_offsets(height, width, principal, dtype=focal.dtype)
+    fx = focal[:, 0].view(-1, 1, 1, 1)
+    fy = focal[:, 1].view(-1, 1, 1, 1)
+    rmat = quaternion_to_rotation_matrix(rotation).view(-1, 3, 3, 1, 1, 1)
+    px, py = u / fx, v / fy
+    rx = rmat[:, 0, 0] * px + rmat[:, 0, 1] * py + rmat[:, 0, 2]
+    ry = rmat[:, 1, 0] * px + rmat[:, 1, 1] * py + rmat[:, 1, 2]
+    rz = rmat[:, 2, 0] * px + rmat[:, 2, 1] * py + rmat[:, 2, 2]
+    i_v = fx * rx / rz
+    j_v = fy * ry / rz
+    tx, ty, tz = (translation[:, k].view(-1, 1, 1, 1) for k in range(3))
+    delta_x = fx * tx - tz * i_v
+    delta_y = fy * ty - tz * j_v
+    s = torch.sqrt(delta_x**2 + delta_y**2)
+    return VirtualCamera(i_v, j_v, rz, delta_x, delta_y, s, tz)
+
+
+def depth_to_parallax(
+    depth: torch.Tensor,
+    rotation: torch.Tensor,
+    translation: torch.Tensor,
+    focal: torch.Tensor,
+    principal: torch.Tensor,
+) -> torch.Tensor:
+    """Parallax (pixels) of points at ``depth`` (metres): ``max(s / (z z_V + tz), 1e-6)``.
+
+    Points behind the camera are not masked (negative denominators end at 1e-6), as in the reference.
+    """
+    cam = virtual_camera(depth.shape[-2], depth.shape[-1], rotation, translation, focal, principal)
+    return torch.clamp(cam.s / (depth * cam.z_v + cam.tz), min=1e-6)
+
+
+class DepthEstimate(NamedTuple):
+    """Depth and its uncertainty in both forms, each (B, 1, H, W)."""
+
+    depth: torch.Tensor  # metres
+    rel_uncertainty_depth: torch.Tensor  # relative (unitless): Delta z (relative) or sigma_z / z
+    uncertainty_depth: torch.Tensor  # metres: Delta z * z (relative) or sigma_z (probabilistic)
+    accuracy_depth: torch.Tensor  # 1 / (1 + relative uncertainty)
+
+
+def parallax_to_depth(
+    parallax: torch.Tensor,
+    uncertainty: torch.Tensor,
+    rotation: torch.Tensor,
+    translation: torch.Tensor,
+    focal: torch.Tensor,
+    principal: torch.Tensor,
+    mode: str = "relative",
+) -> DepthEstimate:
+    """Convert a parallax map and its uncertainty into depth and depth uncertainty.
+
+    Args:
+        parallax: (B, 1, H, W) rho in pixels of the map.
+        uncertainty: (B, 1, H, W) relative parallax uncertainty Delta rho (``mode="relative"``,
+            M4Depth+U_rho) or sigma_zeta, the standard deviation of the inverse parallax
+            (``mode="probabilistic"``, the U_z baseline).
+
+    The depth used inside the uncertainty conversion is detached (stop-gradient).
+    """
+    cam = virtual_camera(parallax.shape[-2], parallax.shape[-1], rotation, translation, focal, principal)
+    rho = torch.clamp(parallax, min=1e-5)
+    depth = torch.clamp((cam.s / rho - cam.tz) / cam.z_v, min=1e-5)
+    depth_sg = depth.detach()
+    if mode == "relative":
+        c = -cam.tz / cam.z_v
+        rel = uncertainty * (1.0 - c / depth_sg)
+        return DepthEstimate(depth, rel, rel * depth, 1.0 / (1.0 + rel))
+    if mode == "probabilistic":
+        a = cam.s / cam.z_v
+        sigma_z = torch.abs(torch.clamp(a, min=1e-6)) * uncertainty
+        return DepthEstimate(depth, sigma_z / depth_sg, sigma_z, 1.0 / (1.0 + sigma_z / depth))
+    raise ValueError(f"unknown uncertainty mode {mode!r}; expected one of {UNCERTAINTY_MODES}")
+
+
+class ParallaxEstimate(NamedTuple):
+    """Parallax and its uncertainty, each (B, 1, H, W), all detached."""
+
+    parallax: torch.Tensor  # pixels
+    rel_uncertainty_parallax: torch.Tensor  # Delta rho (relative) or sigma_zeta * rho (probabilistic)
+    uncertainty_parallax: torch.Tensor  # Delta rho * rho (relative) or sigma_zeta (probabilistic)
+    accuracy_parallax: torch.Tensor  # 1 / (1 + relative uncertainty)
+
+    def recurrent_uncertainty(self, mode: str) -> torch.Tensor:
+        """The uncertainty channel fed forward in time: Delta rho (relative) or sigma_zeta."""
+        return self.rel_uncertainty_parallax if mode == "relative" else self.uncertainty_parallax
+
+
+def previous_depth_to_parallax(
+    previous_depth: torch.Tensor,
+    previous_uncertainty: torch.Tensor,
+    translation: torch.Tensor,
+    focal: torch.Tensor,
+    principal: torch.Tensor,
+    mode: str = "relative",
+) -> ParallaxEstimate:
+    """Parallax of the previous frame's depth estimate, on the previous frame's pixel grid.
+
+    The previous camera has the orientation of the virtual camera, so no rotation is involved.
+    All outputs are stop-gradient (no back-propagation through time via this prior).
+
+    Args:
+        previous_depth: (B, 1, H, W) depth of frame t-1 in metres.
+        previous_uncertainty: (B, 1, H, W) Delta z (``mode="relative"``) or sigma_z in metres
+            (``mode="probabilistic"``).
+        translation: (B, 3) motion from t-1 to t (current centre in the previous frame).
+    """
+    previous_depth = previous_depth.detach()
+    previous_uncertainty = previous_uncertainty.detach()
+    u, v = pixel_offsets(previous_depth.shape[-2], previous_depth.shape[-1], principal, dtype=focal.dtype)
+    fx = focal[:, 0].view(-1, 1, 1, 1)
+    fy = focal[:, 1].view(-1, 1, 1, 1)
+    tx, ty, tz = (translation[:, k].view(-1, 1, 1, 1).detach() for k in range(3))
+    numerator = torch.sqrt((fx * tx - tz * u) ** 2 + (fy * ty - tz * v) ** 2)
+    rho = torch.clamp(numerator / torch.abs(previous_depth - tz), math.exp(-7.0), math.exp(7.0))
+    if mode == "relative":
+        denominator = torch.abs(previous_depth * (1.0 + previous_uncertainty) - tz) * rho
+        ratio = torch.where(denominator == 0, torch.zeros_like(numerator), numerator / denominator)
+        rel = torch.clamp(torch.abs(1.0 / torch.clamp(ratio, min=1e-6) - 1.0), min=1e-6)
+        return ParallaxEstimate(rho, rel, rel * rho, 1.0 / (1.0 + rel))
+    if mode == "probabilistic":
+        sigma_zeta = previous_uncertainty / torch.clamp(numerator, min=1e-6)
+        rel = sigma_zeta * rho
+        return ParallaxEstimate(rho, rel, sigma_zeta, 1.0 / (1.0 + rel))
+    raise ValueError(f"unknown uncertainty mode {mode!r}; expected one of {UNCERTAINTY_MODES}")

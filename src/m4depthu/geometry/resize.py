@@ -1,0 +1,66 @@
+"""Resizing with the exact semantics the reference used.
+
+* ``resize_bilinear``: TF2 bilinear (half-pixel centres, no antialias), used on images and dense
+  ground truth.
+* ``resize_nearest``: TF2 nearest = torch ``'nearest-exact'`` (half-pixel), never ``'nearest'``.
+* ``upsample_legacy_bilinear``: TF1 legacy bilinear (no half-pixel offset, ``align_corners=False``),
+  used between decoder levels.
+* ``downscale_sparse``: block mean of the valid (> 0) entries, for sparse LiDAR ground truth.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+
+def resize_bilinear(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """TF2 bilinear resize of (B, C, H, W) to ``size = (h, w)``."""
+    return F.interpolate(x, size=size, mode="bilinear", align_corners=False, antialias=False)
+
+
+def resize_nearest(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """TF2 nearest resize of (B, C, H, W): output j takes input floor((j + 0.5) * in / out)."""
+    return F.interpolate(x, size=size, mode="nearest-exact")
+
+
+def _legacy_axis(in_size: int, out_size: int, device: torch.device, dtype: torch.dtype):
+    position = torch.arange(out_size, device=device, dtype=torch.float64) * (in_size / out_size)
+    lower = torch.floor(position)
+    weight = (position - lower).to(dtype)
+    lower = lower.long()
+    upper = torch.clamp(lower + 1, max=in_size - 1)
+    return lower, upper, weight
+
+
+def upsample_legacy_bilinear(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """TF1 legacy bilinear resize of (B, C, H, W) to ``size`` (``half_pixel_centers=False``).
+
+    Output index j samples the input at ``j * in / out``; the upper neighbour is clamped to the
+    last row/column. For x2 along one axis: ``[a0, (a0+a1)/2, a1, ..., a_{n-1}, a_{n-1}]``.
+    """
+    out_h, out_w = size
+    r0, r1, wr = _legacy_axis(x.shape[-2], out_h, x.device, x.dtype)
+    c0, c1, wc = _legacy_axis(x.shape[-1], out_w, x.device, x.dtype)
+    top, bottom = x.index_select(-2, r0), x.index_select(-2, r1)
+    rows = top + (bottom - top) * wr.view(-1, 1)
+    left, right = rows.index_select(-1, c0), rows.index_select(-1, c1)
+    return left + (right - left) * wc
+
+
+def downscale_sparse(x: torch.Tensor, size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Downscale sparse ground truth (B, C, H, W) by non-overlapping block means of positive entries.
+
+    Returns:
+        ``(values, mask)``, each (B, C, h, w): mean of the strictly positive entries of each block
+        (0 where none) and 1 where the block has at least one positive entry.
+    """
+    batch, channels, height, width = x.shape
+    h, w = size
+    if height % h or width % w:
+        raise ValueError(f"sparse downscale needs integer factors, got {(height, width)} -> {size}")
+    blocks = x.reshape(batch, channels, h, height // h, w, width // w)
+    valid = (blocks > 0).to(x.dtype)
+    total = (blocks * valid).sum(dim=(3, 5))
+    count = valid.sum(dim=(3, 5))
+    return total / (count + 1e-12), (count > 0).to(x.dtype)
