@@ -96,6 +96,7 @@ def parallax_to_depth(
     focal: torch.Tensor,
     principal: torch.Tensor,
     mode: str = "relative",
+    camera: VirtualCamera | None = None,
 ) -> DepthEstimate:
     """Convert a parallax map and its uncertainty into depth and depth uncertainty.
 
@@ -104,10 +105,11 @@ def parallax_to_depth(
         uncertainty: (B, 1, H, W) relative parallax uncertainty Delta rho (``mode="relative"``,
             M4Depth+U_rho) or sigma_zeta, the standard deviation of the inverse parallax
             (``mode="probabilistic"``, the U_z baseline).
+        camera: the map's ``virtual_camera`` if already computed (saves recomputing it).
 
     The depth used inside the uncertainty conversion is detached (stop-gradient).
     """
-    cam = virtual_camera(parallax.shape[-2], parallax.shape[-1], rotation, translation, focal, principal)
+    cam = camera or virtual_camera(parallax.shape[-2], parallax.shape[-1], rotation, translation, focal, principal)
     rho = torch.clamp(parallax, min=1e-5)
     depth = torch.clamp((cam.s / rho - cam.tz) / cam.z_v, min=1e-5)
     depth_sg = depth.detach()
