@@ -1,0 +1,87 @@
+"""Network checkpoints that rebuild the exact model: weights plus the network configuration.
+
+One format for training checkpoints (Lightning's, with our entry added by the LightningModule) and
+for exported/converted networks: a dict with ``state_dict`` (parameter names prefixed ``net.``) and
+``m4depthu = {"format_version", "network_config"}``. Only plain Python types and tensors are stored,
+so every checkpoint loads with ``torch.load(..., weights_only=True)``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from m4depthu.model.network import M4DepthU, M4DepthUConfig
+
+FORMAT_VERSION = 1
+STATE_PREFIX = "net."
+
+
+class CheckpointError(ValueError):
+    """A file is not a usable m4depthu checkpoint."""
+
+
+def checkpoint_metadata(net: M4DepthU) -> dict[str, Any]:
+    """The entry stored under ``"m4depthu"`` in every checkpoint."""
+    return {"format_version": FORMAT_VERSION, "network_config": net.config.to_dict()}
+
+
+def atomic_torch_save(obj: Any, path: str | Path) -> None:
+    """Save to a temporary file in the same folder, then rename: a crash never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_network(net: M4DepthU, path: str | Path, extra: dict[str, Any] | None = None) -> None:
+    """Write a network-only checkpoint (loadable by ``load_network``, eval.py and predict.py)."""
+    state = {STATE_PREFIX + k: v.detach().cpu() for k, v in net.state_dict().items()}
+    meta = checkpoint_metadata(net)
+    if extra:
+        meta.update(extra)
+    atomic_torch_save({"state_dict": state, "m4depthu": meta}, path)
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # noqa: BLE001 - report any unpickling failure with the file name
+        raise CheckpointError(f"cannot read checkpoint {path}: {error}") from error
+    if not isinstance(checkpoint, dict) or "m4depthu" not in checkpoint or "state_dict" not in checkpoint:
+        raise CheckpointError(
+            f"{path} is not an m4depthu checkpoint (no 'm4depthu' network configuration inside); "
+            "a TensorFlow checkpoint must first be converted with python -m m4depthu.model.convert_tf_checkpoint"
+        )
+    return checkpoint
+
+
+def network_config_from_checkpoint(checkpoint: dict[str, Any]) -> M4DepthUConfig:
+    meta = checkpoint["m4depthu"]
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"unsupported checkpoint format_version {meta.get('format_version')!r} (expected {FORMAT_VERSION})")
+    return M4DepthUConfig(**meta["network_config"])
+
+
+def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> M4DepthU:
+    """Rebuild the network stored in ``path`` (training or exported checkpoint), in eval mode."""
+    checkpoint = read_checkpoint(path)
+    net = M4DepthU(**network_config_from_checkpoint(checkpoint).to_dict())
+    state = {k[len(STATE_PREFIX) :]: v for k, v in checkpoint["state_dict"].items() if k.startswith(STATE_PREFIX)}
+    missing, unexpected = net.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise CheckpointError(f"{path}: weights do not fit the stored configuration (missing {missing[:3]}, unexpected {unexpected[:3]})")
+    return net.to(map_location).eval()
