@@ -1,0 +1,225 @@
+"""Test protocol of the reference (evaluation.md §1 and §4), fed frame after frame.
+
+The protocol owns the metric objects and decides, for each streamed frame, what it feeds them:
+
+* every frame (dense sets and KITTI): valid = (gt > min_depth) & (gt < max_depth),
+  g = clip(gt, min_depth, max_depth), e = clip(est, min_depth, max_depth);
+* **dense** sets (Mid-Air, TartanAir; any dataset name without "kitti"): frames with
+  ``new_traj`` are skipped; the others update the Eigen metrics with (e, g·valid) at full
+  resolution, and only when ``i % ause_stride == 0`` the pooled AuSE with g, e, u, valid resized
+  to half resolution with nearest-exact (odd rows/columns);
+* **KITTI**: only frames with ``(i + 1) % kitti_stride == 0`` (4th frame of each 4-frame
+  sequence) update both the Eigen metrics and the AuSE, at full resolution; ``new_traj`` is
+  not consulted.
+
+``i`` is the 0-based running index of *all* frames fed since the last :meth:`reset` (skipped
+frames included), so the AuSE subset depends on the file order, as in the reference. Under
+DDP each process counts its own frames (each rank streams its own shard).
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from m4depthu.metrics.depth import EIGEN_METRIC_NAMES, EigenDepthMetrics, eigen_per_image
+from m4depthu.metrics.robustmvd import RobustMVDAuSE
+from m4depthu.metrics.sparsification import SparsificationAuSE
+
+Masking = Literal["eval", "validation"]
+
+
+class EvaluationProtocol(nn.Module):
+    """Streaming evaluator: Eigen metrics + pooled AuSE (+ optional Robust MVD AuSE).
+
+    Args:
+        kitti_like: True for KITTI (sparse LiDAR, 4th-frame rule, full-resolution AuSE);
+            False for dense sets (Mid-Air, TartanAir). See :meth:`from_dataset_name`.
+        max_depth: the 80 m cut-off (gt >= max_depth is invalid; est/gt clipped to it).
+        min_depth: 1e-3 m (gt <= min_depth is invalid; est/gt clipped to it).
+        ause_stride: dense sets: the AuSE receives frames with ``i % ause_stride == 0``.
+        ause_downscale: dense sets: integer factor of the nearest-exact downscaling before the
+            AuSE (2 = half resolution; 1 = none).
+        kitti_stride: KITTI: only frames with ``(i + 1) % kitti_stride == 0`` are evaluated.
+        skip_new_traj: dense sets: skip ``new_traj`` frames entirely (reference: True).
+        masking: ``"eval"`` (reference eval mode, Eigen metrics on (e, g·valid));
+            ``"validation"`` (reference validation / ``test_step``: Eigen metrics on
+            (clip(est)·[gt <= max_depth], gt·[gt <= max_depth]), gt not clipped). The AuSE
+            always uses the eval-mode g, e, valid.
+        robustmvd_ause: also feed a :class:`RobustMVDAuSE` with the AuSE frames
+            (e, g·valid, u), at the AuSE resolution.
+        rmse_log_mask, empty_image: passed to :class:`EigenDepthMetrics`.
+    """
+
+    def __init__(
+        self,
+        kitti_like: bool = False,
+        max_depth: float = 80.0,
+        min_depth: float = 1e-3,
+        ause_stride: int = 4,
+        ause_downscale: int = 2,
+        kitti_stride: int = 4,
+        skip_new_traj: bool = True,
+        masking: Masking = "eval",
+        robustmvd_ause: bool = False,
+        rmse_log_mask: Literal["reference", "valid"] = "reference",
+        empty_image: Literal["zero", "skip"] = "zero",
+    ) -> None:
+        super().__init__()
+        if masking not in ("eval", "validation"):
+            raise ValueError(f"masking must be 'eval' or 'validation', got {masking!r}")
+        for name, v in (("ause_stride", ause_stride), ("ause_downscale", ause_downscale),
+                        ("kitti_stride", kitti_stride)):
+            if int(v) < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v}")
+        if not 0 <= min_depth < max_depth:
+            raise ValueError(f"need 0 <= min_depth < max_depth, got {min_depth}, {max_depth}")
+        self.kitti_like = kitti_like
+        self.max_depth = float(max_depth)
+        self.min_depth = float(min_depth)
+        self.ause_stride = int(ause_stride)
+        self.ause_downscale = int(ause_downscale)
+        self.kitti_stride = int(kitti_stride)
+        self.skip_new_traj = skip_new_traj
+        self.masking = masking
+        self._eigen_kwargs = {"rmse_log_mask": rmse_log_mask, "empty_image": empty_image}
+        self.eigen = EigenDepthMetrics(**self._eigen_kwargs)
+        self.ause = SparsificationAuSE()
+        self.rmvd = RobustMVDAuSE() if robustmvd_ause else None
+        self._traj: dict[str, EigenDepthMetrics] = {}
+        self.frame_index = 0  # running index i of the next frame
+
+    @classmethod
+    def from_dataset_name(cls, name: str, **kwargs) -> "EvaluationProtocol":
+        """Reference rule: KITTI-like iff the dataset name contains "kitti" (case-insensitive)."""
+        return cls(kitti_like="kitti" in name.lower(), **kwargs)
+
+    def _selection(self, i: int, new_traj: bool) -> tuple[bool, bool]:
+        """(evaluate error metrics, feed AuSE) for frame index i."""
+        if self.kitti_like:
+            ok = (i + 1) % self.kitti_stride == 0
+            return ok, ok
+        if self.skip_new_traj and new_traj:
+            return False, False
+        return True, i % self.ause_stride == 0
+
+    def _downscale(self, x: Tensor) -> Tensor:
+        if self.kitti_like or self.ause_downscale == 1:
+            return x
+        h, w = x.shape[-2:]
+        size = (h // self.ause_downscale, w // self.ause_downscale)
+        return F.interpolate(x, size=size, mode="nearest-exact")
+
+    @torch.no_grad()
+    def update(
+        self,
+        depth_est: Tensor,
+        uncertainty: Tensor,
+        depth_gt: Tensor,
+        new_traj: bool | Tensor | Sequence[bool],
+        traj_key: str | Sequence[str] | None = None,
+        return_frame_metrics: bool = False,
+    ) -> list[dict[str, float] | None] | None:
+        """Feed B consecutive frames of the stream (B = 1 in the reference eval loop).
+
+        Args:
+            depth_est: (B, 1, H, W) estimated depth [m].
+            uncertainty: (B, 1, H, W) uncertainty (relative or probabilistic, any unit).
+            depth_gt: (B, 1, H, W) ground-truth depth [m], 0 = invalid.
+            new_traj: bool (B = 1) or (B,) bools: first frame of a trajectory.
+            traj_key: trajectory name(s) (one str, or B strs); when given, the frame also
+                updates a separate :class:`EigenDepthMetrics` for that key (not synced across
+                processes; for per-trajectory CSVs in eval.py).
+            return_frame_metrics: if True, return per frame a dict of its Eigen values plus
+                ``frame_index`` and ``ause`` (1.0 if it fed the AuSE), or None for a frame that
+                was not evaluated (costs a device sync per frame).
+        """
+        shape = depth_est.shape
+        if depth_est.dim() != 4 or shape[1] != 1:
+            raise ValueError(f"depth_est must have shape (B, 1, H, W), got {tuple(shape)}")
+        for name, t in (("uncertainty", uncertainty), ("depth_gt", depth_gt)):
+            if t.shape != shape:
+                raise ValueError(f"{name} shape {tuple(t.shape)} does not match depth_est shape {tuple(shape)}")
+        b_size = shape[0]
+        nt = torch.as_tensor(new_traj, dtype=torch.bool).reshape(-1).tolist()
+        if len(nt) != b_size:
+            raise ValueError(f"new_traj has {len(nt)} entries for a batch of {b_size} frames")
+        if traj_key is None or isinstance(traj_key, str):
+            keys = [traj_key] * b_size
+        else:
+            keys = list(traj_key)
+            if len(keys) != b_size:
+                raise ValueError(f"traj_key has {len(keys)} entries for a batch of {b_size} frames")
+
+        lo, hi = self.min_depth, self.max_depth
+        results: list[dict[str, float] | None] = []
+        for b in range(b_size):
+            i = self.frame_index
+            self.frame_index += 1
+            do_err, do_ause = self._selection(i, nt[b])
+            if not do_err:
+                results.append(None)
+                continue
+            gt = depth_gt[b : b + 1]
+            est = depth_est[b : b + 1]
+            valid = (gt > lo) & (gt < hi)
+            g = gt.clamp(lo, hi)
+            e = est.clamp(lo, hi)
+            if self.masking == "eval":
+                y, x = g * valid, e
+            else:
+                keep = gt <= hi
+                y, x = gt * keep, e * keep
+            self.eigen.update(x, y)
+            if keys[b] is not None:
+                m = self._traj.get(keys[b])
+                if m is None:
+                    m = EigenDepthMetrics(sync_on_compute=False, **self._eigen_kwargs).to(est.device)
+                    self._traj[keys[b]] = m
+                m.update(x, y)
+            if do_ause:
+                u = uncertainty[b : b + 1]
+                gs, es, us = self._downscale(g), self._downscale(e), self._downscale(u)
+                vs = self._downscale(valid.to(g.dtype)) > 0.5
+                self.ause.update(es, gs, us, vs)
+                if self.rmvd is not None:
+                    self.rmvd.update(es, gs * vs, us, vs)
+            if return_frame_metrics:
+                values, _ = eigen_per_image(x, y, self._eigen_kwargs["rmse_log_mask"])
+                row = {name: float(values[0, k]) for k, name in enumerate(EIGEN_METRIC_NAMES)}
+                row["frame_index"] = float(i)
+                row["ause"] = 1.0 if do_ause else 0.0
+                results.append(row)
+            else:
+                results.append(None)
+        return results if return_frame_metrics else None
+
+    def compute(self) -> dict[str, Tensor]:
+        """Eigen metrics (``AbsRel`` … ``Delta3``), ``AuSE_AbsRel``, ``AuSE_RMSE_log``,
+        ``AuSE_Delta`` (NaN if fewer than 999 AuSE pixels) and, if enabled, ``RMVD_AuSE``;
+        plus ``num_images`` (frames in the Eigen mean) and ``AuSE_num_pixels``."""
+        out: dict[str, Tensor] = dict(self.eigen.compute())
+        out.update(self.ause.compute())
+        if self.rmvd is not None:
+            out["RMVD_AuSE"] = self.rmvd.compute()["RMVD_AuSE"]
+        return out
+
+    def sparsification_curves(self) -> dict[str, dict[str, Tensor]]:
+        """Pooled AuSE curves, see :meth:`SparsificationAuSE.sparsification_curves`."""
+        return self.ause.sparsification_curves()
+
+    def compute_per_trajectory(self) -> dict[str, dict[str, Tensor]]:
+        """``{traj_key: {Eigen metric: value, "num_images": n}}`` in first-seen order."""
+        return {key: dict(m.compute()) for key, m in self._traj.items()}
+
+    def reset(self) -> None:
+        """Clear all metric states, per-trajectory metrics and the frame index."""
+        self.eigen.reset()
+        self.ause.reset()
+        if self.rmvd is not None:
+            self.rmvd.reset()
+        self._traj.clear()
+        self.frame_index = 0
