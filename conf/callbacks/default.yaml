@@ -1,0 +1,15 @@
+# Validation every trainer.val_check_interval steps; keep the best checkpoints by the monitored
+# metric (default: the pooled AuSE on AbsRel of the validation set, lower is better) and last.ckpt.
+model_checkpoint:
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  filename: "step{step:07d}-ause{val/AuSE_AbsRel:.4f}"
+  auto_insert_metric_name: false
+  monitor: val/AuSE_AbsRel
+  mode: min
+  save_top_k: 3
+  save_last: true
+  save_on_train_epoch_end: false
+progress_bar:
+  _target_: lightning.pytorch.callbacks.RichProgressBar
+  leave: true

@@ -1,0 +1,21 @@
+# python train.py [group=option ...] [key=value ...]
+# Default: the embedded synthetic Mid-Air-format set, on CPU, a few minutes, then a test table.
+defaults:
+  - _self_
+  - data: synthetic
+  - model: m4depthu
+  - loss: urho
+  - callbacks: default
+  - logger: wandb
+  - trainer: default
+  - paths: default
+  - hydra: default
+  - experiment: null
+
+task_name: train
+seed: 42
+# Resume: a checkpoint path, "auto" (the newest last.ckpt under this task's outputs), or null.
+ckpt_path: null
+# After training, evaluate the best checkpoint (by the monitored validation metric) on data's test split.
+test: true
+tags: [dev]

@@ -1,0 +1,7 @@
+# Lightning DDP on every visible GPU (one process per device); trainer.devices=N to choose.
+defaults:
+  - default
+strategy: ddp
+accelerator: gpu
+devices: -1
+use_distributed_sampler: false  # the data module shards training windows and test trajectories itself

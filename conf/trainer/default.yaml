@@ -1,0 +1,13 @@
+_target_: lightning.Trainer
+default_root_dir: ${paths.output_dir}
+accelerator: auto
+devices: 1
+precision: 32
+max_steps: 300
+max_epochs: -1
+val_check_interval: 100        # optimizer steps between validations
+check_val_every_n_epoch: null  # validate on steps, not epochs
+log_every_n_steps: 10
+num_sanity_val_steps: 0
+deterministic: false
+enable_progress_bar: true

@@ -1,0 +1,156 @@
+"""The LightningModule: a thin shell around the network, the loss and the evaluation protocol.
+
+Data flows one way: batch of sequences -> ``net`` (training mode) -> ``loss`` -> logs; for
+validation and test the same network streams frame after frame (``net.step``) into an
+``EvaluationProtocol`` whose torchmetrics states are reduced across DDP ranks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import lightning as L
+import torch
+
+from m4depthu.evaluation.protocol import EvaluationProtocol
+from m4depthu.losses.multilevel import MultiLevelLoss
+from m4depthu.model.checkpoint import checkpoint_metadata
+from m4depthu.model.network import M4DepthU, StreamingState
+from m4depthu.training.pictures import log_pictures, training_pictures
+
+
+class M4DepthULitModule(L.LightningModule):
+    """Trains and evaluates an ``M4DepthU``.
+
+    Args:
+        net: the network.
+        loss: the training strategy (``RelativeParallaxLoss`` = U_rho or ``ProbabilisticDepthLoss``
+            = U_z); its ``uncertainty_mode`` must be the network's.
+        optimizer: a partial optimizer taking the parameters (``torch.optim.Adam`` with the
+            reference's lr 1e-4 and Keras' eps 1e-7 in conf/model/m4depthu.yaml).
+        val_dataset_name, test_dataset_name: pick the evaluation rules (KITTI's 4th-frame rule if
+            the name contains "kitti", dense rules otherwise); validation defaults to the test's.
+        picture_every_n_steps: log gt/estimate pictures every N optimizer steps (0 = never).
+        val_ause_stride: validation feeds the AuSE every N-th frame. Validation windows start a
+            trajectory every ``seq_len`` frames, so the test's stride of 4 would pick only the
+            skipped first frames: default 1 (every evaluated frame, at half resolution).
+        run_config: the resolved run configuration (plain dict), stored in checkpoints.
+    """
+
+    def __init__(
+        self,
+        net: M4DepthU,
+        loss: MultiLevelLoss,
+        optimizer: Callable[..., torch.optim.Optimizer],
+        val_dataset_name: str | None = None,
+        test_dataset_name: str = "midair",
+        picture_every_n_steps: int = 500,
+        val_ause_stride: int = 1,
+        run_config: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__()
+        if loss.uncertainty_mode != net.uncertainty_mode:
+            raise ValueError(
+                f"loss {type(loss).__name__} trains the {loss.uncertainty_mode!r} uncertainty mode but the network "
+                f"is built in {net.uncertainty_mode!r} mode (set model.net.uncertainty_mode)"
+            )
+        self.net = net
+        self.loss = loss
+        self.optimizer_factory = optimizer
+        self.picture_every_n_steps = picture_every_n_steps
+        self.run_config = run_config
+        self.val_protocol = EvaluationProtocol.from_dataset_name(val_dataset_name or test_dataset_name, ause_stride=val_ause_stride)
+        self.test_protocol = EvaluationProtocol.from_dataset_name(test_dataset_name)
+        self.automatic_optimization = False  # manual steps: a non-finite step is skipped on every rank
+        self.register_buffer("skipped_steps", torch.zeros((), dtype=torch.long))
+        self._stream_state: StreamingState | None = None
+
+    # ----------------------------------------------------------------------------------- training
+    def forward(self, batch: dict[str, torch.Tensor]) -> list[list[dict[str, torch.Tensor]]]:
+        return self.net(batch["image"], batch["rotation"], batch["translation"], batch["focal"], batch["principal"], batch["new_traj"])
+
+    def _gradients_finite(self) -> bool:
+        grads = [p.grad for p in self.net.parameters() if p.grad is not None]
+        if not grads:
+            return False
+        return bool(torch.stack([torch.isfinite(g).all() for g in grads]).all())
+
+    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        optimizer = self.optimizers()
+        outputs = self(batch)
+        losses = self.loss(outputs, batch)
+        optimizer.zero_grad(set_to_none=True)
+        # Backward even on a non-finite loss so that DDP's gradient all-reduce stays in step.
+        self.manual_backward(losses["loss"])
+        finite = bool(torch.isfinite(losses["loss"])) and self._gradients_finite()
+        finite = self.trainer.strategy.reduce_boolean_decision(finite, all=True)
+        if finite:
+            optimizer.step()
+        else:
+            optimizer.zero_grad(set_to_none=True)
+            self.skipped_steps += 1
+        batch_size = batch["image"].shape[0]
+        self.log_dict({f"train/{k}": v.detach() for k, v in losses.items()}, prog_bar=False, batch_size=batch_size)
+        self.log("train/skipped_steps", self.skipped_steps.float(), batch_size=batch_size)
+        self.log("train/loss_step", losses["loss"].detach(), prog_bar=True, logger=False, batch_size=batch_size)
+        step = self.global_step
+        if finite and self.picture_every_n_steps and step % self.picture_every_n_steps == 0 and self.global_rank == 0:
+            log_pictures(self.logger, "train/pictures", training_pictures(batch, outputs), step)
+        return losses["loss"].detach()
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return self.optimizer_factory(params=self.net.parameters())
+
+    # ------------------------------------------------------------------------ validation and test
+    def _stream(self, batch: dict[str, torch.Tensor], protocol: EvaluationProtocol) -> None:
+        """Feed the T frames of the batch (B = 1) through the streaming network and the protocol.
+
+        The temporal state persists across batches, so full trajectories (T = 1 per batch) and
+        self-contained windows (``new_traj`` on their first frame) are both evaluated correctly.
+        """
+        if batch["image"].shape[0] != 1:
+            raise ValueError("evaluation streams one sequence at a time (batch size 1)")
+        for t in range(batch["image"].shape[1]):
+            new_traj = bool(batch["new_traj"][0, t]) or self._stream_state is None
+            outputs, self._stream_state = self.net.step(
+                batch["image"][:, t], batch["rotation"][:, t], batch["translation"][:, t],
+                batch["focal"], batch["principal"], new_traj, self._stream_state,
+            )
+            protocol.update(outputs["depth"], self.net.prediction_uncertainty(outputs), batch["depth"][:, t], new_traj)
+
+    def on_validation_epoch_start(self) -> None:
+        self._stream_state = None
+        self.val_protocol.reset()
+
+    def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
+        self._stream(batch, self.val_protocol)
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_protocol("val", self.val_protocol)
+
+    def on_test_epoch_start(self) -> None:
+        self._stream_state = None
+        self.test_protocol.reset()
+
+    def test_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
+        self._stream(batch, self.test_protocol)
+
+    def on_test_epoch_end(self) -> None:
+        self._log_protocol("test", self.test_protocol)
+
+    def _log_protocol(self, stage: str, protocol: EvaluationProtocol) -> None:
+        results = protocol.compute()
+        values = {f"{stage}/{k}": v.float() for k, v in results.items() if torch.is_tensor(v) and v.numel() == 1}
+        # An unevaluable AuSE (fewer than 999 pixels) must not become the "best" checkpoint.
+        values = {k: torch.nan_to_num(v, nan=float("inf")) if "AuSE" in k else v for k, v in values.items()}
+        self.log_dict(values, sync_dist=False)  # torchmetrics already reduced the states across ranks
+        protocol.reset()
+        self._stream_state = None
+
+    # ------------------------------------------------------------------------------- checkpoints
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        meta = checkpoint_metadata(self.net)
+        if self.run_config is not None:
+            meta["run_config"] = self.run_config
+        checkpoint["m4depthu"] = meta

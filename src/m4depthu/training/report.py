@@ -1,0 +1,74 @@
+"""Metrics tables and result files written at the end of a run."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+# The paper's Table I columns, then the other Eigen metrics.
+HEADLINE_METRICS = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
+OTHER_METRICS = ("SqRel", "RMSE", "Delta2", "Delta3")
+
+
+def plain_metrics(metrics: Mapping[str, object], prefix: str = "") -> dict[str, float]:
+    """{name without ``prefix``: float} for scalar entries."""
+    out = {}
+    for key, value in metrics.items():
+        if prefix and not key.startswith(prefix):
+            continue
+        try:
+            out[key[len(prefix) :]] = float(value)  # tensors, numpy scalars, floats
+        except (TypeError, ValueError):
+            continue
+    return out
+
+
+def metrics_table(rows: Mapping[str, Mapping[str, float]], title: str) -> Table:
+    """A rich table with one row per entry of ``rows`` (e.g. {"M4Depth+U_rho": metrics})."""
+    table = Table(title=title)
+    table.add_column("")
+    for name in (*HEADLINE_METRICS, *OTHER_METRICS):
+        table.add_column(name.replace("Delta1", "δ<1.25").replace("AuSE_Delta", "AuSE δ"), justify="right")
+    for label, metrics in rows.items():
+        cells = []
+        for name in (*HEADLINE_METRICS, *OTHER_METRICS):
+            value = metrics.get(name)
+            cells.append("–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.4f}")
+        table.add_row(label, *cells)
+    return table
+
+
+def markdown_table(rows: Mapping[str, Mapping[str, float]]) -> str:
+    """The same table in markdown, laid out like the paper's Table I."""
+    names = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
+    header = "| Method | AbsRel | AuSE AbsRel | RMSE log | AuSE RMSE log | δ<1.25 | AuSE δ |"
+    lines = [header, "|---" * 7 + "|"]
+    for label, metrics in rows.items():
+        cells = [f"{metrics[n]:.3f}" if n in metrics and not math.isnan(metrics[n]) else "–" for n in names]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def print_table(rows: Mapping[str, Mapping[str, float]], title: str) -> None:
+    Console(width=200).print(metrics_table(rows, title))
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write via a temporary file and rename, so an interrupted run never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as handle:
+        handle.write(text)
+    os.replace(tmp, path)
+
+
+def write_json(path: str | Path, data: object) -> None:
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True, default=float) + "\n")

@@ -1,0 +1,79 @@
+"""``train(cfg)``: what ``python train.py`` does, callable from tests with a composed config."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import hydra
+import lightning as L
+from omegaconf import DictConfig, OmegaConf
+
+from m4depthu.training.report import markdown_table, plain_metrics, print_table, write_json, write_text_atomic
+
+
+def offline_by_default() -> None:
+    """No call may need the internet: wandb stays offline unless the user says otherwise."""
+    os.environ.setdefault("WANDB_MODE", "offline")
+    os.environ.setdefault("WANDB_SILENT", "true")
+
+
+def resolve_ckpt_path(ckpt_path: str | None, log_dir: str | Path, task_name: str) -> str | None:
+    """``"auto"`` -> the newest ``last.ckpt`` of this task's runs (None if there is none yet)."""
+    if ckpt_path in (None, "", "null"):
+        return None
+    if ckpt_path != "auto":
+        if not Path(ckpt_path).is_file():
+            raise FileNotFoundError(f"ckpt_path={ckpt_path} does not exist")
+        return str(ckpt_path)
+    candidates = sorted(Path(log_dir, task_name).glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime)
+    return str(candidates[-1]) if candidates else None
+
+
+def instantiate_list(section: DictConfig | None) -> list[Any]:
+    if not section:
+        return []
+    return [hydra.utils.instantiate(entry) for entry in section.values() if entry is not None and "_target_" in entry]
+
+
+def build_module(cfg: DictConfig, run_config: dict | None = None):
+    """The LightningModule of ``cfg`` (network, loss, partial optimizer)."""
+    loss = hydra.utils.instantiate(cfg.loss)
+    module = hydra.utils.instantiate(cfg.model, loss=loss)
+    module.run_config = run_config  # not through instantiate: it would build the _target_s inside
+    return module
+
+
+def train(cfg: DictConfig) -> dict[str, float]:
+    """Fit, then (``cfg.test``) evaluate the best checkpoint; returns the test metrics."""
+    offline_by_default()
+    L.seed_everything(cfg.seed, workers=True)
+    output_dir = Path(cfg.paths.output_dir)
+    run_config = OmegaConf.to_container(cfg, resolve=True)
+    datamodule = hydra.utils.instantiate(cfg.data)
+    module = build_module(cfg, run_config)
+    callbacks = instantiate_list(cfg.get("callbacks"))
+    loggers = instantiate_list(cfg.get("logger"))
+    trainer: L.Trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
+    ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg.paths.log_dir, cfg.task_name)
+    if trainer.global_rank == 0:
+        write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+
+    metrics: dict[str, float] = {}
+    if cfg.get("test"):
+        best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
+        results = trainer.test(module, datamodule=datamodule, ckpt_path=best or None, verbose=False)
+        metrics = plain_metrics(results[0] if results else {}, prefix="test/")
+        if trainer.global_rank == 0:
+            label = f"{cfg.task_name} ({cfg.loss.uncertainty_mode})"
+            print_table({label: metrics}, title=f"Test metrics on {cfg.data.get('test_split')}")
+            write_json(output_dir / "test_metrics.json", metrics)
+            write_text_atomic(output_dir / "test_metrics.md", markdown_table({label: metrics}))
+    if trainer.global_rank == 0:
+        print(f"checkpoints: {output_dir / 'checkpoints'}")
+        if best_path := (trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""):
+            print(f"best checkpoint: {best_path}")
+        print(f"logs and config: {output_dir}")
+    return metrics
