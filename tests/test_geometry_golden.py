@@ -150,3 +150,12 @@ def test_parallax_depth_round_trip():
     para = G.depth_to_parallax(depth, rot, trans, f, c)
     back = G.parallax_to_depth(para, torch.zeros_like(para), rot, trans, f, c).depth
     torch.testing.assert_close(back, depth)
+
+
+def test_sampling_at_non_finite_positions_does_not_crash():
+    image = torch.rand(1, 2, 5, 6)
+    rows = torch.tensor([[[float("nan"), float("inf"), -float("inf"), 2.0]]])
+    cols = torch.tensor([[[1.0, float("nan"), 3.0, float("inf")]]])
+    out = G.bilinear_sample(image, rows, cols)
+    assert out.shape == (1, 2, 1, 4) and torch.isfinite(out).all()
+    torch.testing.assert_close(out[0, :, 0, 3], image[0, :, 2, 5])

@@ -31,6 +31,10 @@ def bilinear_sample(image: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor)
         w.r.t. the positions is zero there.
     """
     height, width = image.shape[-2:]
+    # Non-finite positions (from a diverged estimate) would index out of bounds inside grid_sample
+    # and crash the process: map them into the image first (the result is garbage, not a segfault).
+    rows = torch.nan_to_num(rows, nan=0.0, posinf=height - 1.0, neginf=0.0).clamp(0.0, height - 1.0)
+    cols = torch.nan_to_num(cols, nan=0.0, posinf=width - 1.0, neginf=0.0).clamp(0.0, width - 1.0)
     grid = torch.stack([_normalise(cols, width), _normalise(rows, height)], dim=-1)
     return F.grid_sample(image, grid, mode="bilinear", padding_mode="border", align_corners=True)
 
