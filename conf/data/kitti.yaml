@@ -1,0 +1,24 @@
+# KITTI raw + annotated depth (kitti-raw-filtered splits), 256x768, sparse ground truth.
+# Zero-shot test (test_data, 612 4-frame sequences); val_data is the reference's validation set.
+_target_: m4depthu.data.datamodule.M4DepthDataModule
+kind: kitti
+root: ${paths.kitti_root}
+train_split: kitti-raw-filtered/train_data
+val_split: kitti-raw-filtered/val_data
+val_kind: null
+val_root: null
+val_image_size: null
+val_seq_len: 4
+test_split: kitti-raw-filtered/test_data
+image_size: [256, 768]
+seq_len: 4
+db_seq_len: 4           # each CSV is a list of independent 4-frame sequences
+batch_size: 3
+num_workers: 4
+augment: true
+augmentations: null     # null = KITTI default (colour without inversion)
+seed: 42
+split_hint: null
+synthetic: null
+pin_memory: false
+persistent_workers: false

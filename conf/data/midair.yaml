@@ -1,0 +1,27 @@
+# Mid-Air (training and main test set), 384x384, shipped splits midair/{train,test}_data.
+_target_: m4depthu.data.datamodule.M4DepthDataModule
+kind: midair
+root: ${paths.midair_root}
+train_split: midair/train_data
+# Validation split. Default: the held-out Mid-Air part (test_data; use trainer.limit_val_batches to
+# shorten it). The reference validated its Mid-Air training on KITTI instead (zero-shot):
+#   data.val_kind=kitti data.val_root=${paths.kitti_root} data.val_split=kitti-raw-filtered/val_data
+#   data.val_image_size=[256,768]
+val_split: midair/test_data
+val_kind: null          # null = same kind as training
+val_root: null          # null = same root as training
+val_image_size: null    # null = image_size (same kind) or the validation dataset's default
+val_seq_len: 4
+test_split: midair/test_data
+image_size: [384, 384]
+seq_len: 4
+db_seq_len: 8
+batch_size: 3
+num_workers: 4
+augment: true
+augmentations: null     # null = per-dataset default (Mid-Air: flips, transpose, colour, inversion)
+seed: 42
+split_hint: null
+synthetic: null
+pin_memory: false
+persistent_workers: false

@@ -1,0 +1,106 @@
+"""Common interface of the per-dataset frame sources (Mid-Air, KITTI, TartanAir).
+
+A :class:`FrameSource` owns a dataset root and the trajectories of one split, and knows how to
+decode one frame (colour + depth at the network resolution), its camera and its motion. The
+torch datasets of :mod:`m4depthu.data.windows` assemble frames into the batch format of
+docs/conventions.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from m4depthu.data.csv_split import COMMON_COLUMNS, Trajectory, read_split
+
+
+class DatasetRootError(FileNotFoundError):
+    """A dataset root folder or a file below it is missing (the message says how to get it)."""
+
+
+@dataclass(frozen=True)
+class AugmentationFlags:
+    """Which training augmentations (spec training.md §5) a dataset allows."""
+
+    vertical_flip: bool = False
+    horizontal_flip: bool = False
+    transpose: bool = False
+    color: bool = False
+    color_inversion: bool = False
+
+
+class FrameSource:
+    """Frames of one split of one dataset.
+
+    Subclasses set the class attributes and implement :meth:`load_frame` and :meth:`camera`.
+
+    Attributes:
+        kind: dataset kind ("midair", "kitti", "tartanair").
+        depth_is_sparse: ground truth is sparse (velodyne) rather than a dense map.
+        augmentations: augmentations allowed for training on this dataset.
+        trajectories: the split's CSV files, sorted.
+        size: (H, W) of the decoded frames.
+    """
+
+    kind: str = ""
+    depth_is_sparse: bool = False
+    depth_column: str = "depth"
+    extra_columns: tuple[str, ...] = ()
+    augmentations: AugmentationFlags = AugmentationFlags()
+    download_hint: str = ""
+    default_size: tuple[int, int] = (384, 384)
+
+    def __init__(self, root: str | Path, split: str | Path, size: tuple[int, int] | None = None) -> None:
+        self.root = Path(root).expanduser()
+        self.size: tuple[int, int] = tuple(int(s) for s in (size or self.default_size))  # type: ignore[assignment]
+        if not self.root.is_dir():
+            raise DatasetRootError(
+                f"{self.kind} dataset root not found: {self.root} "
+                f"(set it in conf/paths or the environment variable; {self.download_hint})"
+            )
+        columns = COMMON_COLUMNS + (self.depth_column,) + self.extra_columns
+        self.split = split
+        self.trajectories: list[Trajectory] = read_split(split, columns)
+        self._motion = [self._motion_arrays(t) for t in self.trajectories]
+        first = self.trajectories[0]
+        probe = self.root / first.table["camera_l"].iloc[0]
+        if not probe.is_file():
+            raise DatasetRootError(
+                f"{self.kind}: the first image of split {split!s} ({first.csv_path}) is missing: {probe} "
+                f"(wrong root {self.root}, or the dataset is not downloaded/extracted; {self.download_hint})"
+            )
+
+    @staticmethod
+    def _motion_arrays(trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        table = trajectory.table
+        quat = table[["qw", "qx", "qy", "qz"]].to_numpy(dtype=np.float64)
+        quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+        trans = table[["tx", "ty", "tz"]].to_numpy(dtype=np.float64)
+        return quat.astype(np.float32), trans.astype(np.float32)
+
+    def path(self, relative: str) -> Path:
+        """Absolute path of a CSV path column value."""
+        return self.root / relative
+
+    def motion(self, trajectory: int, row: int) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation (4,) (w, x, y, z) current→previous and translation (3,) metres of a row."""
+        quat, trans = self._motion[trajectory]
+        return quat[row], trans[row]
+
+    def new_traj(self, trajectory: int, row: int) -> bool:
+        """``id == 0`` of a row."""
+        return int(self.trajectories[trajectory].table["id"].iloc[row]) == 0
+
+    def load_frame(self, trajectory: int, row: int, *, evaluation: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (H, W, 3) float32 [0, 1] and depth (H, W) float32 metres (0 = invalid)."""
+        raise NotImplementedError
+
+    def camera(self, trajectory: int, row: int) -> tuple[np.ndarray, np.ndarray]:
+        """Focal (fx, fy) and principal point (cx, cy) in pixels at ``self.size``, float32 (2,)."""
+        raise NotImplementedError
+
+    def sample_id(self, trajectory: int, row: int) -> str:
+        """``"<csv path>:<row>"``."""
+        return f"{self.trajectories[trajectory].csv_path}:{row}"

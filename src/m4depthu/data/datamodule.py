@@ -1,0 +1,221 @@
+"""LightningDataModule for all datasets (Mid-Air, KITTI, TartanAir, synthetic Mid-Air).
+
+* ``fit``: training windows (:class:`~m4depthu.data.windows.TrainingWindowDataset`, shuffled by
+  :class:`~m4depthu.data.windows.WindowSampler`, ``batch_size`` windows, last incomplete batch
+  dropped) and, if ``val_split`` is set, validation sequences: non-overlapping ``val_seq_len``-row
+  chunks (offset 0, no augmentation, ``new_traj = [True, False, …]``, evaluation masks), batch 1.
+  The validation dataset may be another dataset kind (the reference validated its Mid-Air
+  training on KITTI ``kitti-raw-filtered/val_data`` with 4-frame sequences).
+* ``validate``: the validation sequences only. ``test``/``predict``: frame streaming
+  (:class:`~m4depthu.data.windows.StreamingDataset`), T = 1, B = 1.
+* ``synthetic``: when given (a dict of keyword arguments for
+  ``m4depthu.data.synthetic.generate_synthetic_midair``), a Mid-Air-format dataset is generated
+  into ``root`` on first use and its split CSVs are built there (``<root>/splits/{train,test}_data``)
+  with :mod:`m4depthu.data.midair_splits`; it is then read with the normal Mid-Air code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+from torch.utils.data import DataLoader
+
+from m4depthu.data.base import AugmentationFlags, FrameSource
+from m4depthu.data.csv_split import SplitError
+from m4depthu.data.kitti import KittiSource
+from m4depthu.data.midair import MidAirSource
+from m4depthu.data.tartanair import TartanAirSource
+from m4depthu.data.windows import StreamingDataset, TrainingWindowDataset, WindowSampler
+
+#: Dataset kinds → frame source classes.
+SOURCES: dict[str, type[FrameSource]] = {"midair": MidAirSource, "kitti": KittiSource, "tartanair": TartanAirSource}
+
+_SYNTHETIC_MARKER = ".m4depthu_synthetic_complete"
+
+
+def make_source(kind: str, root: str | Path, split: str | Path, image_size: tuple[int, int] | None = None) -> FrameSource:
+    """Frame source of a dataset kind ("midair", "kitti", "tartanair")."""
+    if kind not in SOURCES:
+        raise ValueError(f"unknown dataset kind {kind!r}; expected one of {sorted(SOURCES)}")
+    return SOURCES[kind](root, split, None if image_size is None else tuple(image_size))  # type: ignore[arg-type]
+
+
+def prepare_synthetic_midair(root: str | Path, **generator_kwargs: Any) -> Path:
+    """Generate the synthetic Mid-Air dataset into ``root`` and its splits into ``root/splits``.
+
+    The generator itself returns at once when ``root`` already holds a dataset made with the same
+    parameters; the splits are rebuilt only when the generator's completion marker changed.
+    Returns the Mid-Air root (the folder holding ``Kite_training/``) the split paths refer to.
+    """
+    from m4depthu.data.midair_splits import generate_training_splits
+    from m4depthu.data.synthetic import generate_synthetic_midair
+
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    generated = Path(generate_synthetic_midair(root, **generator_kwargs))
+    stamp = "\n".join(sorted(p.read_text() for p in generated.glob("*complete*.json"))) or repr(generator_kwargs)
+    marker = root / _SYNTHETIC_MARKER
+    if not marker.is_file() or marker.read_text() != stamp or not (root / "splits").is_dir():
+        generate_training_splits(generated, root / "splits")
+        marker.write_text(stamp)
+    return generated
+
+
+class M4DepthDataModule(L.LightningDataModule):
+    """Data for training (windows), validation (sequences) and test (frame streams).
+
+    Args:
+        kind: dataset kind of the train/test splits: "midair", "kitti" or "tartanair".
+        root: dataset root (CSV paths are relative to it).
+        train_split, test_split: split folders or shipped names (e.g. "midair/train_data"); None = unused.
+        val_split: validation split (None disables validation).
+        image_size: (H, W) fed to the network; None = the dataset default.
+        seq_len: frames per training window (4). db_seq_len: rows per chunk (8).
+        batch_size: training windows per batch (3).
+        num_workers: DataLoader worker processes.
+        augment: enable training augmentation; ``augmentations`` optionally overrides the
+            per-dataset flags (keys of :class:`~m4depthu.data.base.AugmentationFlags`).
+        seed: seed of the window offsets, augmentations and shuffle.
+        val_kind, val_root, val_image_size: validation dataset (default: same as training).
+        val_seq_len: frames per validation sequence (4).
+        synthetic: kwargs for the synthetic generator (see module docstring), or None.
+        split_hint: text appended to a "split not found" error (e.g. how to generate the split).
+        pin_memory, persistent_workers: DataLoader options.
+    """
+
+    def __init__(
+        self,
+        kind: str = "midair",
+        root: str | Path = "data/midair",
+        train_split: str | Path | None = "midair/train_data",
+        val_split: str | Path | None = None,
+        test_split: str | Path | None = "midair/test_data",
+        image_size: tuple[int, int] | list[int] | None = None,
+        seq_len: int = 4,
+        db_seq_len: int = 8,
+        batch_size: int = 3,
+        num_workers: int = 0,
+        augment: bool = True,
+        augmentations: Mapping[str, bool] | None = None,
+        seed: int = 0,
+        val_kind: str | None = None,
+        val_root: str | Path | None = None,
+        val_image_size: tuple[int, int] | list[int] | None = None,
+        val_seq_len: int = 4,
+        synthetic: Mapping[str, Any] | None = None,
+        split_hint: str | None = None,
+        pin_memory: bool = False,
+        persistent_workers: bool = False,
+    ) -> None:
+        super().__init__()
+        if kind not in SOURCES:
+            raise ValueError(f"unknown dataset kind {kind!r}; expected one of {sorted(SOURCES)}")
+        self.kind = kind
+        self.root = Path(root)
+        self.train_split, self.val_split, self.test_split = train_split, val_split, test_split
+        self.image_size = None if image_size is None else (int(image_size[0]), int(image_size[1]))
+        self.seq_len, self.db_seq_len = seq_len, db_seq_len
+        self.batch_size, self.num_workers = batch_size, num_workers
+        self.augment, self.seed = augment, seed
+        self.augmentations = None if augmentations is None else AugmentationFlags(**dict(augmentations))
+        self.val_kind = val_kind or kind
+        self.val_root = Path(val_root) if val_root is not None else self.root
+        if val_image_size is not None:
+            self.val_image_size: tuple[int, int] | None = (int(val_image_size[0]), int(val_image_size[1]))
+        else:
+            self.val_image_size = self.image_size if self.val_kind == kind else None
+        self.val_seq_len = val_seq_len
+        self.synthetic = None if synthetic is None else dict(synthetic)
+        self.split_hint = split_hint
+        self._data_root: Path | None = None
+        self.pin_memory, self.persistent_workers = pin_memory, persistent_workers
+        self.train_dataset: TrainingWindowDataset | None = None
+        self.val_dataset: TrainingWindowDataset | None = None
+        self.test_dataset: StreamingDataset | None = None
+
+    @property
+    def depth_is_sparse(self) -> bool:
+        """Ground truth of the train/test kind is sparse (KITTI)."""
+        return SOURCES[self.kind].depth_is_sparse
+
+    @property
+    def val_depth_is_sparse(self) -> bool:
+        """Ground truth of the validation kind is sparse (KITTI)."""
+        return SOURCES[self.val_kind].depth_is_sparse
+
+    def prepare_data(self) -> None:
+        """Generate the synthetic dataset if configured (runs once, on rank 0 under DDP)."""
+        if self.synthetic is not None:
+            self._data_root = prepare_synthetic_midair(self.root, **self.synthetic)
+
+    def _require(self, split: str | Path | None, what: str) -> str | Path:
+        if split is None:
+            raise ValueError(f"M4DepthDataModule: no {what} split configured (set data.{what}_split)")
+        return split
+
+    def _source(self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None) -> FrameSource:
+        try:
+            return make_source(kind, root, split, size)
+        except SplitError as exc:
+            if self.split_hint and "split folder not found" in str(exc):
+                raise SplitError(f"{exc}; {self.split_hint}") from exc
+            raise
+
+    def setup(self, stage: str | None = None) -> None:
+        """Build the datasets of ``stage`` ("fit", "validate", "test", "predict" or None = all)."""
+        if self.synthetic is not None:
+            self.prepare_data()
+        data_root = self._data_root or self.root
+        val_root = self.val_root if self.val_root != self.root else data_root
+        if stage in ("fit", None) and (self.train_split is not None or stage == "fit"):
+            source = self._source(self.kind, data_root, self._require(self.train_split, "train"), self.image_size)
+            self.train_dataset = TrainingWindowDataset(
+                source,
+                seq_len=self.seq_len,
+                db_seq_len=self.db_seq_len,
+                seed=self.seed,
+                augment=self.augment,
+                augmentations=self.augmentations,
+            )
+        if stage in ("fit", "validate", None) and (self.val_split is not None or stage == "validate"):
+            source = self._source(self.val_kind, val_root, self._require(self.val_split, "val"), self.val_image_size)
+            self.val_dataset = TrainingWindowDataset(
+                source, seq_len=self.val_seq_len, db_seq_len=self.val_seq_len, augment=False, evaluation=True
+            )
+        if stage in ("test", "predict") or (stage is None and self.test_split is not None):
+            source = self._source(self.kind, data_root, self._require(self.test_split, "test"), self.image_size)
+            self.test_dataset = StreamingDataset(source, evaluation=True)
+
+    def _loader(self, dataset: Any, **kwargs: Any) -> DataLoader:
+        return DataLoader(
+            dataset,
+            num_workers=self.num_workers,
+            pin_memory=self.pin_memory,
+            persistent_workers=self.persistent_workers and self.num_workers > 0,
+            **kwargs,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        if self.train_dataset is None:
+            self.setup("fit")
+        assert self.train_dataset is not None
+        sampler = WindowSampler(self.train_dataset, shuffle=True, seed=self.seed)
+        return self._loader(self.train_dataset, batch_size=self.batch_size, sampler=sampler, drop_last=True)
+
+    def val_dataloader(self) -> DataLoader | list:
+        if self.val_dataset is None:
+            if self.val_split is None:
+                return []
+            self.setup("validate")
+        return self._loader(self.val_dataset, batch_size=1, shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        if self.test_dataset is None:
+            self.setup("test")
+        return self._loader(self.test_dataset, batch_size=1, shuffle=False)
+
+    def predict_dataloader(self) -> DataLoader:
+        return self.test_dataloader()

@@ -1,0 +1,144 @@
+"""Image and depth decoders (OpenCV) and TF2-compatible resizing.
+
+Resizing conventions (docs/conventions.md): "bilinear" is ``cv2.INTER_LINEAR`` (half-pixel
+centres, no antialiasing = torch ``interpolate(bilinear, align_corners=False, antialias=False)``),
+"nearest" is ``cv2.INTER_NEAREST_EXACT`` (= torch ``'nearest-exact'``). Both are checked against
+torch in ``tests/test_data_decode.py``.
+
+All arrays are numpy, channels-last ``(H, W, C)`` or ``(H, W)``, float32.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+#: Mid-Air: depth (m) = MIDAIR_DISPARITY_NUMERATOR / disparity (spec data.md §2.2).
+MIDAIR_DISPARITY_NUMERATOR: float = 512.0
+
+#: Mid-Air zero-disparity rule: depth is capped at this value (metres). A disparity that is zero,
+#: negative, NaN or inf (sky, no stereo match) is replaced by ``512 / MIDAIR_MAX_DEPTH`` *before*
+#: the division and the resize, so such pixels become "very far" (1000 m) and never inf/NaN.
+#: Training clips ground truth at 200 m and evaluation excludes depth >= 80 m, so the exact cap
+#: value does not influence the loss or the metrics except at sky borders blended by the resize.
+MIDAIR_MAX_DEPTH: float = 1000.0
+
+
+class DecodeError(ValueError):
+    """A data file exists but cannot be decoded (corrupt, wrong format, wrong size)."""
+
+
+def _require_file(path: Path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"data file not found: {path}")
+    return path
+
+
+def read_color(path: Path) -> np.ndarray:
+    """Read a colour image (JPEG/PNG) as RGB float32 in [0, 1], shape (H, W, 3).
+
+    Raises:
+        FileNotFoundError: missing file.  DecodeError: unreadable/corrupt file.
+    """
+    path = _require_file(path)
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None or image.size == 0:
+        raise DecodeError(f"cannot decode colour image {path} (corrupt or not an image)")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0
+
+
+def read_uint16_png(path: Path) -> np.ndarray:
+    """Read a single-channel 16-bit PNG as uint16, shape (H, W).
+
+    Raises:
+        FileNotFoundError: missing file.  DecodeError: corrupt file or not 16-bit single-channel.
+    """
+    path = _require_file(path)
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None or image.size == 0:
+        raise DecodeError(f"cannot decode 16-bit PNG {path} (corrupt or not an image)")
+    if image.dtype != np.uint16 or image.ndim != 2:
+        raise DecodeError(
+            f"{path}: expected a single-channel 16-bit PNG, got dtype {image.dtype} and shape {image.shape}"
+        )
+    return image
+
+
+def resize_bilinear(array: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """TF2 bilinear resize (half-pixel centres, no antialias) to ``size = (H, W)``; float32."""
+    height, width = size
+    array = np.ascontiguousarray(array, dtype=np.float32)
+    if array.shape[:2] == (height, width):
+        return array.copy()
+    out = cv2.resize(array, (width, height), interpolation=cv2.INTER_LINEAR)
+    return out.reshape((height, width) + array.shape[2:])
+
+
+def resize_nearest(array: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """TF2 nearest resize (output pixel j takes input floor((j + 0.5)·in/out)) to ``(H, W)``."""
+    height, width = size
+    array = np.ascontiguousarray(array, dtype=np.float32)
+    if array.shape[:2] == (height, width):
+        return array.copy()
+    out = cv2.resize(array, (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
+    return out.reshape((height, width) + array.shape[2:])
+
+
+def midair_disparity_to_depth(bits: np.ndarray) -> np.ndarray:
+    """Mid-Air disparity PNG content (uint16 holding float16 bits) → depth in metres (float32).
+
+    The 16 bits are bit-cast to IEEE float16 (not converted numerically). Invalid disparities
+    (``<= 0``, NaN, inf) follow the :data:`MIDAIR_MAX_DEPTH` rule: depth = 1000 m, finite.
+    """
+    disparity = np.ascontiguousarray(bits, dtype=np.uint16).view(np.float16).astype(np.float32)
+    min_disparity = np.float32(MIDAIR_DISPARITY_NUMERATOR / MIDAIR_MAX_DEPTH)
+    disparity = np.where(np.isfinite(disparity) & (disparity > min_disparity), disparity, min_disparity)
+    return (np.float32(MIDAIR_DISPARITY_NUMERATOR) / disparity).astype(np.float32)
+
+
+def read_midair_depth(path: Path) -> np.ndarray:
+    """Mid-Air stereo-disparity PNG → depth (H, W) float32 metres at native resolution."""
+    return midair_disparity_to_depth(read_uint16_png(path))
+
+
+def read_kitti_depth(path: Path) -> np.ndarray:
+    """KITTI annotated depth PNG (uint16 / 256) → depth (H, W) float32 metres, 0 = no measurement."""
+    return read_uint16_png(path).astype(np.float32) / 256.0
+
+
+def read_tartanair_depth(path: Path, native_size: tuple[int, int] = (480, 640)) -> np.ndarray:
+    """TartanAir ``.npy`` depth → (H, W) float32 metres.
+
+    As the reference: the raw file is read as float32 and only the last ``H·W`` values are kept
+    (this skips the .npy header without parsing it). Non-finite values become 0 (invalid).
+
+    Raises:
+        FileNotFoundError: missing file.  DecodeError: file smaller than H·W float32 values.
+    """
+    path = _require_file(path)
+    height, width = native_size
+    count = height * width
+    raw = path.read_bytes()
+    if len(raw) < 4 * count:
+        raise DecodeError(
+            f"TartanAir depth {path}: {len(raw)} bytes, expected at least {4 * count} "
+            f"({height}×{width} float32 values)"
+        )
+    depth = np.frombuffer(raw[len(raw) - 4 * count :], dtype="<f4").reshape(height, width).astype(np.float32)
+    return np.where(np.isfinite(depth), depth, np.float32(0.0)).astype(np.float32)
+
+
+def garg_crop_mask(height: int, width: int) -> np.ndarray:
+    """Garg/Eigen evaluation crop for KITTI as a (H, W) float32 0/1 mask.
+
+    Rows [int(0.40810811·H), int(0.99189189·H)), columns [int(0.03594771·W), int(0.96405229·W));
+    at 256×768: rows [104, 253), columns [27, 740).
+    """
+    mask = np.zeros((height, width), dtype=np.float32)
+    top, bottom = int(0.40810811 * height), int(0.99189189 * height)
+    left, right = int(0.03594771 * width), int(0.96405229 * width)
+    mask[top:bottom, left:right] = 1.0
+    return mask

@@ -1,0 +1,52 @@
+"""KITTI raw frames with annotated depth (spec data.md §3), 256×768, sparse ground truth.
+
+Each KITTI CSV is a list of independent 4-frame sequences (``id`` 0..3, stride 2) whose four
+rows all point to the annotated depth of the *last* frame: only the 4th frame's ground truth is
+correct. This module returns the depth as stored; restricting the evaluation to the 4th frame is
+the evaluation code's job (``KittiSource.depth_is_sparse`` / ``kind == "kitti"`` tell it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from m4depthu.data.base import AugmentationFlags, FrameSource
+from m4depthu.data.decode import garg_crop_mask, read_color, read_kitti_depth, resize_bilinear, resize_nearest
+
+
+class KittiSource(FrameSource):
+    """KITTI split (columns ``id camera_l depth qw qx qy qz tx ty tz fx fy cx cy``).
+
+    Colour: raw PNG /255, bilinear resize of the whole image (no crop). Depth: uint16/256 metres
+    (0 = no measurement), nearest resize. With ``evaluation=True`` the depth is multiplied by the
+    Garg crop mask. Intrinsics: ``f = (fx·W, fy·H)``, ``c = (cx·W, cy·H)`` from the normalised
+    CSV values. Training augmentation: colour only, no inversion.
+    """
+
+    kind = "kitti"
+    depth_is_sparse = True
+    depth_column = "depth"
+    extra_columns = ("fx", "fy", "cx", "cy")
+    augmentations = AugmentationFlags(color=True)
+    download_hint = (
+        "download KITTI raw (https://www.cvlibs.net/datasets/kitti/raw_data.php, synced+rectified drives "
+        "and calibration) and 'annotated depth maps' (data_depth_annotated.zip, "
+        "https://www.cvlibs.net/datasets/kitti/eval_depth.php?benchmark=depth_prediction) into one folder "
+        "holding <date>/ and train/, val/, and point M4DEPTHU_KITTI_ROOT at it"
+    )
+    default_size = (256, 768)
+
+    def load_frame(self, trajectory: int, row: int, *, evaluation: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        table = self.trajectories[trajectory].table
+        image = resize_bilinear(read_color(self.path(table["camera_l"].iloc[row])), self.size)
+        depth = resize_nearest(read_kitti_depth(self.path(table["depth"].iloc[row])), self.size)
+        if evaluation:
+            depth = depth * garg_crop_mask(*self.size)
+        return image, depth
+
+    def camera(self, trajectory: int, row: int) -> tuple[np.ndarray, np.ndarray]:
+        height, width = self.size
+        record = self.trajectories[trajectory].table.iloc[row]
+        focal = np.array([record["fx"] * width, record["fy"] * height], dtype=np.float32)
+        principal = np.array([record["cx"] * width, record["cy"] * height], dtype=np.float32)
+        return focal, principal

@@ -1,0 +1,192 @@
+"""Dataset sources on fake files, the LightningDataModule and the Hydra configs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+
+from m4depthu.data.base import DatasetRootError
+from m4depthu.data.csv_split import SplitError
+from m4depthu.data.datamodule import M4DepthDataModule
+from m4depthu.data.decode import MIDAIR_MAX_DEPTH, DecodeError
+from m4depthu.data.fake import write_fake_kitti, write_fake_midair, write_fake_tartanair
+from m4depthu.data.kitti import KittiSource
+from m4depthu.data.midair_splits import generate_training_splits
+from m4depthu.data.tartanair import TartanAirSource
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+@pytest.fixture(scope="module")
+def midair(tmp_path_factory):
+    root = write_fake_midair(tmp_path_factory.mktemp("midair"), size=32, trajectories=4, rows=17)
+    generate_training_splits(root, root / "splits")
+    return root
+
+
+def _module(root, **kwargs):
+    args = dict(kind="midair", root=root, train_split=root / "splits/train_data", val_split=root / "splits/test_data",
+                test_split=root / "splits/test_data", image_size=(16, 16), batch_size=2, seed=0)
+    args.update(kwargs)
+    return M4DepthDataModule(**args)
+
+
+def test_midair_fit_batches(midair):
+    dm = _module(midair)
+    dm.setup("fit")
+    assert len(dm.train_dataset) == 2 * 2  # train trajectories: index 1, 2 (0, 3 are test) × floor(17 / 8)
+    batch = next(iter(dm.train_dataloader()))
+    assert batch["image"].shape == (2, 4, 3, 16, 16) and batch["depth"].shape == (2, 4, 1, 16, 16)
+    torch.testing.assert_close(batch["focal"], torch.full((2, 2), 8.0))
+    assert batch["new_traj"].tolist() == [[True, False, False, False]] * 2
+    for key in ("image", "depth", "rotation", "translation"):
+        assert torch.isfinite(batch[key]).all(), key
+    # zero disparity rows (sky) are far but finite, nowhere NaN
+    assert float(batch["depth"].max()) <= MIDAIR_MAX_DEPTH and float(batch["depth"].max()) > 500
+    val = next(iter(dm.val_dataloader()))
+    assert val["image"].shape == (1, 4, 3, 16, 16) and val["new_traj"].tolist() == [[True, False, False, False]]
+
+
+def test_midair_test_stream_and_motion(midair):
+    dm = _module(midair)
+    dm.setup("test")
+    items = list(dm.test_dataloader())
+    assert len(items) == 2 * 17 and items[0]["image"].shape == (1, 1, 3, 16, 16)
+    assert items[0]["new_traj"].tolist() == [[True]] and not items[1]["new_traj"].any()
+    assert items[3]["sample_id"][0].endswith("traj_0000.csv:3")
+    assert items[17]["new_traj"].tolist() == [[True]] and items[17]["sample_id"][0].endswith("traj_0003.csv:0")
+    # constant yaw rate 0.1 rad/s, speed 2 m/s, 0.16 s per row: rotation about the camera y axis
+    angle = 0.1 * 0.16
+    torch.testing.assert_close(items[5]["rotation"][0, 0], torch.tensor([np.cos(angle / 2), 0, np.sin(angle / 2), 0],
+                                                                         dtype=torch.float32), atol=2e-6, rtol=0)
+    assert float(items[5]["translation"][0, 0, 2]) == pytest.approx(20 * np.sin(angle), abs=2e-6)
+
+
+def test_augmentation_is_seeded_and_depends_on_epoch(midair):
+    a, b = _module(midair, seed=3), _module(midair, seed=3)
+    a.setup("fit"), b.setup("fit")
+    for dm in (a, b):
+        dm.train_dataset.set_epoch(2)
+    torch.testing.assert_close(a.train_dataset[1]["image"], b.train_dataset[1]["image"])
+    b.train_dataset.set_epoch(5)
+    images = [b.train_dataset[i]["image"] for i in range(len(b.train_dataset))]
+    assert any(not torch.equal(x, a.train_dataset[i]["image"]) for i, x in enumerate(images))
+
+
+def test_missing_root_says_how_to_get_it(tmp_path):
+    dm = _module(tmp_path / "nothing", train_split="midair/train_data")
+    with pytest.raises(DatasetRootError, match=r"nothing.*midair\.ulg\.ac\.be"):
+        dm.setup("fit")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DatasetRootError, match=r"first image.*000004\.JPEG.*midair\.ulg\.ac\.be"):
+        _module(tmp_path / "empty", test_split="midair/test_data").setup("test")
+    with pytest.raises(DatasetRootError, match="cvlibs"):
+        KittiSource(tmp_path / "nokitti", "kitti-raw-filtered/test_data")
+    with pytest.raises(DatasetRootError, match="tartanair"):
+        TartanAirSource(tmp_path / "notartan", "tartanair")
+
+
+def test_missing_and_corrupt_frame_files_are_named(midair, tmp_path):
+    root = write_fake_midair(tmp_path / "m", size=16, trajectories=2, rows=9)
+    generate_training_splits(root, root / "splits")
+    jpeg = root / "Kite_training/sunny/color_left/trajectory_0000/000008.JPEG"
+    jpeg.write_bytes(b"not a jpeg at all")
+    dm = _module(root, augment=False)
+    dm.setup("test")
+    with pytest.raises(DecodeError, match=r"trajectory_0000/000008\.JPEG"):
+        dm.test_dataset[1]
+    (root / "Kite_training/sunny/stereo_disparity/trajectory_0000/000012.PNG").unlink()
+    with pytest.raises(FileNotFoundError, match=r"trajectory_0000/000012\.PNG"):
+        dm.test_dataset[2]
+
+
+def test_kitti_source(tmp_path):
+    root, split = write_fake_kitti(tmp_path, size=(30, 90), sequences=2)
+    source = KittiSource(root, split, size=(20, 60))
+    assert source.depth_is_sparse and source.kind == "kitti"
+    focal, principal = source.camera(0, 1)
+    np.testing.assert_allclose(focal, [0.58 * 60, 1.92 * 20], rtol=1e-6)
+    np.testing.assert_allclose(principal, [0.49 * 60, 0.46 * 20], rtol=1e-6)
+    _, depth = source.load_frame(0, 3)
+    raw = cv2.imread(str(root / source.trajectories[0].table["depth"].iloc[3]), cv2.IMREAD_UNCHANGED) / 256.0
+    rows = np.floor((np.arange(20) + 0.5) * 30 / 20).astype(int)
+    cols = np.floor((np.arange(60) + 0.5) * 90 / 60).astype(int)
+    np.testing.assert_allclose(depth, raw[rows][:, cols], rtol=1e-6)  # nearest, 0 stays 0
+    _, cropped = source.load_frame(0, 3, evaluation=True)
+    assert cropped[: int(0.40810811 * 20)].max() == 0 and np.array_equal(cropped[10:19, 3:57], depth[10:19, 3:57])
+    # all four rows of a sequence share the depth of the last frame
+    assert source.trajectories[0].table["depth"].iloc[:4].nunique() == 1
+
+
+def test_tartanair_source(tmp_path):
+    root, split = write_fake_tartanair(tmp_path, frames=2)
+    source = TartanAirSource(root, split)
+    image, depth = source.load_frame(0, 1)
+    assert image.shape == (384, 512, 3) and depth.shape == (384, 512)
+    focal, principal = source.camera(0, 0)
+    np.testing.assert_allclose(np.concatenate([focal, principal]), [256, 256, 256, 192])
+    assert (depth[:, :30] == 0).all() and (depth[:, 40:] > 0).all()  # black columns masked
+    assert not source.new_traj(0, 1) and source.new_traj(0, 0)
+    assert TartanAirSource(root, split, size=(240, 320)).camera(0, 0)[0].tolist() == [160.0, 160.0]
+
+
+def _compose(name, overrides=()):
+    with initialize_config_dir(config_dir=str(CONF / "data"), version_base="1.3"):
+        data = compose(config_name=name, overrides=list(overrides))
+    with initialize_config_dir(config_dir=str(CONF / "paths"), version_base="1.3"):
+        paths = compose(config_name="default")
+    from omegaconf import OmegaConf
+
+    return OmegaConf.merge({"paths": paths}, {"data": data}).data
+
+
+CONFIGS = ["midair", "kitti", "synthetic"] + [f"tartanair_{e}" for e in ("gascola", "winter", "neighborhood", "oldtown")] + [
+    f"midair_{c}" for c in ("cloudy", "fall", "foggy", "spring", "winter", "sunny", "sunset")
+]
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_hydra_configs_instantiate(name):
+    dm = instantiate(_compose(name))
+    assert isinstance(dm, M4DepthDataModule)
+    expected = {"midair": (384, 384), "kitti": (256, 768), "synthetic": (128, 128)}.get(name)
+    if name.startswith("tartanair"):
+        expected = (384, 512)
+    if name.startswith("midair_"):
+        expected = (384, 384)
+    assert dm.image_size == expected
+    assert dm.kind == ("kitti" if name == "kitti" else "tartanair" if name.startswith("tartanair") else "midair")
+
+
+def test_robustness_config_says_how_to_generate(tmp_path, monkeypatch):
+    monkeypatch.setenv("M4DEPTHU_MIDAIR_EVAL_SPLITS", str(tmp_path / "eval"))
+    monkeypatch.setenv("M4DEPTHU_MIDAIR_ROOT", str(tmp_path))
+    dm = instantiate(_compose("midair_foggy"))
+    with pytest.raises(SplitError, match=r"midair-foggy.*python -m m4depthu\.data\.midair_splits --eval"):
+        dm.setup("test")
+
+
+def test_paths_come_from_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("M4DEPTHU_MIDAIR_ROOT", str(tmp_path / "mid"))
+    monkeypatch.setenv("M4DEPTHU_CACHE_DIR", str(tmp_path / "cache"))
+    assert Path(instantiate(_compose("midair")).root) == tmp_path / "mid"
+    assert Path(instantiate(_compose("synthetic")).root) == tmp_path / "cache" / "synthetic"
+
+
+@pytest.mark.slow
+def test_synthetic_config_default_path(tmp_path, monkeypatch):
+    """The shipped synthetic config end to end (generation at 128², a few minutes on 2 cores)."""
+    pytest.importorskip("m4depthu.data.synthetic")
+    monkeypatch.setenv("M4DEPTHU_CACHE_DIR", str(tmp_path))
+    dm = instantiate(_compose("synthetic", ["num_workers=0"]))
+    dm.prepare_data()
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    assert batch["image"].shape == (3, 4, 3, 128, 128) and torch.isfinite(batch["depth"]).all()
+    assert (tmp_path / "synthetic" / "splits" / "train_data").is_dir()
