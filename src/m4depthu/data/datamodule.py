@@ -25,6 +25,7 @@ from torch.utils.data import DataLoader
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
 from m4depthu.data.csv_split import SplitError
+from m4depthu.data.evaluation_sampler import StreamShardSampler
 from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair import MidAirSource
 from m4depthu.data.tartanair import TartanAirSource
@@ -210,12 +211,18 @@ class M4DepthDataModule(L.LightningDataModule):
             if self.val_split is None:
                 return []
             self.setup("validate")
-        return self._loader(self.val_dataset, batch_size=1, shuffle=False)
+        assert self.val_dataset is not None
+        # Windows are self-contained streams: under DDP each rank takes a contiguous share.
+        sampler = StreamShardSampler([1] * len(self.val_dataset))
+        return self._loader(self.val_dataset, batch_size=1, sampler=sampler)
 
     def test_dataloader(self) -> DataLoader:
         if self.test_dataset is None:
             self.setup("test")
-        return self._loader(self.test_dataset, batch_size=1, shuffle=False)
+        assert self.test_dataset is not None
+        # Whole trajectories per rank, in order, so the temporal state is never broken.
+        sizes = [len(trajectory) for trajectory in self.test_dataset.source.trajectories]
+        return self._loader(self.test_dataset, batch_size=1, sampler=StreamShardSampler(sizes))
 
     def predict_dataloader(self) -> DataLoader:
         return self.test_dataloader()
