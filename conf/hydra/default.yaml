@@ -2,11 +2,12 @@ run:
   dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
 sweep:
   dir: ${paths.log_dir}/${task_name}/multiruns/${now:%Y-%m-%d_%H-%M-%S}
-  subdir: ${hydra.job.num}_${hydra.job.override_dirname}  # readable: 0_loss.beta=0.01, ...
+  # readable: 0_loss.beta=0.01 (override list cut at 120 characters, '/' replaced; job number first)
+  subdir: ${hydra.job.num}_${m4depthu_dirname:${hydra.job.override_dirname}}
 job:
   chdir: false
   config:
     override_dirname:
       kv_sep: "="
       item_sep: ","
-      exclude_keys: [ckpt_path, trainer.devices, hydra.launcher, data.num_workers]
+      exclude_keys: [ckpt_path, trainer.devices, hydra.launcher, data.num_workers, paths.log_dir, paths.cache_dir, paths.output_dir, paths.midair_root, paths.kitti_root, paths.tartanair_root]

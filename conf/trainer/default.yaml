@@ -11,3 +11,4 @@ log_every_n_steps: 10
 num_sanity_val_steps: 0
 deterministic: false
 enable_progress_bar: true
+enable_model_summary: true

@@ -13,6 +13,14 @@ from omegaconf import DictConfig, OmegaConf
 from m4depthu.training.report import markdown_table, plain_metrics, print_table, write_json, write_text_atomic
 
 
+def folder_name(text: str, limit: int = 120) -> str:
+    """A safe, bounded folder name for a sweep job (Hydra resolver ``m4depthu_dirname``)."""
+    return text.replace("/", "_")[:limit] or "default"
+
+
+OmegaConf.register_new_resolver("m4depthu_dirname", folder_name, replace=True)
+
+
 def offline_by_default() -> None:
     """No call may need the internet: wandb stays offline unless the user says otherwise."""
     os.environ.setdefault("WANDB_MODE", "offline")

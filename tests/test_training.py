@@ -1,0 +1,118 @@
+"""Training with the real configs: fast_dev_run, NaN safety, reproducibility, resume, checkpoints."""
+
+from __future__ import annotations
+
+import lightning as L
+import pytest
+import torch
+from lightning.pytorch.callbacks import Callback
+from train_helpers import compose_train
+
+from m4depthu.model.checkpoint import load_network
+from m4depthu.training.run import build_module, resolve_ckpt_path, train
+
+
+def test_fast_dev_run_with_both_losses(tmp_path):
+    for loss in ("urho", "uz"):
+        cfg = compose_train(tmp_path / loss, f"loss={loss}", "+trainer.fast_dev_run=1", "test=false")
+        train(cfg)
+
+
+def test_loss_and_network_modes_must_agree(tmp_path):
+    cfg = compose_train(tmp_path, "loss=uz", "model.net.uncertainty_mode=relative")
+    with pytest.raises(Exception, match="probabilistic"):
+        build_module(cfg)
+
+
+class RecordLosses(Callback):
+    def __init__(self):
+        self.losses = []
+
+    def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
+        self.losses.append(float(outputs["loss"] if isinstance(outputs, dict) else outputs))
+
+
+def _fit(cfg, max_steps, ckpt_path=None, callbacks=()):
+    L.seed_everything(cfg.seed, workers=True)
+    import hydra
+
+    datamodule = hydra.utils.instantiate(cfg.data)
+    module = build_module(cfg)
+    checkpoint = hydra.utils.instantiate(cfg.callbacks.model_checkpoint)
+    trainer = L.Trainer(
+        accelerator="cpu", max_steps=max_steps, limit_train_batches=2, limit_val_batches=2, val_check_interval=1.0,
+        check_val_every_n_epoch=1, logger=False, enable_progress_bar=False, enable_model_summary=False,
+        callbacks=[checkpoint, *callbacks], default_root_dir=cfg.paths.output_dir, num_sanity_val_steps=0,
+    )
+    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    return trainer, module
+
+
+def test_seeded_runs_are_reproducible_and_resume_continues_exactly(tmp_path):
+    record_a, record_b = RecordLosses(), RecordLosses()
+    _, module_a = _fit(compose_train(tmp_path / "a"), 4, callbacks=[record_a])
+    _, module_b = _fit(compose_train(tmp_path / "b"), 4, callbacks=[record_b])
+    assert len(record_a.losses) == 4
+    assert record_a.losses == record_b.losses  # same seed -> same loss curve on CPU
+
+    # Interrupted after epoch 0 (2 steps), resumed from last.ckpt up to 4 steps.
+    cfg_c = compose_train(tmp_path / "c")
+    trainer_c, _ = _fit(cfg_c, 2)
+    last = tmp_path / "c" / "checkpoints" / "last.ckpt"
+    assert last.is_file()
+    saved = torch.load(last, weights_only=True)  # loads without arbitrary unpickling
+    assert saved["global_step"] == 2 and saved["m4depthu"]["network_config"]["uncertainty_mode"] == "relative"
+    record_c = RecordLosses()
+    trainer_c2, module_c = _fit(cfg_c, 4, ckpt_path=str(last), callbacks=[record_c])
+    assert trainer_c2.global_step == 4 and trainer_c2.current_epoch == 2
+    assert record_c.losses == record_a.losses[2:]  # same data epoch, same optimizer state
+    for (name, a), (_, c) in zip(module_a.net.state_dict().items(), module_c.net.state_dict().items()):
+        torch.testing.assert_close(a, c, msg=name)
+    state = module_c.optimizers().optimizer.state_dict()["state"]
+    assert all(int(s["step"]) == 4 for s in state.values())
+    # The checkpoint rebuilds the trained network for eval/predict.
+    net = load_network(last)
+    assert net.config == module_c.net.config
+
+
+def test_ckpt_path_auto_picks_the_newest_last_checkpoint(tmp_path):
+    assert resolve_ckpt_path("auto", tmp_path, "train") is None
+    old = tmp_path / "train" / "runs" / "1" / "checkpoints" / "last.ckpt"
+    new = tmp_path / "train" / "runs" / "2" / "checkpoints" / "last.ckpt"
+    for path in (old, new):
+        path.parent.mkdir(parents=True)
+        path.write_bytes(b"x")
+    import os
+
+    os.utime(old, (1, 1))
+    assert resolve_ckpt_path("auto", tmp_path, "train") == str(new)
+    with pytest.raises(FileNotFoundError, match="nope.ckpt"):
+        resolve_ckpt_path(str(tmp_path / "nope.ckpt"), tmp_path, "train")
+
+
+class InjectNonFinite(Callback):
+    """Makes batch 1 non-finite and records the weights around it."""
+
+    def __init__(self):
+        self.before = self.after = None
+
+    def on_train_batch_start(self, trainer, module, batch, batch_idx):
+        if batch_idx == 1:
+            batch["image"][0, 1, 0, 0, 0] = float("nan")
+            self.before = {k: v.clone() for k, v in module.net.state_dict().items()}
+
+    def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
+        if batch_idx == 1:
+            self.after = {k: v.clone() for k, v in module.net.state_dict().items()}
+
+
+def test_non_finite_batch_skips_the_step(tmp_path):
+    inject = InjectNonFinite()
+    trainer, module = _fit(compose_train(tmp_path), 2, callbacks=[inject])
+    for name, value in inject.before.items():
+        torch.testing.assert_close(inject.after[name], value, msg=name)  # never reached the weights
+    assert int(module.skipped_steps) == 1
+    assert trainer.global_step == 2  # two real steps; the skipped batch did not count
+    assert all(torch.isfinite(p).all() for p in module.net.parameters())
+    state = module.optimizers().optimizer.state_dict()["state"]
+    assert all(int(s["step"]) == 2 for s in state.values())
