@@ -1,0 +1,30 @@
+# python predict.py input=<folder of images> poses=<file> pose_format=tum|kitti|matrices \
+#     intrinsics=[fx,fy,cx,cy] ckpt_path=<checkpoint> [output_dir=...] [video=true]
+# See docs/predict.md for the pose convention, the output files and their scales.
+
+input: ???            # folder of images (.png/.jpg/...), processed in name order as ONE trajectory
+poses: ???            # pose file, one world-from-camera pose per image, same order
+pose_format: tum      # tum | kitti | matrices
+camera_axes: opencv   # camera axes of the pose file: opencv (x right, y down, z fwd) | opengl | ned
+intrinsics: ???       # [fx, fy, cx, cy] in pixels of the input images (pixel centres at +0.5)
+ckpt_path: ???        # m4depthu checkpoint (training checkpoint or save_network / converted TF weights)
+input_size: null      # [H, W] fed to the network (multiples of 2^levels); null = checkpoint's, else 384x384
+device: cpu           # cpu | cuda | cuda:0 ...
+output_interpolation: nearest  # network size -> image size: nearest | bilinear
+output_dir: ${hydra:runtime.output_dir}
+
+image_extensions: [.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp]
+save_npy: true        # depth/ uncertainty/ rel_uncertainty/ <stem>.npy float32
+save_png: true        # the same as 16-bit PNG (scales in docs/predict.md)
+save_preview: true    # preview/<stem>.png: image | log depth | log relative uncertainty
+preview_height: 384   # preview panel height in pixels; null = image height
+depth_range: null     # [near, far] metres of the depth colour map; null = per-frame 2-98 percentiles
+uncertainty_range: null  # [low, high] of the relative-uncertainty colour map; null = per frame
+video: false          # also write preview.mp4 (OpenCV mp4v) of the previews
+video_fps: 10
+
+hydra:
+  run:
+    dir: outputs/predict/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  job:
+    chdir: false

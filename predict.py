@@ -1,0 +1,204 @@
+"""Depth and uncertainty on your own image sequence with known camera poses.
+
+    python predict.py input=frames/ poses=traj.txt pose_format=tum intrinsics=[fx,fy,cx,cy] \
+        ckpt_path=m4depthu.ckpt [output_dir=out/] [video=true]
+
+Images are sorted by file name and form one trajectory (the first frame has no estimate). Writes,
+per image ``<stem>``: ``depth/<stem>.npy|.png``, ``uncertainty/<stem>.npy|.png``,
+``rel_uncertainty/<stem>.npy|.png``, ``preview/<stem>.png``; plus ``frames.csv``,
+``predict_info.json`` and optionally ``preview.mp4``. Formats and scales: docs/predict.md.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import sys
+from pathlib import Path
+
+import cv2
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import MissingMandatoryValue
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from m4depthu.inference import writers
+from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
+from m4depthu.inference.predictor import Predictor
+from m4depthu.model.checkpoint import CheckpointError
+
+log = logging.getLogger("predict")
+
+
+class PredictError(ValueError):
+    """A problem with predict.py's inputs, reported without a traceback."""
+
+
+def list_images(folder: str | Path, extensions: list[str]) -> list[Path]:
+    """Image files directly in ``folder`` with one of ``extensions`` (case-insensitive), sorted by name."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise PredictError(f"input={folder}: not a folder (give the folder holding the images)")
+    allowed = {e.lower() if e.startswith(".") else "." + e.lower() for e in extensions}
+    images = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in allowed), key=lambda p: p.name)
+    if not images:
+        raise PredictError(f"input={folder}: no image with extension {sorted(allowed)} found")
+    stems = [p.stem for p in images]
+    duplicates = sorted({s for s in stems if stems.count(s) > 1})
+    if duplicates:
+        raise PredictError(f"input={folder}: several images share the name stem {duplicates[:3]} (outputs would collide)")
+    return images
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """(H, W, 3) uint8 RGB (8-bit) or uint16 RGB (16-bit files) of an image file."""
+    image = cv2.imread(str(path), cv2.IMREAD_ANYDEPTH | cv2.IMREAD_COLOR)
+    if image is None or image.size == 0:
+        raise PredictError(f"cannot read image {path} (corrupt or not an image)")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def _intrinsics(value) -> list[float]:
+    try:
+        k = [float(v) for v in value]
+    except (TypeError, ValueError) as error:
+        raise PredictError(f"intrinsics={value}: expected [fx, fy, cx, cy] in pixels of the input images") from error
+    if len(k) != 4 or k[0] <= 0 or k[1] <= 0:
+        raise PredictError(f"intrinsics={value}: expected 4 numbers [fx, fy, cx, cy] with fx, fy > 0")
+    return k
+
+
+def _range(value, key: str) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    low, high = (float(v) for v in value)
+    if not 0 < low < high:
+        raise PredictError(f"{key}={list(value)}: expected [low, high] with 0 < low < high")
+    return low, high
+
+
+def run(cfg: DictConfig) -> Path:
+    """Everything predict.py does; returns the output folder. Raises ``PredictError`` on bad inputs."""
+    if cfg.pose_format not in POSE_FORMATS:
+        raise PredictError(f"pose_format={cfg.pose_format!r} is unknown; expected one of {list(POSE_FORMATS)}")
+    intrinsics = _intrinsics(cfg.intrinsics)
+    depth_range = _range(cfg.depth_range, "depth_range")
+    uncertainty_range = _range(cfg.uncertainty_range, "uncertainty_range")
+    images = list_images(cfg.input, list(cfg.image_extensions))
+    try:
+        poses = load_poses(cfg.poses, cfg.pose_format, cfg.camera_axes)
+    except (OSError, PoseFileError, ValueError) as error:
+        raise PredictError(f"poses={cfg.poses}: {error}") from error
+    if len(poses) != len(images):
+        raise PredictError(
+            f"poses={cfg.poses} holds {len(poses)} poses but input={cfg.input} holds {len(images)} images; "
+            "one pose per image is needed, in the images' name order (associate by timestamp first)"
+        )
+    try:
+        predictor = Predictor.from_checkpoint(
+            cfg.ckpt_path, device=cfg.device, input_size=cfg.input_size, output_interpolation=cfg.output_interpolation
+        )
+    except (CheckpointError, ValueError) as error:
+        raise PredictError(f"ckpt_path={cfg.ckpt_path}: {error}") from error
+    motions = relative_motions(poses)
+    out = Path(cfg.output_dir)
+    info = {
+        "checkpoint": str(cfg.ckpt_path),
+        "uncertainty_mode": predictor.uncertainty_mode,
+        "network_input_size": list(predictor.input_size),
+        "output_interpolation": predictor.output_interpolation,
+        "intrinsics": intrinsics,
+        "png_scales": {
+            "depth": writers.DEPTH_PNG_SCALE,
+            "uncertainty": writers.UNCERTAINTY_PNG_SCALE,
+            "rel_uncertainty": writers.REL_UNCERTAINTY_PNG_SCALE,
+        },
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }
+    writers.atomic_write(out / "predict_info.json", lambda p: p.write_text(json.dumps(info, indent=2)))
+    log.info("%d images, network %s at %dx%d, writing to %s", len(images), predictor.uncertainty_mode, *predictor.input_size, out)
+
+    rows = []
+    video = writers.PreviewVideo(out / "preview.mp4", cfg.video_fps) if cfg.video else None
+    columns = (TextColumn("[bold]predict"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), TextColumn("{task.description}"))
+    try:
+        with Progress(*columns, transient=False) as progress:
+            task = progress.add_task("", total=len(images))
+            for index, path in enumerate(images):
+                image = read_rgb(path)
+                result = predictor.step(
+                    image,
+                    intrinsics,
+                    rotation=motions.rotation[index],
+                    translation=motions.translation[index],
+                    new_trajectory=bool(motions.new_traj[index]),
+                )
+                panel = _write_frame(cfg, out, path.stem, image, result, depth_range, uncertainty_range)
+                if video is not None:
+                    video.write(panel)
+                valid = result.depth[result.depth > 0] if result.valid else np.zeros(0)
+                rows.append(
+                    {
+                        "index": index,
+                        "image": path.name,
+                        "valid": int(result.valid),
+                        "depth_median_m": f"{np.median(valid):.4f}" if valid.size else "",
+                    }
+                )
+                progress.update(task, advance=1, description=path.name)
+    except BaseException:
+        if video is not None:
+            video.close(keep=False)
+        raise
+    if video is not None:
+        video.close(keep=True)
+    buffer = io.StringIO()
+    table = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+    table.writeheader()
+    table.writerows(rows)
+    writers.atomic_write(out / "frames.csv", lambda p: p.write_text(buffer.getvalue()))
+    log.info("done: %s", out)
+    return out
+
+
+def _write_frame(cfg, out: Path, stem: str, image: np.ndarray, result, depth_range, uncertainty_range) -> np.ndarray:
+    """Write one frame's files; on a first frame (no estimate) the maps are written as 0 = invalid."""
+    maps = {"depth": result.depth, "uncertainty": result.uncertainty, "rel_uncertainty": result.rel_uncertainty}
+    scales = {
+        "depth": writers.DEPTH_PNG_SCALE,
+        "uncertainty": writers.UNCERTAINTY_PNG_SCALE,
+        "rel_uncertainty": writers.REL_UNCERTAINTY_PNG_SCALE,
+    }
+    for name, values in maps.items():
+        values = values if result.valid else np.zeros_like(values)
+        if cfg.save_npy:
+            writers.write_npy(out / name / f"{stem}.npy", values)
+        if cfg.save_png:
+            writers.write_image(out / name / f"{stem}.png", writers.encode_png16(values, scales[name], result.valid))
+    rgb8 = image if image.dtype == np.uint8 else np.round(image.astype(np.float64) / 257.0).astype(np.uint8)
+    panel = writers.preview_panel(
+        rgb8, result.depth, result.rel_uncertainty, result.valid, depth_range, uncertainty_range, cfg.preview_height
+    )
+    if cfg.save_preview:
+        writers.write_image(out / "preview" / f"{stem}.png", panel)
+    return panel
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="predict")
+def main(cfg: DictConfig) -> None:
+    try:
+        run(cfg)
+    except (PredictError, MissingMandatoryValue) as error:
+        if isinstance(error, MissingMandatoryValue):
+            error = PredictError(f"missing required argument {error.full_key}=... (see conf/predict.yaml or docs/predict.md)")
+        log.error("%s", error)
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,244 @@
+"""Run a trained network on your own frames, one at a time (``Predictor``).
+
+Each frame: the image (any size) is resized to the network input size with TF2 bilinear
+(``geometry.resize_bilinear`` = cv2 ``INTER_LINEAR``), the intrinsics are scaled by the same
+factors (``fx·W/W0``, ``fy·H/H0``, ``cx·W/W0``, ``cy·H/H0``; exact because pixel centres sit at
++0.5), ``M4DepthU.step`` runs with the streaming state kept here, and the maps are resized back to
+the image's resolution with TF2 nearest (default: never blends a foreground and a background
+depth into a "flying pixel") or bilinear.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from m4depthu.geometry.resize import resize_bilinear, resize_nearest
+from m4depthu.inference.poses import relative_motion
+from m4depthu.model.checkpoint import load_network, read_checkpoint
+from m4depthu.model.network import M4DepthU, StreamingState
+
+#: Network input (H, W) when neither the caller nor the checkpoint says otherwise (Mid-Air's).
+DEFAULT_INPUT_SIZE: tuple[int, int] = (384, 384)
+OUTPUT_INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear")
+
+Intrinsics = Sequence[float] | np.ndarray | torch.Tensor
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Estimates for one frame, at the resolution of the image that was given.
+
+    Attributes:
+        depth: (H0, W0) float32 metres.
+        uncertainty: (H0, W0) float32 metres: the network's ``uncertainty_depth`` (Delta z · z in
+            "relative" mode, sigma_z in "probabilistic" mode).
+        rel_uncertainty: (H0, W0) float32 unitless: ``rel_uncertainty_depth`` (Delta z, or
+            sigma_z / z). In "relative" mode this is the uncertainty the paper evaluates.
+        valid: False on the first frame of a trajectory: the network then outputs the constant
+            1000 m prior (and uncertainty 1000 m / relative 1), which is no estimate.
+        frame_index: index of the frame within its trajectory (0 = first).
+        outputs: every network output at the network resolution, (1, 1, H, W) tensors on the
+            predictor's device (``M4DepthU.full_resolution_outputs`` keys).
+    """
+
+    depth: np.ndarray
+    uncertainty: np.ndarray
+    rel_uncertainty: np.ndarray
+    valid: bool
+    frame_index: int
+    outputs: dict[str, torch.Tensor] = field(repr=False)
+
+
+def intrinsics_vector(intrinsics: Intrinsics) -> np.ndarray:
+    """``(fx, fy, cx, cy)`` or a 3x3 camera matrix ``K`` -> float64 (4,) ``fx, fy, cx, cy``."""
+    k = np.asarray(intrinsics.detach().cpu() if isinstance(intrinsics, torch.Tensor) else intrinsics, dtype=np.float64)
+    if k.shape == (3, 3):
+        k = np.array([k[0, 0], k[1, 1], k[0, 2], k[1, 2]])
+    if k.shape != (4,) or not np.isfinite(k).all() or k[0] <= 0 or k[1] <= 0:
+        raise ValueError(f"intrinsics must be (fx, fy, cx, cy) with fx, fy > 0 or a 3x3 matrix K, got {k.tolist()}")
+    return k
+
+
+def image_to_tensor(image: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """An RGB image -> (1, 3, H0, W0) float32 in [0, 1] (nominally).
+
+    Accepted: numpy (H0, W0, 3) uint8 (/255), uint16 (/65535) or float (as is); torch (3, H0, W0)
+    or (1, 3, H0, W0) (uint8 /255, float as is). Note: OpenCV reads BGR; convert to RGB first.
+    """
+    if isinstance(image, torch.Tensor):
+        tensor = image if image.ndim == 4 else image.unsqueeze(0)
+        if tensor.ndim != 4 or tensor.shape[:2] != (1, 3):
+            raise ValueError(f"a torch image must be (3, H, W) or (1, 3, H, W) RGB, got shape {tuple(image.shape)}")
+        scale = 255.0 if tensor.dtype == torch.uint8 else 1.0
+        return tensor.to(torch.float32) / scale
+    array = np.asarray(image)
+    if array.ndim != 3 or array.shape[2] != 3:
+        raise ValueError(f"a numpy image must be (H, W, 3) RGB, got shape {array.shape}")
+    scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(array.dtype, 1.0)
+    if not (np.issubdtype(array.dtype, np.floating) or scale != 1.0):
+        raise ValueError(f"a numpy image must be uint8, uint16 or float, got dtype {array.dtype}")
+    tensor = torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)).permute(2, 0, 1).unsqueeze(0)
+    return tensor / scale if scale != 1.0 else tensor
+
+
+class Predictor:
+    """Streaming depth + uncertainty estimation on a user's frames.
+
+    Args:
+        net: the network; it is moved to ``device`` and set to eval mode (in place).
+        input_size: (H, W) fed to the network, multiples of 2^levels; None = ``DEFAULT_INPUT_SIZE``.
+        device: where the network runs.
+        output_interpolation: "nearest" (default) or "bilinear", from the network size back to the
+            image size.
+
+    Example::
+
+        predictor = Predictor.from_checkpoint("m4depthu.ckpt", input_size=(384, 384))
+        for image, pose in zip(images, poses):  # RGB (H0, W0, 3) uint8, T_wc (4, 4)
+            result = predictor.step(image, (fx, fy, cx, cy), pose=pose)
+            if result.valid:
+                use(result.depth, result.uncertainty)
+    """
+
+    def __init__(
+        self,
+        net: M4DepthU,
+        input_size: Sequence[int] | None = None,
+        device: str | torch.device = "cpu",
+        output_interpolation: str = "nearest",
+    ) -> None:
+        if output_interpolation not in OUTPUT_INTERPOLATIONS:
+            raise ValueError(f"output_interpolation={output_interpolation!r}; expected one of {OUTPUT_INTERPOLATIONS}")
+        size = tuple(int(s) for s in (DEFAULT_INPUT_SIZE if input_size is None else input_size))
+        multiple = 2**net.config.levels
+        if len(size) != 2 or min(size) <= 0 or size[0] % multiple or size[1] % multiple:
+            raise ValueError(f"input_size={list(size)} must be (H, W), both multiples of 2^levels = {multiple}")
+        self.device = torch.device(device)
+        self.net = net.to(self.device).eval()
+        self.input_size: tuple[int, int] = (size[0], size[1])
+        self.output_interpolation = output_interpolation
+        self.reset()
+
+    @classmethod
+    def from_checkpoint(
+        cls,
+        path: str | Path,
+        device: str | torch.device = "cpu",
+        input_size: Sequence[int] | None = None,
+        output_interpolation: str = "nearest",
+    ) -> Predictor:
+        """Load a checkpoint written by training or ``save_network`` (see ``Predictor``).
+
+        ``input_size=None`` takes the checkpoint's ``m4depthu["input_size"]`` entry when it has one
+        (``save_network(net, path, extra={"input_size": [H, W]})``), else ``DEFAULT_INPUT_SIZE``.
+        """
+        if input_size is None:
+            input_size = read_checkpoint(path)["m4depthu"].get("input_size")
+        return cls(load_network(path, map_location=device), input_size, device, output_interpolation)
+
+    @property
+    def uncertainty_mode(self) -> str:
+        return self.net.uncertainty_mode
+
+    def reset(self) -> None:
+        """Forget the trajectory: the next frame starts a new one (and is not valid)."""
+        self._state: StreamingState | None = None
+        self._previous_pose: np.ndarray | None = None
+        self._frame_index = 0
+
+    def prepare(self, image: np.ndarray | torch.Tensor, intrinsics: Intrinsics) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Resize an image to the network size and scale its intrinsics.
+
+        Returns:
+            ``(image (1, 3, H, W), focal (1, 2), principal (1, 2))`` float32 on the device.
+        """
+        return self._prepare(image_to_tensor(image), intrinsics)
+
+    def _prepare(self, tensor: torch.Tensor, intrinsics: Intrinsics) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        tensor = tensor.to(self.device)
+        original = tensor.shape[-2:]
+        height, width = self.input_size
+        if tuple(original) != (height, width):
+            tensor = resize_bilinear(tensor, (height, width))
+        fx, fy, cx, cy = intrinsics_vector(intrinsics)
+        sx, sy = width / original[1], height / original[0]
+        focal = torch.tensor([[fx * sx, fy * sy]], dtype=torch.float32, device=self.device)
+        principal = torch.tensor([[cx * sx, cy * sy]], dtype=torch.float32, device=self.device)
+        return tensor, focal, principal
+
+    def _motion(self, pose, rotation, translation) -> tuple[np.ndarray, np.ndarray]:
+        if pose is not None and (rotation is not None or translation is not None):
+            raise ValueError("give either pose (world-from-camera 4x4) or rotation + translation, not both")
+        if pose is not None:
+            pose = np.asarray(pose, dtype=np.float64)
+            if pose.shape != (4, 4) or not np.isfinite(pose).all():
+                raise ValueError(f"pose must be a finite world-from-camera 4x4 matrix, got shape {pose.shape}")
+            previous = self._previous_pose
+            if self._state is not None and previous is None:
+                raise ValueError("this trajectory was fed relative motions so far: keep doing so, or reset() first")
+            self._previous_pose = pose
+            if self._state is None:
+                return np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+            return relative_motion(previous, pose)
+        self._previous_pose = None
+        if self._state is None:
+            return np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)  # ignored on a trajectory's first frame
+        if rotation is None or translation is None:
+            raise ValueError("frames after the first need the motion: pose=..., or rotation=... and translation=...")
+        rotation = np.asarray(rotation, dtype=np.float64).reshape(-1)
+        translation = np.asarray(translation, dtype=np.float64).reshape(-1)
+        if rotation.shape != (4,) or abs(np.linalg.norm(rotation) - 1.0) > 1e-3:
+            raise ValueError(f"rotation must be a unit quaternion (w, x, y, z), got {rotation.tolist()}")
+        if translation.shape != (3,):
+            raise ValueError(f"translation must be 3 numbers (metres), got {translation.tolist()}")
+        return rotation / np.linalg.norm(rotation), translation
+
+    @torch.no_grad()
+    def step(
+        self,
+        image: np.ndarray | torch.Tensor,
+        intrinsics: Intrinsics,
+        pose: np.ndarray | None = None,
+        rotation: Sequence[float] | np.ndarray | None = None,
+        translation: Sequence[float] | np.ndarray | None = None,
+        new_trajectory: bool = False,
+    ) -> Prediction:
+        """Estimate depth and uncertainty of one frame.
+
+        Args:
+            image: RGB frame (see ``image_to_tensor``), any size (H0, W0).
+            intrinsics: (fx, fy, cx, cy) or K (3, 3), in pixels of *this* image.
+            pose: world-from-camera (4, 4), OpenCV camera axes; the motion from the previous frame
+                is derived here (``poses.relative_motion``). Or, instead:
+            rotation: quaternion (w, x, y, z) current -> previous camera, and
+            translation: (3,) metres, current camera centre in the previous camera frame.
+            new_trajectory: start a new trajectory at this frame (as ``reset()`` before it).
+
+        Returns:
+            ``Prediction`` at (H0, W0); ``valid`` is False on a trajectory's first frame.
+        """
+        if new_trajectory:
+            self.reset()
+        first = self._state is None
+        tensor = image_to_tensor(image)
+        original = tensor.shape[-2:]
+        tensor, focal, principal = self._prepare(tensor, intrinsics)
+        q, t = self._motion(pose, rotation, translation)  # last: it updates the stored pose
+        rotation_t = torch.tensor(q, dtype=torch.float32, device=self.device).view(1, 4)
+        translation_t = torch.tensor(t, dtype=torch.float32, device=self.device).view(1, 3)
+        outputs, self._state = self.net.step(tensor, rotation_t, translation_t, focal, principal, first, self._state)
+        index = self._frame_index
+        self._frame_index += 1
+        size = (int(original[0]), int(original[1]))
+        maps = [self._to_image_size(outputs[k], size) for k in ("depth", "uncertainty_depth", "rel_uncertainty_depth")]
+        return Prediction(*maps, valid=not first, frame_index=index, outputs=outputs)
+
+    def _to_image_size(self, x: torch.Tensor, size: tuple[int, int]) -> np.ndarray:
+        if tuple(x.shape[-2:]) != size:
+            x = resize_nearest(x, size) if self.output_interpolation == "nearest" else resize_bilinear(x, size)
+        return x[0, 0].float().cpu().numpy()

@@ -1,0 +1,82 @@
+"""ONNX export of the streaming step: named state tensors, first-frame selection, ORT == PyTorch."""
+
+import numpy as np
+import pytest
+import torch
+
+from m4depthu.model import M4DepthU
+from m4depthu.model.checkpoint import save_network
+
+onnx = pytest.importorskip("onnx")
+pytest.importorskip("onnxruntime")
+
+from m4depthu.inference.onnx_export import (  # noqa: E402
+    OUTPUT_NAMES,
+    OnnxStreamer,
+    compare_with_pytorch,
+    main,
+    state_names,
+)
+
+HEIGHT, WIDTH = 64, 64
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    torch.manual_seed(0)
+    net = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)).eval()
+    folder = tmp_path_factory.mktemp("onnx")
+    save_network(net, folder / "net.ckpt")
+    assert main(["--ckpt", str(folder / "net.ckpt"), "--out", str(folder / "step.onnx"), "--height", str(HEIGHT), "--width", str(WIDTH)]) == 0
+    return net, folder / "step.onnx"
+
+
+def test_graph_interface(exported):
+    _, path = exported
+    model = onnx.load(str(path))
+    assert max(o.version for o in model.opset_import if o.domain in ("", "ai.onnx")) >= 17
+    inputs = [i.name for i in model.graph.input]
+    outputs = [o.name for o in model.graph.output]
+    assert inputs == ["image", "rotation", "translation", "focal", "principal", "new_traj"] + state_names(4)
+    assert outputs == list(OUTPUT_NAMES) + state_names(4, "next_")
+    assert "features_1" in inputs and "uncertainty_4" in inputs and "next_depth_2" in outputs
+    shapes = {i.name: [d.dim_value for d in i.type.tensor_type.shape.dim] for i in model.graph.input}
+    assert shapes["features_1"] == [1, 8, 32, 32] and shapes["depth_4"] == [1, 1, 4, 4]
+    meta = {p.key: p.value for p in model.metadata_props}
+    assert meta["levels"] == "4" and meta["uncertainty_mode"] == "relative" and meta["height"] == "64"
+
+
+def test_onnxruntime_matches_pytorch_over_five_frames(exported):
+    net, path = exported
+    diff = compare_with_pytorch(net, path, frames=5)
+    print("ORT vs PyTorch max relative differences:", {k: f"{v:.2e}" for k, v in diff.items()})
+    assert diff["depth_per_step"] < 1e-4
+    assert diff["uncertainty_per_step"] < 1e-3
+    assert diff["depth_free"] < 1e-2  # random weights amplify float differences through the recurrence
+
+
+def test_first_frame_selection_ignores_the_state(exported):
+    net, path = exported
+    streamer = OnnxStreamer(path)
+    image = np.random.default_rng(0).random((1, 3, HEIGHT, WIDTH), dtype=np.float32)
+    motion = [np.array([[1, 0, 0, 0]], np.float32), np.array([[0, 0, 0.5]], np.float32)]
+    camera = [np.array([[32, 32]], np.float32)] * 2
+    first = streamer.step(image, *motion, *camera)
+    np.testing.assert_array_equal(first["depth"], 1000.0)
+    second = streamer.step(image, *motion, *camera)
+    assert np.all(second["depth"] < 1000.0)
+    with torch.no_grad():
+        _, state = net.step(torch.from_numpy(image), *map(torch.from_numpy, motion + camera), True, None)
+        expected, _ = net.step(torch.from_numpy(image), *map(torch.from_numpy, motion + camera), False, state)
+    np.testing.assert_allclose(second["depth"], expected["depth"].numpy(), rtol=1e-4)
+    streamer.reset()  # a new trajectory: the stored state is not used
+    np.testing.assert_array_equal(streamer.step(image, *motion, *camera)["depth"], 1000.0)
+
+
+def test_cli_reports_bad_arguments(exported, tmp_path, capsys):
+    assert main(["--ckpt", str(tmp_path / "none.ckpt"), "--out", str(tmp_path / "m.onnx")]) == 1
+    assert "checkpoint not found" in capsys.readouterr().err
+    checkpoint = exported[1].parent / "net.ckpt"
+    assert main(["--ckpt", str(checkpoint), "--out", str(tmp_path / "m.onnx"), "--height", "60", "--width", "64"]) == 1
+    assert "multiples of 2^levels = 16" in capsys.readouterr().err
+    assert not (tmp_path / "m.onnx").exists()

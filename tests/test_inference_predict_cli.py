@@ -1,0 +1,184 @@
+"""predict.py end to end on tiny images, its error messages, and the output writers."""
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from m4depthu.inference import writers
+from m4depthu.inference.poses import make_pose, quaternion_to_matrix, save_kitti, save_tum
+from m4depthu.model import M4DepthU
+from m4depthu.model.checkpoint import save_network
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_predict_module():
+    spec = importlib.util.spec_from_file_location("predict_script", ROOT / "predict.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    """4 images 48x80 (PNG), TUM + KITTI pose files and a tiny checkpoint."""
+    root = tmp_path_factory.mktemp("scene")
+    (root / "images").mkdir()
+    y, x = np.mgrid[:48, :80]
+    for t in range(4):
+        bgr = np.stack([127 + 100 * np.sin(0.2 * (x + 2 * t) + 0.5 * c) * np.cos(0.13 * y) for c in range(3)], -1)
+        cv2.imwrite(str(root / "images" / f"frame_{3 - t:02d}.png"), np.round(bgr).astype(np.uint8))  # name order != write order
+    q = [np.array([1.0, 0.0, 0.02 * t, 0.0]) for t in range(4)]
+    poses = make_pose(quaternion_to_matrix(np.stack([v / np.linalg.norm(v) for v in q])), [[0.0, 0.0, 0.5 * t] for t in range(4)])
+    save_tum(root / "traj.txt", np.arange(4) * 0.1, poses)
+    save_kitti(root / "kitti.txt", poses)
+    torch.manual_seed(0)
+    save_network(M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)), root / "net.ckpt")
+    return root
+
+
+def config(scene, out, **overrides):
+    values = {
+        "input": str(scene / "images"),
+        "poses": str(scene / "traj.txt"),
+        "pose_format": "tum",
+        "intrinsics": "[60,60,40,24]",
+        "ckpt_path": str(scene / "net.ckpt"),
+        "input_size": "[32,64]",
+        "output_dir": str(out),
+        **overrides,
+    }
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return compose("predict", overrides=[f"{k}={v}" for k, v in values.items()])
+
+
+def test_predict_script_end_to_end(scene, tmp_path):
+    out = tmp_path / "out"
+    command = [
+        sys.executable,
+        str(ROOT / "predict.py"),
+        f"input={scene / 'images'}",
+        f"poses={scene / 'traj.txt'}",
+        "pose_format=tum",
+        "intrinsics=[60,60,40,24]",
+        f"ckpt_path={scene / 'net.ckpt'}",
+        "input_size=[32,64]",
+        f"output_dir={out}",
+        "video=true",
+        f"hydra.run.dir={tmp_path / 'hydra'}",
+    ]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    stems = [f"frame_{i:02d}" for i in range(4)]
+    for folder in ("depth", "uncertainty", "rel_uncertainty"):
+        assert sorted(p.name for p in (out / folder).iterdir()) == sorted([f"{s}.npy" for s in stems] + [f"{s}.png" for s in stems])
+    assert sorted(p.name for p in (out / "preview").iterdir()) == [f"{s}.png" for s in stems]
+    video = cv2.VideoCapture(str(out / "preview.mp4"))
+    assert video.isOpened() and video.get(cv2.CAP_PROP_FRAME_COUNT) == 4
+    video.release()
+    assert (out / "predict_info.json").exists()
+    assert not list(out.rglob(".*tmp*"))  # no temporary file left behind
+    lines = (out / "frames.csv").read_text().splitlines()
+    assert lines[0] == "index,image,valid,depth_median_m"
+    assert [line.split(",")[1:3] for line in lines[1:]] == [[f"{s}.png", str(int(i > 0))] for i, s in enumerate(stems)]
+    # first frame: no estimate, written as 0 = invalid; later frames: float32 maps at image size, PNG = round(256 d)
+    np.testing.assert_array_equal(np.load(out / "depth" / "frame_00.npy"), 0.0)
+    depth = np.load(out / "depth" / "frame_02.npy")
+    assert depth.shape == (48, 80) and depth.dtype == np.float32 and np.all(depth > 0)
+    png = cv2.imread(str(out / "depth" / "frame_02.png"), cv2.IMREAD_UNCHANGED)
+    assert png.dtype == np.uint16
+    np.testing.assert_array_equal(png, np.clip(np.round(depth.astype(np.float64) * 256), 1, 65535).astype(np.uint16))
+    rel = np.load(out / "rel_uncertainty" / "frame_02.npy")
+    rel_png = cv2.imread(str(out / "rel_uncertainty" / "frame_02.png"), cv2.IMREAD_UNCHANGED)
+    np.testing.assert_array_equal(rel_png, np.clip(np.round(rel.astype(np.float64) * 1000), 1, 65535).astype(np.uint16))
+    assert cv2.imread(str(out / "preview" / "frame_02.png")).shape[0] == 384  # preview_height
+
+
+def test_same_maps_as_the_predictor_and_kitti_poses(scene, tmp_path):
+    """predict.py with KITTI poses gives the Predictor's maps for the images in name order."""
+    from m4depthu.inference import Predictor
+    from m4depthu.inference.poses import load_kitti
+
+    predict = load_predict_module()
+    out = predict.run(config(scene, tmp_path / "k", pose_format="kitti", poses=str(scene / "kitti.txt"), save_png="false", save_preview="false"))
+    predictor = Predictor.from_checkpoint(scene / "net.ckpt", input_size=(32, 64))
+    for i, pose in enumerate(load_kitti(scene / "kitti.txt")):
+        rgb = cv2.cvtColor(cv2.imread(str(scene / "images" / f"frame_{i:02d}.png")), cv2.COLOR_BGR2RGB)
+        result = predictor.step(rgb, (60, 60, 40, 24), pose=pose)
+        if i:
+            np.testing.assert_allclose(np.load(out / "depth" / f"frame_{i:02d}.npy"), result.depth, rtol=1e-5)
+            np.testing.assert_allclose(np.load(out / "uncertainty" / f"frame_{i:02d}.npy"), result.uncertainty, rtol=1e-5)
+    assert not (out / "depth" / "frame_00.png").exists()
+
+
+def test_predict_errors_name_what_is_wrong(scene, tmp_path):
+    predict = load_predict_module()
+    short = tmp_path / "short.txt"
+    short.write_text("\n".join((scene / "traj.txt").read_text().splitlines()[:-1]) + "\n")
+    with pytest.raises(predict.PredictError, match=r"holds 3 poses but input=.* holds 4 images"):
+        predict.run(config(scene, tmp_path / "o", poses=str(short)))
+    with pytest.raises(predict.PredictError, match="pose_format='colmap' is unknown"):
+        predict.run(config(scene, tmp_path / "o", pose_format="colmap"))
+    with pytest.raises(predict.PredictError, match="checkpoint not found"):
+        predict.run(config(scene, tmp_path / "o", ckpt_path=str(tmp_path / "none.ckpt")))
+    with pytest.raises(predict.PredictError, match="intrinsics"):
+        predict.run(config(scene, tmp_path / "o", intrinsics="[60,60,40]"))
+    with pytest.raises(predict.PredictError, match="not a folder"):
+        predict.run(config(scene, tmp_path / "o", input=str(tmp_path / "nothing")))
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for p in sorted((scene / "images").iterdir()):
+        (broken / p.name).write_bytes(p.read_bytes())
+    (broken / "frame_02.png").write_bytes(b"not a png")
+    with pytest.raises(predict.PredictError, match=r"cannot read image .*frame_02\.png"):
+        predict.run(config(scene, tmp_path / "b", input=str(broken)))
+    assert (tmp_path / "b" / "depth" / "frame_01.npy").exists()  # frames before the bad one are complete
+
+
+def test_script_exit_code_and_message(scene, tmp_path):
+    command = [sys.executable, str(ROOT / "predict.py"), f"input={scene / 'images'}", f"poses={scene / 'traj.txt'}",
+               "pose_format=kitti", "intrinsics=[60,60,40,24]", f"ckpt_path={scene / 'net.ckpt'}", f"hydra.run.dir={tmp_path}"]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 2
+    assert "8 numbers, expected 12" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_atomic_writes_keep_the_old_file_on_interrupt(tmp_path):
+    path = tmp_path / "depth" / "a.npy"
+    writers.write_npy(path, np.ones((2, 3)))
+
+    def interrupted(tmp):
+        tmp.write_bytes(b"half a file")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        writers.atomic_write(path, interrupted)
+    np.testing.assert_array_equal(np.load(path), np.ones((2, 3)))
+    assert [p.name for p in path.parent.iterdir()] == ["a.npy"]
+    with pytest.raises(RuntimeError):
+        with writers.PreviewVideo(tmp_path / "v.mp4", 5) as video:
+            video.write(np.zeros((32, 48, 3), np.uint8))
+            raise RuntimeError("stop")
+    assert not any(p.suffix == ".mp4" for p in tmp_path.iterdir())
+
+
+def test_png16_encoding_and_previews():
+    depth = np.array([[0.0, -1.0, np.nan, 1e-4], [1.0, 12.3456, 255.99, 1e6]], np.float32)
+    png = writers.encode_png16(depth, writers.DEPTH_PNG_SCALE)
+    assert png.dtype == np.uint16
+    assert png.tolist() == [[0, 0, 0, 1], [256, 3160, 65533, 65535]]
+    back = writers.decode_png16(png, writers.DEPTH_PNG_SCALE)
+    assert abs(back[1, 1] - 12.3456) <= 0.5 / 256
+    assert not writers.encode_png16(depth, 256.0, valid=False).any()
+    rgb = writers.colorize(np.array([[1.0, 10.0, 100.0, 0.0]]), (1.0, 100.0), writers.DEPTH_COLORMAP)
+    assert rgb.shape == (1, 4, 3) and rgb.dtype == np.uint8 and rgb[0, 3].tolist() == [0, 0, 0]
+    assert rgb[0, 0].tolist() != rgb[0, 2].tolist()
+    panel = writers.preview_panel(np.zeros((20, 30, 3), np.uint8), np.ones((20, 30)), np.ones((20, 30)), True, height=40)
+    assert panel.shape == (40, 180, 3)
