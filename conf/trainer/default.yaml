@@ -7,7 +7,7 @@ max_steps: 300
 max_epochs: -1
 val_check_interval: 100        # optimizer steps between validations
 check_val_every_n_epoch: null  # validate on steps, not epochs
-log_every_n_steps: 10
+log_every_n_steps: 5
 num_sanity_val_steps: 0
 deterministic: false
 enable_progress_bar: true
