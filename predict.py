@@ -26,6 +26,7 @@ from omegaconf.errors import MissingMandatoryValue
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+import m4depthu.config_resolvers  # noqa: F401 - resolvers used by conf/hydra
 from m4depthu.inference import writers
 from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
 from m4depthu.inference.predictor import Predictor

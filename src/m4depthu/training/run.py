@@ -10,15 +10,8 @@ import hydra
 import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
+import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
 from m4depthu.training.report import markdown_table, plain_metrics, print_table, write_json, write_text_atomic
-
-
-def folder_name(text: str, limit: int = 120) -> str:
-    """A safe, bounded folder name for a sweep job (Hydra resolver ``m4depthu_dirname``)."""
-    return text.replace("/", "_")[:limit] or "default"
-
-
-OmegaConf.register_new_resolver("m4depthu_dirname", folder_name, replace=True)
 
 
 def offline_by_default() -> None:

@@ -1,0 +1,30 @@
+# python eval.py ckpt_path=<checkpoint> [data=midair|kitti|tartanair_winter|midair_foggy|...] \
+#     [compare_ckpt_path=<second checkpoint>] [key=value ...]
+# Streams the test split of `data` frame by frame through the network rebuilt from the checkpoint
+# (its stored configuration: no training overrides to repeat) and the evaluation protocol used
+# for validation during training. See docs/evaluation.md.
+defaults:
+  - _self_
+  - data: midair
+  - paths: default
+  - hydra: default
+
+task_name: eval
+
+ckpt_path: ???            # m4depthu checkpoint (training .ckpt, save_network, converted TF weights)
+compare_ckpt_path: null   # optional second checkpoint evaluated on the same frames (U_rho vs U_z)
+device: auto              # auto (cuda if available) | cpu | cuda | cuda:1 ...
+# Where the metric states live; null = device. The pooled AuSE keeps 12 bytes per AuSE pixel
+# (Mid-Air test: ~3.9 GB), so metrics_device=cpu spares GPU memory on a small card.
+metrics_device: null
+
+# Protocol rules: null = data.kind (KITTI's 4th-frame rule iff the name contains "kitti").
+dataset_name: null
+protocol: {}              # extra EvaluationProtocol keyword arguments, e.g. {robustmvd_ause: true}
+
+max_frames: null          # stream only the first N frames of the split (quick look); null = all
+progress: true            # rich progress bar with ETA
+
+per_frame_metrics: true   # per_frame.csv: the Eigen metrics of every evaluated frame
+plots: true               # sparsification(-error) curves, PNG per metric
+num_samples: 4            # sample pictures spread over the set (new_traj frames skipped); 0 = none

@@ -1,0 +1,191 @@
+"""eval.py end to end: Hydra config -> checkpoint(s) -> synthetic test stream -> result files.
+
+The synthetic set (data=synthetic, generated into data_cache/ on first use) is cut to 3 rows per
+trajectory CSV and read at 64x64 so that the network streams 12 frames per evaluation.
+Random weights: the numbers are meaningless, but they must equal an independent computation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+from matplotlib.image import imread
+
+from m4depthu.evaluation.protocol import EvaluationProtocol
+from m4depthu.evaluation.run import EvaluationError, evaluate, method_labels, sample_targets, trajectory_key
+from m4depthu.model import M4DepthU
+from m4depthu.model.checkpoint import load_network, save_network
+
+REPO = Path(__file__).resolve().parents[1]
+ROWS = 3  # rows kept per trajectory CSV (AuSE frames: i % 4 == 0 and not new_traj -> 4, 8)
+SIZE = 64
+
+
+def _compose(overrides: list[str]):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        return compose("eval", overrides=overrides)
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    """Checkpoints (U_rho, U_z), a short split of the synthetic test set, the base overrides."""
+    tmp = tmp_path_factory.mktemp("eval")
+    torch.manual_seed(0)
+    # as a training checkpoint carries it (read back into metrics.json's "trained_on")
+    run_config = {"data": {"train_split": "midair/train_data"}, "loss": {"uncertainty_mode": "relative"}}
+    save_network(M4DepthU(uncertainty_mode="relative"), tmp / "urho.ckpt", extra={"run_config": run_config})
+    save_network(M4DepthU(uncertainty_mode="probabilistic"), tmp / "uz.ckpt")
+    base = [f"paths.cache_dir={REPO / 'data_cache'}", "data=synthetic", "data.num_workers=0", f"data.image_size=[{SIZE},{SIZE}]", "progress=false"]
+    dm = instantiate(_compose([*base, "ckpt_path=x"]).data)
+    dm.prepare_data()  # generates the synthetic set if this machine has none yet
+    full_split = Path(dm.test_split)
+    split = tmp / "split"
+    csvs = sorted(full_split.rglob("*.csv"))
+    assert len(csvs) >= 2, "the synthetic test split should have several trajectories"
+    for csv in csvs:
+        target = split / csv.relative_to(full_split)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text("".join(csv.read_text().splitlines(keepends=True)[: ROWS + 1]))  # header + ROWS
+    base.append(f"data.test_split={split}")
+    return {"tmp": tmp, "base": base, "csvs": [str(split / c.relative_to(full_split)) for c in csvs]}
+
+
+@pytest.fixture(scope="module")
+def single(env):
+    """One evaluation of the U_rho checkpoint (shared by several tests)."""
+    out = env["tmp"] / "single"
+    cfg = _compose([*env["base"], f"ckpt_path={env['tmp'] / 'urho.ckpt'}", f"paths.output_dir={out}", "num_samples=2"])
+    return cfg, evaluate(cfg), out
+
+
+def _independent(cfg, ckpt: Path):
+    """Stream the same frames through net.step + EvaluationProtocol directly."""
+    net = load_network(ckpt)
+    protocol = EvaluationProtocol.from_dataset_name(cfg.data.kind)
+    dm = instantiate(cfg.data)
+    dm.setup("test")
+    state, per_traj = None, {}
+    with torch.inference_mode():
+        for batch in dm.test_dataloader():
+            new_traj = bool(batch["new_traj"][0, 0])
+            outputs, state = net.step(batch["image"][:, 0], batch["rotation"][:, 0], batch["translation"][:, 0],
+                                      batch["focal"], batch["principal"], new_traj, None if new_traj else state)
+            (row,) = protocol.update(outputs["depth"], net.prediction_uncertainty(outputs), batch["depth"][:, 0], new_traj,
+                                     return_frame_metrics=True)
+            if row is not None:
+                per_traj.setdefault(batch["sample_id"][0].rsplit(":", 1)[0], []).append(row["AbsRel"])
+    return {k: float(v) for k, v in protocol.compute().items()}, per_traj
+
+
+def _is_png(path: Path) -> bool:
+    return path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and imread(path).ndim == 3
+
+
+def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env, single):
+    cfg, results, out = single
+    for name in ("metrics.json", "metrics.md", "per_trajectory.csv", "per_frame.csv", "sparsification_curves.csv", "config.yaml"):
+        assert (out / name).is_file(), name
+    assert not [p for p in out.rglob(".*") if p.is_file()], "temporary files left behind"
+    expected, per_traj = _independent(cfg, env["tmp"] / "urho.ckpt")
+    summary = json.loads((out / "metrics.json").read_text())
+    assert list(summary["methods"]) == ["M4Depth+U_rho"] and list(results) == ["M4Depth+U_rho"]
+    assert summary["methods"]["M4Depth+U_rho"]["trained_on"] == "midair/train_data"
+    got = summary["methods"]["M4Depth+U_rho"]["metrics"]
+    for name in ("AbsRel", "SqRel", "RMSE", "RMSE_log", "Delta1", "Delta2", "Delta3", "AuSE_AbsRel", "AuSE_RMSE_log", "AuSE_Delta", "num_images", "AuSE_num_pixels"):
+        assert math.isfinite(got[name]), name
+        assert got[name] == pytest.approx(expected[name], rel=1e-6, abs=1e-6), name
+    n_traj = len(env["csvs"])
+    assert got["num_images"] == n_traj * (ROWS - 1)  # first frame of every trajectory skipped
+    assert summary["frames_streamed"] == n_traj * ROWS and summary["image_size"] == [SIZE, SIZE]
+
+    table = (out / "metrics.md").read_text()
+    assert "| Method | AbsRel | AuSE AbsRel | RMSE log | AuSE RMSE log | δ<1.25 | AuSE δ |" in table
+    assert f"| M4Depth+U_rho | {got['AbsRel']:.3f} | {got['AuSE_AbsRel']:.3f} |" in table
+
+    traj = pd.read_csv(out / "per_trajectory.csv")
+    assert list(traj["trajectory"]) == env["csvs"]  # one row per CSV file, in streaming order
+    assert (traj["num_images"] == ROWS - 1).all()
+    for key, values in per_traj.items():
+        assert traj.set_index("trajectory").loc[key, "AbsRel"] == pytest.approx(sum(values) / len(values), rel=1e-5)
+
+    frames = pd.read_csv(out / "per_frame.csv")
+    assert len(frames) == n_traj * (ROWS - 1)
+    assert frames["AbsRel"].mean() == pytest.approx(got["AbsRel"], rel=1e-6)
+    assert set(frames["frame"] % ROWS) == set(range(1, ROWS))  # no new_traj frame evaluated
+
+    curves = pd.read_csv(out / "sparsification_curves.csv")
+    assert len(curves) == 3 * 981
+    for metric in ("AbsRel", "RMSE_log", "Delta"):
+        assert _is_png(out / f"sparsification_{metric}.png")
+    samples = sorted((out / "samples").glob("*.png"))
+    assert len(samples) == 2 and all(_is_png(p) for p in samples)
+    for p in samples:  # sample pictures never show a new_traj frame (constant 1000 m prior)
+        assert int(p.stem.split("frame")[1]) % ROWS != 0
+
+
+def test_comparison_mode_reports_both_rows(env, single):
+    _, single_results, _ = single
+    out = env["tmp"] / "compare"
+    cfg = _compose([*env["base"], f"ckpt_path={env['tmp'] / 'urho.ckpt'}", f"compare_ckpt_path={env['tmp'] / 'uz.ckpt'}",
+                    f"paths.output_dir={out}", "num_samples=1", "per_frame_metrics=false"])
+    results = evaluate(cfg)
+    assert list(results) == ["M4Depth+U_rho", "M4Depth+U_z"]
+    for name, value in single_results["M4Depth+U_rho"].items():  # the second network does not disturb the first
+        assert results["M4Depth+U_rho"][name] == pytest.approx(value, rel=1e-6, abs=1e-9), name
+    assert results["M4Depth+U_z"]["AbsRel"] != pytest.approx(results["M4Depth+U_rho"]["AbsRel"])
+    table = (out / "metrics.md").read_text()
+    assert "| M4Depth+U_rho |" in table and "| M4Depth+U_z |" in table
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["methods"]["M4Depth+U_z"]["uncertainty_mode"] == "probabilistic"
+    traj = pd.read_csv(out / "per_trajectory.csv")
+    assert len(traj) == 2 * len(env["csvs"]) and set(traj["method"]) == {"M4Depth+U_rho", "M4Depth+U_z"}
+    assert not (out / "per_frame.csv").exists()
+    curves = pd.read_csv(out / "sparsification_curves.csv")
+    assert set(curves["method"]) == {"M4Depth+U_rho", "M4Depth+U_z"}
+    assert _is_png(out / "sparsification_AbsRel.png")
+
+
+def test_checkpoint_errors_are_clear(env, tmp_path):
+    base = [*env["base"], f"paths.output_dir={tmp_path}"]
+    with pytest.raises(EvaluationError, match="ckpt_path is not set"):
+        evaluate(_compose(base))
+    with pytest.raises(EvaluationError, match=r"ckpt_path=.*nope\.ckpt: checkpoint not found"):
+        evaluate(_compose([*base, f"ckpt_path={tmp_path / 'nope.ckpt'}"]))
+    torch.save({"weights": torch.zeros(1)}, tmp_path / "other.ckpt")
+    with pytest.raises(EvaluationError, match=r"compare_ckpt_path=.*other\.ckpt.*not an m4depthu checkpoint"):
+        evaluate(_compose([*base, f"ckpt_path={env['tmp'] / 'urho.ckpt'}", f"compare_ckpt_path={tmp_path / 'other.ckpt'}"]))
+    assert not list(tmp_path.glob("metrics*"))
+
+
+def test_missing_dataset_exits_with_the_data_module_message(env, tmp_path):
+    """Through the real script: exit status 2, the message, no traceback."""
+    missing = tmp_path / "no_tartanair"
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "eval.py"), "data=tartanair_winter", f"ckpt_path={env['tmp'] / 'urho.ckpt'}",
+         f"paths.tartanair_root={missing}", f"hydra.run.dir={tmp_path / 'run'}"],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "eval.py: error: dataset not available" in proc.stderr
+    assert f"tartanair dataset root not found: {missing}" in proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert not (tmp_path / "run" / "metrics.json").exists()
+
+
+def test_helpers():
+    assert trajectory_key("data/split/a:b/traj_0001.csv:17") == "data/split/a:b/traj_0001.csv"
+    with pytest.raises(ValueError, match="not '<csv path>:<row>'"):
+        trajectory_key("traj_0001.csv")
+    assert sample_targets(100, 4) == [20, 40, 60, 80]
+    assert sample_targets(3, 0) == [] and sample_targets(0, 4) == []
+    assert method_labels(["relative", "probabilistic"], [Path("a.ckpt"), Path("b.ckpt")]) == ["M4Depth+U_rho", "M4Depth+U_z"]
+    assert method_labels(["relative", "relative"], [Path("a.ckpt"), Path("b.ckpt")]) == ["M4Depth+U_rho (a)", "M4Depth+U_rho (b)"]
