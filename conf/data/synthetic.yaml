@@ -16,7 +16,7 @@ image_size: [128, 128]
 seq_len: 4
 db_seq_len: 8
 batch_size: 3
-num_workers: 2
+num_workers: 0   # on a 2-core CPU, loader workers only compete with the training threads
 augment: true
 augmentations: null
 seed: 42
