@@ -20,6 +20,7 @@ from m4depthu.geometry.parallax import (
 from m4depthu.geometry.resize import downscale_sparse, resize_bilinear, resize_nearest, upsample_legacy_bilinear
 from m4depthu.geometry.rotation import (
     quaternion_conjugate,
+    quaternion_from_euler_zyx,
     quaternion_multiply,
     quaternion_rotate,
     quaternion_to_rotation_matrix,
@@ -42,6 +43,7 @@ __all__ = [
     "pixel_offsets",
     "previous_depth_to_parallax",
     "quaternion_conjugate",
+    "quaternion_from_euler_zyx",
     "quaternion_multiply",
     "quaternion_rotate",
     "quaternion_to_rotation_matrix",

@@ -73,3 +73,23 @@ def rotation_matrix_to_quaternion(matrix: torch.Tensor) -> torch.Tensor:
     q = torch.gather(candidates, -2, best.unsqueeze(-1).expand(*best.shape[:-1], 1, 4)).squeeze(-2)
     q = q / q.norm(dim=-1, keepdim=True)
     return torch.where(q[..., :1] < 0, -q, q)
+
+
+def quaternion_from_euler_zyx(yaw: torch.Tensor, pitch: torch.Tensor, roll: torch.Tensor) -> torch.Tensor:
+    """Body->world quaternion (w, x, y, z) = q_z(yaw) ⊗ q_y(pitch) ⊗ q_x(roll) (aerospace, NED world).
+
+    Angles in radians, broadcast together; positive pitch = nose up, positive yaw = turn right.
+    """
+    cy, sy = torch.cos(yaw / 2), torch.sin(yaw / 2)
+    cp, sp = torch.cos(pitch / 2), torch.sin(pitch / 2)
+    cr, sr = torch.cos(roll / 2), torch.sin(roll / 2)
+    q = torch.stack(
+        [
+            cy * cp * cr + sy * sp * sr,
+            cy * cp * sr - sy * sp * cr,
+            cy * sp * cr + sy * cp * sr,
+            sy * cp * cr - cy * sp * sr,
+        ],
+        -1,
+    )
+    return q / q.norm(dim=-1, keepdim=True)
