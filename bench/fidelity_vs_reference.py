@@ -25,6 +25,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from golden_data import golden, to_nhwc  # noqa: E402
 from reference_setup import golden_inputs, golden_weights  # noqa: E402
+from test_loss_golden import GRADIENTS  # noqa: E402 - the gradients the goldens hold
 
 import m4depthu.model.level as level_module  # noqa: E402
 from m4depthu.losses import ProbabilisticDepthLoss, RelativeParallaxLoss  # noqa: E402
@@ -33,14 +34,6 @@ from m4depthu.model import cost_volumes  # noqa: E402
 from m4depthu.model.reference_weights import load_reference_weights  # noqa: E402
 
 KEYS = ("depth", "para", "uncertainty_para", "rel_uncertainty_depth", "uncertainty_depth")
-GRADIENTS = {
-    "grad_enc_s1_l1_kernel": "encoder.conv_s1.0.weight",
-    "grad_l1_para_head_kernel": "levels.0.refiner.parallax_head.0.weight",
-    "grad_l1_unc_head_kernel": "levels.0.refiner.uncertainty_head.0.weight",
-    "grad_l6_para_head_kernel": "levels.5.refiner.parallax_head.0.weight",
-    "grad_l6_unc_head_kernel": "levels.5.refiner.uncertainty_head.0.weight",
-    "grad_l3_trunk0_bias": "levels.2.refiner.trunk.0.bias",
-}
 
 
 @contextlib.contextmanager

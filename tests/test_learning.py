@@ -1,0 +1,55 @@
+"""The network learns on the synthetic flights: depth error falls, uncertainty becomes informative."""
+
+from __future__ import annotations
+
+import hydra
+import lightning as L
+import torch
+from train_helpers import compose_train
+
+from m4depthu.evaluation.protocol import EvaluationProtocol
+from m4depthu.training.run import build_module
+
+
+@torch.no_grad()
+def evaluate(module, datamodule, generator):
+    """Stream the validation windows; metrics with the learned and with a random uncertainty."""
+    learned, random = EvaluationProtocol(ause_stride=1), EvaluationProtocol(ause_stride=1)
+    net = module.net.eval()
+    for batch in datamodule.val_dataloader():
+        state = None
+        for t in range(batch["image"].shape[1]):
+            new_traj = bool(batch["new_traj"][0, t]) or state is None
+            out, state = net.step(batch["image"][:, t], batch["rotation"][:, t], batch["translation"][:, t],
+                                  batch["focal"], batch["principal"], new_traj, state)
+            gt = batch["depth"][:, t]
+            learned.update(out["depth"], net.prediction_uncertainty(out), gt, new_traj)
+            random.update(out["depth"], torch.rand(gt.shape, generator=generator), gt, new_traj)
+    net.train()
+    return learned.compute(), random.compute()
+
+
+def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
+    """Fitting the training flights (no augmentation, evaluated on the same windows): the whole
+    pipeline (data, geometry, network, loss, optimiser) must drive the error down. Generalisation
+    to held-out flights is measured by the default run (README)."""
+    cfg = compose_train(tmp_path, "data.batch_size=3", "model.optimizer.lr=1e-3", "data.augment=false",
+                        "data.val_split=${data.train_split}")
+    L.seed_everything(0)
+    datamodule = hydra.utils.instantiate(cfg.data)
+    datamodule.setup("fit")
+    module = build_module(cfg)
+    generator = torch.Generator().manual_seed(0)
+    untrained, _ = evaluate(module, datamodule, generator)
+
+    trainer = L.Trainer(accelerator="cpu", max_steps=200, logger=False, enable_progress_bar=False,
+                        enable_model_summary=False, enable_checkpointing=False, limit_val_batches=0)
+    trainer.fit(module, datamodule=datamodule)
+    trained, random = evaluate(module, datamodule, generator)
+
+    print(f"AbsRel untrained {float(untrained['AbsRel']):.3f} -> trained {float(trained['AbsRel']):.3f}; "
+          f"AuSE_AbsRel learned {float(trained['AuSE_AbsRel']):.4f} vs random {float(random['AuSE_AbsRel']):.4f}")
+    # Measured (2026-12-13, 1 CPU thread): AbsRel 0.767 -> 0.428; AuSE_AbsRel 0.166 vs 0.257 random.
+    assert trained["AbsRel"] < 0.65 * untrained["AbsRel"]
+    assert trained["AuSE_AbsRel"] < 0.8 * random["AuSE_AbsRel"]
+    assert trained["AuSE_RMSE_log"] < random["AuSE_RMSE_log"]
