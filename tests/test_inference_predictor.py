@@ -154,7 +154,9 @@ def test_output_interpolation_and_odd_sizes():
         if mode == "nearest":
             assert np.isin(result.depth, network).all()
         else:
-            assert network.min() <= result.depth.min() and result.depth.max() <= network.max()
+            # Bilinear blends stay within the network's range (up to float32 rounding of the weights).
+            slack = 1e-6 * float(np.abs(network).max())
+            assert network.min() - slack <= result.depth.min() and result.depth.max() <= network.max() + slack
             assert not np.isin(result.depth, network).all()
 
 

@@ -50,7 +50,13 @@ def _fit(cfg, max_steps, ckpt_path=None, callbacks=()):
 
 def test_seeded_runs_are_reproducible_and_resume_continues_exactly(tmp_path):
     record_a, record_b = RecordLosses(), RecordLosses()
-    _, module_a = _fit(compose_train(tmp_path / "a"), 4, callbacks=[record_a])
+    trainer_a, module_a = _fit(compose_train(tmp_path / "a"), 4, callbacks=[record_a])
+    # Checkpoint selection: the best of the validated checkpoints by the pooled AuSE on AbsRel.
+    selection = trainer_a.checkpoint_callback
+    assert selection.monitor == "val/AuSE_AbsRel" and selection.mode == "min"
+    scores = {path: float(score) for path, score in selection.best_k_models.items()}
+    assert len(scores) == 2 and all(torch.isfinite(torch.tensor(list(scores.values()))))
+    assert selection.best_model_path == min(scores, key=scores.get)
     _, module_b = _fit(compose_train(tmp_path / "b"), 4, callbacks=[record_b])
     assert len(record_a.losses) == 4
     assert record_a.losses == record_b.losses  # same seed -> same loss curve on CPU
