@@ -76,11 +76,32 @@ def spatial_neighbourhood_cost_volume(features: torch.Tensor, groups: int, searc
     """
     batch, channels, height, width = features.shape
     size = 2 * search_range + 1
-    padded = F.pad(features, (search_range,) * 4)
-    shifted = torch.stack(
-        [padded[:, :, dy : dy + height, dx : dx + width] for dy in range(size) for dx in range(size)],
-        dim=1,
-    )  # (B, size*size, C, H, W)
-    product = (shifted * features.unsqueeze(1)).reshape(batch, size * size, groups, channels // groups, height, width)
-    cost = product.mean(dim=3).reshape(batch, size * size * groups, height, width)
-    return F.leaky_relu(cost, 0.1)
+    group_size = channels // groups
+    # Only the valid window of each offset is multiplied (no (B, 49, C, H, W) stack of shifted
+    # copies), then zero-padded back to (H, W). The products are symmetric, f(p) f(p+d) =
+    # f(p+d) f(p), so offset -d holds the values of offset d shifted by d: 25 of the 49 products are
+    # computed. Pad + stack (rather than writes into a preallocated output) also exports to ONNX
+    # as plain Pad/Concat. Same values as the direct formulation up to float rounding of the mean.
+    maps: list[torch.Tensor | None] = [None] * (size * size)
+    zeros = None
+    for dy in range(-search_range, search_range + 1):
+        for dx in range(-search_range, search_range + 1):
+            if dy < 0 or (dy == 0 and dx < 0):
+                continue  # filled with its mirror (-dy, -dx)
+            index = (dy + search_range) * size + (dx + search_range)
+            mirror = (search_range - dy) * size + (search_range - dx)
+            y0, y1 = max(0, -dy), min(height, height - dy)
+            x0, x1 = max(0, -dx), min(width, width - dx)
+            if y1 <= y0 or x1 <= x0:  # the neighbour is outside the image everywhere
+                if zeros is None:
+                    zeros = features.new_zeros(batch, groups, height, width)
+                maps[index] = maps[mirror] = zeros
+                continue
+            here = features[:, :, y0:y1, x0:x1]
+            there = features[:, :, y0 + dy : y1 + dy, x0 + dx : x1 + dx]
+            cost = (here * there).reshape(batch, groups, group_size, y1 - y0, x1 - x0).mean(dim=2)
+            maps[index] = F.pad(cost, (x0, width - x1, y0, height - y1))
+            if dy or dx:
+                maps[mirror] = F.pad(cost, (x0 + dx, width - x1 - dx, y0 + dy, height - y1 - dy))
+    cost_volume = torch.stack(maps, dim=1)  # (B, size*size, groups, H, W)
+    return F.leaky_relu(cost_volume.reshape(batch, size * size * groups, height, width), 0.1)

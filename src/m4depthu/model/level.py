@@ -21,6 +21,9 @@ PSCV_RANGE = 4
 SNCV_RANGE = 3
 FIRST_FRAME_DEPTH = 1000.0  # metres: the constant estimate of a trajectory's first frame
 LOG_CLIP = 7.0
+# Run the refiner convolutions in channels-last (NHWC) layout on CPU: oneDNN's float32 convs are
+# faster there (docs/performance.md); the values are those of the NCHW path up to float rounding.
+REFINER_CHANNELS_LAST_ON_CPU = True
 
 # Keys of a level's output dict; every value is (B, 1, h, w) except "other" (B, 4, h, w).
 LEVEL_OUTPUT_KEYS = (
@@ -168,7 +171,10 @@ class DecoderLevel(nn.Module):
             inputs.append(torch.log(temporal[:, :1] * scale))
             uncertainty_scale = 1.0 if self.mode == "relative" else scale
             inputs.append(torch.log(temporal[:, 1:] * uncertainty_scale))
-        raw_para, memory, raw_uncertainty = self.refiner(torch.cat(inputs, dim=1))
+        refiner_input = torch.cat(inputs, dim=1)
+        if REFINER_CHANNELS_LAST_ON_CPU and refiner_input.device.type == "cpu":
+            refiner_input = refiner_input.contiguous(memory_format=torch.channels_last)
+        raw_para, memory, raw_uncertainty = self.refiner(refiner_input)
         para = torch.exp(torch.clamp(raw_para, -LOG_CLIP, LOG_CLIP)) / scale
         uncertainty_para = torch.exp(torch.clamp(raw_uncertainty, -LOG_CLIP, LOG_CLIP)) / scale
         return self._outputs(para, uncertainty_para, memory, camera, motion)
