@@ -20,7 +20,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from matplotlib import colormaps
+
+from m4depthu.visualization import colorize as colorize_unit_range
 
 DEPTH_PNG_SCALE: float = 256.0
 UNCERTAINTY_PNG_SCALE: float = 256.0
@@ -91,9 +92,7 @@ def colorize(values: np.ndarray, value_range: tuple[float, float], colormap: str
     values = np.asarray(values, dtype=np.float64)
     good = np.isfinite(values) & (values > 0)
     scaled = (np.log(np.where(good, values, 1.0)) - low) / max(high - low, 1e-12)
-    rgb = colormaps[colormap](np.clip(scaled, 0.0, 1.0))[..., :3]
-    rgb = np.where(good[..., None], rgb, 0.0)
-    return np.round(rgb * 255).astype(np.uint8)
+    return colorize_unit_range(scaled, colormap, invalid=~good)
 
 
 def auto_range(values: np.ndarray, percentiles: tuple[float, float] = (2.0, 98.0)) -> tuple[float, float]:
