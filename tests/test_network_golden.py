@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from golden_data import golden, nchw, to_nhwc
+from golden_data import golden, to_nhwc
 from reference_setup import golden_inputs, golden_weights
 
 from m4depthu.model import M4DepthU

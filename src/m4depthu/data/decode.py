@@ -67,24 +67,23 @@ def read_uint16_png(path: Path) -> np.ndarray:
     return image
 
 
-def resize_bilinear(array: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """TF2 bilinear resize (half-pixel centres, no antialias) to ``size = (H, W)``; float32."""
+def _resize(array: np.ndarray, size: tuple[int, int], interpolation: int) -> np.ndarray:
     height, width = size
     array = np.ascontiguousarray(array, dtype=np.float32)
     if array.shape[:2] == (height, width):
         return array.copy()
-    out = cv2.resize(array, (width, height), interpolation=cv2.INTER_LINEAR)
+    out = cv2.resize(array, (width, height), interpolation=interpolation)
     return out.reshape((height, width) + array.shape[2:])
+
+
+def resize_bilinear(array: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """TF2 bilinear resize (half-pixel centres, no antialias) to ``size = (H, W)``; float32."""
+    return _resize(array, size, cv2.INTER_LINEAR)
 
 
 def resize_nearest(array: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """TF2 nearest resize (output pixel j takes input floor((j + 0.5)·in/out)) to ``(H, W)``."""
-    height, width = size
-    array = np.ascontiguousarray(array, dtype=np.float32)
-    if array.shape[:2] == (height, width):
-        return array.copy()
-    out = cv2.resize(array, (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
-    return out.reshape((height, width) + array.shape[2:])
+    return _resize(array, size, cv2.INTER_NEAREST_EXACT)
 
 
 def midair_disparity_to_depth(bits: np.ndarray) -> np.ndarray:
