@@ -29,6 +29,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 import m4depthu.config_resolvers  # noqa: F401 - resolvers used by conf/hydra
 from m4depthu.inference import writers
 from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
+from m4depthu.inference.precision import precision_dtype
 from m4depthu.inference.predictor import Predictor
 from m4depthu.model.checkpoint import CheckpointError
 
@@ -100,8 +101,13 @@ def run(cfg: DictConfig) -> Path:
             "one pose per image is needed, in the images' name order (associate by timestamp first)"
         )
     try:
+        precision_dtype(str(cfg.get("precision", "float32")))
+    except ValueError as error:
+        raise PredictError(str(error)) from error
+    try:
         predictor = Predictor.from_checkpoint(
-            cfg.ckpt_path, device=cfg.device, input_size=cfg.input_size, output_interpolation=cfg.output_interpolation
+            cfg.ckpt_path, device=cfg.device, input_size=cfg.input_size, output_interpolation=cfg.output_interpolation,
+            precision=cfg.get("precision", "float32"),
         )
     except (CheckpointError, ValueError) as error:
         raise PredictError(f"ckpt_path={cfg.ckpt_path}: {error}") from error
@@ -112,6 +118,7 @@ def run(cfg: DictConfig) -> Path:
         "uncertainty_mode": predictor.uncertainty_mode,
         "network_input_size": list(predictor.input_size),
         "output_interpolation": predictor.output_interpolation,
+        "precision": predictor.precision,
         "intrinsics": intrinsics,
         "png_scales": {
             "depth": writers.DEPTH_PNG_SCALE,

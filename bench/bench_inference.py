@@ -24,6 +24,7 @@ from collections import defaultdict
 import torch
 
 import bench_common as bc
+import m4depthu.model.fused_conv as fused_conv_module
 import m4depthu.model.level as level_module
 from m4depthu.model import M4DepthU
 
@@ -199,20 +200,23 @@ def stacked_sncv(features: torch.Tensor, groups: int, search_range: int = 3) -> 
 
 @contextlib.contextmanager
 def variant(name: str):
-    """Switch the network to one of the A/B variants: "before" (stacked SNCV, NCHW refiner),
-    "sncv" (new SNCV, NCHW refiner), "current" (new SNCV, channels-last refiner on CPU)."""
-    saved = (level_module.spatial_neighbourhood_cost_volume, level_module.REFINER_CHANNELS_LAST_ON_CPU)
+    """Switch the network to one of the A/B variants, each adding one optimisation:
+    "before" (stacked SNCV, NCHW refiner, separate LeakyReLU), "sncv" (new SNCV),
+    "channels_last" (+ channels-last refiner on CPU), "current" (+ conv/LeakyReLU fused on CPU)."""
+    saved = (level_module.spatial_neighbourhood_cost_volume, level_module.REFINER_CHANNELS_LAST_ON_CPU, fused_conv_module.FUSE_ON_CPU)
     if name == "before":
         level_module.spatial_neighbourhood_cost_volume = stacked_sncv
     if name in ("before", "sncv"):
         level_module.REFINER_CHANNELS_LAST_ON_CPU = False
+    if name in ("before", "sncv", "channels_last"):
+        fused_conv_module.FUSE_ON_CPU = False
     try:
         yield
     finally:
-        level_module.spatial_neighbourhood_cost_volume, level_module.REFINER_CHANNELS_LAST_ON_CPU = saved
+        level_module.spatial_neighbourhood_cost_volume, level_module.REFINER_CHANNELS_LAST_ON_CPU, fused_conv_module.FUSE_ON_CPU = saved
 
 
-def ab(net: M4DepthU, height: int, width: int, device: str, frames: int, names=("before", "sncv", "current")) -> dict:
+def ab(net: M4DepthU, height: int, width: int, device: str, frames: int, names=("before", "sncv", "channels_last", "current")) -> dict:
     """Interleaved A/B timing: one frame of each variant in turn (own streaming state each), so
     that a change of machine load hits all variants alike."""
     streams = {}

@@ -13,6 +13,12 @@ task_name: eval
 
 ckpt_path: ???            # m4depthu checkpoint (training .ckpt, save_network, converted TF weights)
 compare_ckpt_path: null   # optional second checkpoint evaluated on the same frames (U_rho vs U_z)
+# Refiner precision (m4depthu.inference.precision): float32 = the exact network; bf16 = the CPU
+# deploy path (AMX), fp16 = CUDA half. compare_precision (null = precision) applies to
+# compare_ckpt_path: compare_ckpt_path=<same file> compare_precision=bf16 measures the deploy
+# path's accuracy cost on the same frames.
+precision: float32
+compare_precision: null
 device: auto              # auto (cuda if available) | cpu | cuda | cuda:1 ...
 # Where the metric states live; null = device. The pooled AuSE keeps 12 bytes per AuSE pixel
 # (Mid-Air test: ~3.9 GB), so metrics_device=cpu spares GPU memory on a small card.

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+import warnings
 import sys
 from pathlib import Path
 
@@ -189,3 +190,31 @@ def test_helpers():
     assert sample_targets(3, 0) == [] and sample_targets(0, 4) == []
     assert method_labels(["relative", "probabilistic"], [Path("a.ckpt"), Path("b.ckpt")]) == ["M4Depth+U_rho", "M4Depth+U_z"]
     assert method_labels(["relative", "relative"], [Path("a.ckpt"), Path("b.ckpt")]) == ["M4Depth+U_rho (a)", "M4Depth+U_rho (b)"]
+
+
+def test_deploy_precision_compared_on_the_same_frames(env, single):
+    """compare_ckpt_path=<same file> compare_precision=bf16: the exact row is unchanged, the bf16
+    row is close to it but not identical, metrics.json says which precision each row used."""
+    _, single_results, _ = single
+    out = env["tmp"] / "bf16"
+    ckpt = env["tmp"] / "urho.ckpt"
+    cfg = _compose([*env["base"], f"ckpt_path={ckpt}", f"compare_ckpt_path={ckpt}", "compare_precision=bf16",
+                    f"paths.output_dir={out}", "num_samples=0", "plots=false"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # CPU without bf16 units
+        results = evaluate(cfg)
+    assert list(results) == ["M4Depth+U_rho", "M4Depth+U_rho bf16"]
+    exact, reduced = results["M4Depth+U_rho"], results["M4Depth+U_rho bf16"]
+    for name, value in single_results["M4Depth+U_rho"].items():
+        assert exact[name] == pytest.approx(value, rel=1e-6, abs=1e-9), name
+    assert reduced["AbsRel"] != exact["AbsRel"]
+    assert reduced["AbsRel"] == pytest.approx(exact["AbsRel"], rel=0.05)
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["methods"]["M4Depth+U_rho"]["precision"] == "float32"
+    assert summary["methods"]["M4Depth+U_rho bf16"]["precision"] == "bf16"
+    with pytest.raises(EvaluationError, match=r"^precision: precision='half'; expected one of"):
+        evaluate(_compose([*env["base"], f"ckpt_path={ckpt}", "precision=half", f"paths.output_dir={out / 'bad'}"]))
+    with pytest.raises(EvaluationError, match=r"^compare_precision: precision='fp16' is for CUDA"):
+        evaluate(_compose([*env["base"], f"ckpt_path={ckpt}", f"compare_ckpt_path={ckpt}", "compare_precision=fp16",
+                           f"paths.output_dir={out / 'bad'}"]))
+    assert method_labels(["relative", "relative"], [ckpt, ckpt], ["float32", "bf16"]) == ["M4Depth+U_rho", "M4Depth+U_rho bf16"]

@@ -130,6 +130,8 @@ def test_predict_errors_name_what_is_wrong(scene, tmp_path):
         predict.run(config(scene, tmp_path / "o", ckpt_path=str(tmp_path / "none.ckpt")))
     with pytest.raises(predict.PredictError, match="intrinsics"):
         predict.run(config(scene, tmp_path / "o", intrinsics="[60,60,40]"))
+    with pytest.raises(predict.PredictError, match=r"^precision='fp8'; expected one of"):
+        predict.run(config(scene, tmp_path / "o", precision="fp8"))
     with pytest.raises(predict.PredictError, match="not a folder"):
         predict.run(config(scene, tmp_path / "o", input=str(tmp_path / "nothing")))
     broken = tmp_path / "broken"
@@ -182,3 +184,20 @@ def test_png16_encoding_and_previews():
     assert rgb[0, 0].tolist() != rgb[0, 2].tolist()
     panel = writers.preview_panel(np.zeros((20, 30, 3), np.uint8), np.ones((20, 30)), np.ones((20, 30)), True, height=40)
     assert panel.shape == (40, 180, 3)
+
+
+def test_bf16_deploy_path_is_recorded_and_close(scene, tmp_path):
+    import json
+    import warnings
+
+    predict = load_predict_module()
+    exact = predict.run(config(scene, tmp_path / "f", save_png="false", save_preview="false"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # CPU without bf16 units
+        reduced = predict.run(config(scene, tmp_path / "b", precision="bf16", save_png="false", save_preview="false"))
+    assert json.loads((reduced / "predict_info.json").read_text())["precision"] == "bf16"
+    assert json.loads((exact / "predict_info.json").read_text())["precision"] == "float32"
+    a, b = np.load(exact / "depth" / "frame_03.npy"), np.load(reduced / "depth" / "frame_03.npy")
+    assert not np.array_equal(a, b)
+    # random weights, whose gain-20 heads amplify rounding; trained weights: bench_deploy_bf16.py
+    assert np.median(np.abs(b - a) / np.maximum(a, 0.1)) < 0.15

@@ -27,6 +27,7 @@ from m4depthu.data.csv_split import SplitError
 from m4depthu.data.decode import DecodeError
 from m4depthu.evaluation.plots import CURVE_METRICS, SampleEstimate, plot_curves, plot_sample
 from m4depthu.evaluation.protocol import EvaluationProtocol
+from m4depthu.inference.precision import set_refiner_precision
 from m4depthu.metrics.depth import EIGEN_METRIC_NAMES
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 from m4depthu.model.network import M4DepthU, StreamingState
@@ -49,6 +50,7 @@ class EvaluatedModel:
     net: M4DepthU
     protocol: EvaluationProtocol
     run_config: dict[str, Any] | None
+    precision: str = "float32"
     state: StreamingState | None = None
     frame_rows: list[dict[str, Any]] = field(default_factory=list)
 
@@ -86,9 +88,12 @@ def trajectory_key(sample_id: str) -> str:
     return csv_path
 
 
-def method_labels(modes: list[str], paths: list[Path]) -> list[str]:
-    """Table I labels from the uncertainty modes, made unique with the file name if needed."""
+def method_labels(modes: list[str], paths: list[Path], precisions: list[str] | None = None) -> list[str]:
+    """Table I labels from the uncertainty modes (plus the precision when it is not float32),
+    made unique with the file name if needed."""
     labels = [METHOD_LABELS.get(m, f"M4Depth+U ({m})") for m in modes]
+    if precisions is not None:
+        labels = [label if p == "float32" else f"{label} {p}" for label, p in zip(labels, precisions)]
     if len(set(labels)) < len(labels):
         labels = [f"{label} ({p.stem})" for label, p in zip(labels, paths)]
     if len(set(labels)) < len(labels):
@@ -140,22 +145,28 @@ def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metric
     protocol_kwargs = OmegaConf.to_container(protocol_cfg, resolve=True) if isinstance(protocol_cfg, DictConfig) else {}
     if protocol_cfg is not None and not isinstance(protocol_cfg, DictConfig):
         raise EvaluationError(f"protocol must be a mapping of EvaluationProtocol options, got {protocol_cfg!r}")
+    precision = str(cfg.get("precision") or "float32")
+    precisions = [precision, str(cfg.get("compare_precision") or precision)][: len(paths)]
     nets, run_configs = [], []
-    for key, path in zip(("ckpt_path", "compare_ckpt_path"), paths):
+    for key, path, net_precision in zip(("ckpt_path", "compare_ckpt_path"), paths, precisions):
         try:
             checkpoint = read_checkpoint(path)
-            nets.append(load_network(path, map_location=device))
+            net = load_network(path, map_location=device)
         except CheckpointError as error:
             raise EvaluationError(f"{key}={path}: {error}") from error
+        try:
+            nets.append(set_refiner_precision(net, net_precision))
+        except ValueError as error:
+            raise EvaluationError(f"{'precision' if key == 'ckpt_path' else 'compare_precision'}: {error}") from error
         run_configs.append(checkpoint["m4depthu"].get("run_config"))
-    labels = method_labels([n.uncertainty_mode for n in nets], paths)
+    labels = method_labels([n.uncertainty_mode for n in nets], paths, precisions)
     models = []
-    for label, path, net, run_config in zip(labels, paths, nets, run_configs):
+    for label, path, net, run_config, net_precision in zip(labels, paths, nets, run_configs, precisions):
         try:
             protocol = EvaluationProtocol.from_dataset_name(dataset_name, **protocol_kwargs)
         except TypeError as error:
             raise EvaluationError(f"protocol={protocol_kwargs}: {error}") from error
-        models.append(EvaluatedModel(label, path, net, protocol.to(metrics_device or device), run_config))
+        models.append(EvaluatedModel(label, path, net, protocol.to(metrics_device or device), run_config, net_precision))
     return models
 
 
@@ -284,6 +295,7 @@ def write_results(
         m.label: {
             "checkpoint": str(m.ckpt_path),
             "uncertainty_mode": m.net.uncertainty_mode,
+            "precision": m.precision,
             "trained_on": _training_split(m.run_config),
             "metrics": dict(results[m.label]),
         }

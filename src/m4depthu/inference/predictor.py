@@ -19,6 +19,7 @@ import torch
 
 from m4depthu.geometry.resize import resize_bilinear, resize_nearest
 from m4depthu.inference.poses import relative_motion
+from m4depthu.inference.precision import set_refiner_precision
 from m4depthu.model.checkpoint import load_network, read_checkpoint
 from m4depthu.model.network import M4DepthU, StreamingState
 
@@ -95,6 +96,9 @@ class Predictor:
         device: where the network runs.
         output_interpolation: "nearest" (default) or "bilinear", from the network size back to the
             image size.
+        precision: "float32" (exact, default), "bf16" (refiners in bfloat16: ~2x faster on CPUs
+            with AMX, see docs/performance.md for its accuracy cost) or "fp16" (CUDA);
+            ``m4depthu.inference.precision``.
 
     Example::
 
@@ -111,6 +115,7 @@ class Predictor:
         input_size: Sequence[int] | None = None,
         device: str | torch.device = "cpu",
         output_interpolation: str = "nearest",
+        precision: str = "float32",
     ) -> None:
         if output_interpolation not in OUTPUT_INTERPOLATIONS:
             raise ValueError(f"output_interpolation={output_interpolation!r}; expected one of {OUTPUT_INTERPOLATIONS}")
@@ -119,7 +124,8 @@ class Predictor:
         if len(size) != 2 or min(size) <= 0 or size[0] % multiple or size[1] % multiple:
             raise ValueError(f"input_size={list(size)} must be (H, W), both multiples of 2^levels = {multiple}")
         self.device = torch.device(device)
-        self.net = net.to(self.device).eval()
+        self.net = set_refiner_precision(net.to(self.device).eval(), precision)
+        self.precision = precision
         self.input_size: tuple[int, int] = (size[0], size[1])
         self.output_interpolation = output_interpolation
         self.reset()
@@ -131,6 +137,7 @@ class Predictor:
         device: str | torch.device = "cpu",
         input_size: Sequence[int] | None = None,
         output_interpolation: str = "nearest",
+        precision: str = "float32",
     ) -> Predictor:
         """Load a checkpoint written by training or ``save_network`` (see ``Predictor``).
 
@@ -139,7 +146,7 @@ class Predictor:
         """
         if input_size is None:
             input_size = read_checkpoint(path)["m4depthu"].get("input_size")
-        return cls(load_network(path, map_location=device), input_size, device, output_interpolation)
+        return cls(load_network(path, map_location=device), input_size, device, output_interpolation, precision)
 
     @property
     def uncertainty_mode(self) -> str:

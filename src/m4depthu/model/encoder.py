@@ -10,6 +10,7 @@ from torch import nn
 
 from m4depthu.geometry.padding import pad_tf_same
 from m4depthu.model.dinl import DomainInvariantNorm
+from m4depthu.model.fused_conv import conv_leaky_relu
 from m4depthu.model.init import he_normal_truncated_
 
 DEFAULT_ENCODER_CHANNELS = (16, 32, 64, 96, 128, 192)
@@ -34,10 +35,10 @@ class FeaturePyramidEncoder(nn.Module):
         features = []
         x = image
         for index, (conv_a, conv_b) in enumerate(zip(self.conv_s1, self.conv_s2)):
-            x = conv_a(x)
             if index == 0 and self.dinl is not None:
-                x = self.dinl(x)
-            x = F.leaky_relu(x, 0.1)
-            x = F.leaky_relu(conv_b(pad_tf_same(x, 3, 2)), 0.1)
+                x = F.leaky_relu(self.dinl(conv_a(x)), 0.1)
+            else:
+                x = conv_leaky_relu(conv_a, x, 0.1)
+            x = conv_leaky_relu(conv_b, pad_tf_same(x, 3, 2), 0.1)
             features.append(x)
         return features

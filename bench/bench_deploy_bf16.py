@@ -1,0 +1,105 @@
+"""The bf16 deploy path against the exact float32 path: speed and accuracy cost, e.g.
+
+    python bench/bench_deploy_bf16.py --checkpoints outputs/.../last.ckpt [more.ckpt ...]
+    python bench/bench_deploy_bf16.py --threads 1 --name deploy_bf16_1thread --skip-accuracy
+
+Speed: streaming inference (batch 1) at each --sizes, random weights (seed 0), one float32 and one
+bf16-refiner network (``m4depthu.inference.precision``) fed interleaved frames (each with its own
+state), so a change of machine load hits both alike; median / p10 / p90 ms per continuation frame.
+
+Accuracy: for each checkpoint, eval.py's own code (``m4depthu.evaluation.run.evaluate``) streams
+the synthetic test set (data=synthetic, generated on first use) through the float32 network and
+through the same checkpoint with bf16 refiners (``compare_precision=bf16``), on the same frames;
+the JSON and the table give both metric rows and the relative change of every metric.
+Writes bench/results/<--name>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+from pathlib import Path
+
+import torch
+from hydra import compose, initialize_config_dir
+
+import bench_common as bc
+from bench_inference import Streamer, build
+from m4depthu.evaluation.run import evaluate
+from m4depthu.inference.precision import set_refiner_precision
+
+REPO = Path(__file__).resolve().parents[1]
+REPORTED = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta1")
+
+
+def speed(height: int, width: int, frames: int) -> dict:
+    exact = build("cpu")
+    reduced = set_refiner_precision(copy.deepcopy(exact), "bf16")
+    streams = {"float32": Streamer(exact, height, width, "cpu"), "bf16": Streamer(reduced, height, width, "cpu")}
+    for s in streams.values():  # warm-up: the first frame (prior only) and one continuation frame
+        s()
+        s()
+    samples: dict[str, list[float]] = {name: [] for name in streams}
+    for _ in range(frames):
+        for name, s in streams.items():
+            t0 = time.perf_counter()
+            s()
+            samples[name].append(time.perf_counter() - t0)
+    result = {name: bc.quantiles(v) for name, v in samples.items()}
+    return {"size": f"{height}x{width}", "seconds": result, "speedup_median": result["float32"]["median"] / result["bf16"]["median"],
+            "load_average": bc.load_average()}
+
+
+def accuracy(checkpoint: Path, output_dir: Path) -> dict:
+    overrides = [
+        f"paths.cache_dir={REPO / 'data_cache'}", "data=synthetic", f"ckpt_path={checkpoint}", f"compare_ckpt_path={checkpoint}",
+        "compare_precision=bf16", "progress=false", "plots=false", "num_samples=0", f"paths.output_dir={output_dir}",
+    ]
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("eval", overrides=overrides)
+    t0 = time.perf_counter()
+    results = evaluate(cfg)
+    exact_label, bf16_label = list(results)
+    exact, reduced = results[exact_label], results[bf16_label]
+    change = {k: (reduced[k] - exact[k]) / abs(exact[k]) if exact[k] else float("nan") for k in exact}
+    return {"checkpoint": str(checkpoint), "float32": exact, "bf16": reduced, "relative_change": change,
+            "seconds": time.perf_counter() - t0, "load_average": bc.load_average()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--checkpoints", nargs="*", default=[], help="trained checkpoints for the accuracy part")
+    parser.add_argument("--sizes", nargs="+", default=["384x384", "256x768", "384x512"])
+    parser.add_argument("--frames", type=int, default=10, help="timed frames per variant and size")
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--skip-speed", action="store_true")
+    parser.add_argument("--skip-accuracy", action="store_true")
+    parser.add_argument("--name", default="deploy_bf16")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    report = {"machine": bc.machine_info("cpu"), "speed": [], "accuracy": []}
+    print(f"machine: {report['machine']['cpu_model']}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
+    if not args.skip_speed:
+        for size in args.sizes:
+            r = speed(*bc.parse_size(size), args.frames)
+            report["speed"].append(r)
+            s = r["seconds"]
+            print(f"{size}: float32 {s['float32']['median'] * 1e3:.0f} ms (p10 {s['float32']['p10'] * 1e3:.0f}, p90 {s['float32']['p90'] * 1e3:.0f}), "
+                  f"bf16 {s['bf16']['median'] * 1e3:.0f} ms (p10 {s['bf16']['p10'] * 1e3:.0f}, p90 {s['bf16']['p90'] * 1e3:.0f}): "
+                  f"x{r['speedup_median']:.2f}, load {r['load_average']}")
+    if not args.skip_accuracy:
+        for k, checkpoint in enumerate(args.checkpoints):
+            r = accuracy(Path(checkpoint), REPO / "outputs" / "bench_deploy_bf16" / f"ckpt{k}")
+            report["accuracy"].append(r)
+            print(f"\n{checkpoint} ({r['seconds']:.0f} s, load {r['load_average']}):")
+            print(f"  {'metric':<14} {'float32':>9} {'bf16':>9} {'change':>8}")
+            for key in REPORTED:
+                print(f"  {key:<14} {r['float32'][key]:9.4f} {r['bf16'][key]:9.4f} {100 * r['relative_change'][key]:+7.2f}%")
+    path = bc.write_json(args.name, report)
+    print(f"\nwrote {path}")
+
+
+if __name__ == "__main__":
+    main()

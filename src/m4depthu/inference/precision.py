@@ -1,0 +1,73 @@
+"""Numeric precision of a deployed network: the exact float32 path, or reduced-precision refiners.
+
+``"float32"`` is the exact path (the one the golden tests check). ``"bf16"`` / ``"fp16"`` convert
+the parameters of every decoder level's refiner (96 % of the network's FLOPs) to bfloat16 /
+float16; the refiner casts its input to that dtype and its outputs back to float32, so the
+encoder, the feature normalisation, both cost volumes, the geometry and the recurrent state stay
+in float32. That keeps the parts to which the estimate is most sensitive (the cost volumes, see
+docs/fidelity.md) exact while the convolutions run on the bf16 units (AMX / AVX512-BF16 on
+recent x86 CPUs) or half-precision tensor cores. Measured speed and accuracy cost:
+docs/performance.md ("Deploy path").
+
+* ``bf16``: CPU with AMX or AVX512-BF16 (elsewhere it is emulated and slower than float32:
+  a warning says so), or a GPU with bfloat16 support.
+* ``fp16``: CUDA only (float16 convolutions on CPU are not accelerated).
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import torch
+
+from m4depthu.model.network import M4DepthU
+
+PRECISIONS = ("float32", "bf16", "fp16")
+_DTYPES = {"float32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
+
+
+def precision_dtype(precision: str) -> torch.dtype:
+    """``"float32" | "bf16" | "fp16"`` -> the refiners' dtype; anything else raises ValueError."""
+    if precision not in _DTYPES:
+        raise ValueError(f"precision={precision!r}; expected one of {list(PRECISIONS)}")
+    return _DTYPES[precision]
+
+
+def cpu_has_native_bf16() -> bool | None:
+    """True if the CPU reports AMX-BF16 or AVX512-BF16 (Linux /proc/cpuinfo), False if it does
+    not, None if unknown (no /proc/cpuinfo)."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text().split()
+    except OSError:
+        return None
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
+    """Convert the refiners of ``net`` (in place) to ``precision``; returns ``net``.
+
+    Raises ValueError for an unknown precision or ``fp16`` on a CPU network. ``"float32"``
+    converts back (a round trip through bf16/fp16 loses the low bits of the weights: reload the
+    checkpoint for the exact network).
+    """
+    dtype = precision_dtype(precision)
+    device = next(net.parameters()).device
+    if precision == "fp16" and device.type == "cpu":
+        raise ValueError("precision='fp16' is for CUDA devices; on a CPU use 'bf16' (AMX / AVX512-BF16) or 'float32'")
+    if precision == "bf16" and device.type == "cpu" and cpu_has_native_bf16() is False:
+        warnings.warn(
+            "precision='bf16' on a CPU without AMX or AVX512-BF16: bfloat16 convolutions are emulated "
+            "there and usually slower than float32",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    for level in net.levels:
+        level.refiner.to(dtype)
+    return net
+
+
+def refiner_precision(net: M4DepthU) -> str:
+    """The precision the refiners of ``net`` currently run in."""
+    dtype = net.levels[0].refiner.trunk[0].weight.dtype
+    return next((name for name, d in _DTYPES.items() if d == dtype), str(dtype))

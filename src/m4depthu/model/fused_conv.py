@@ -1,0 +1,58 @@
+"""Convolution followed by LeakyReLU, fused into one oneDNN call on CPU at inference.
+
+A separate LeakyReLU reads and writes every activation once more: at level 1 (128 x 192 x 192
+floats per layer) that pass costs as much as a fifth of the convolution itself on this CPU
+(docs/performance.md). oneDNN applies the activation as a post-op while the output is still in
+registers, with the same float32 arithmetic, so the fused and the unfused results are equal.
+
+The fused kernel (``torch.ops.mkldnn._convolution_pointwise``, the one Inductor's CPU backend
+uses) has no autograd formula and no ONNX symbolic: it is used only when no gradient is recorded,
+outside ONNX export and ``torch.compile`` tracing, on CPU tensors of float32 or bfloat16, and when
+PyTorch is built with oneDNN. Everything else takes ``leaky_relu(conv(x))``.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+#: Global switch (benchmarks A/B it; tests compare both paths).
+FUSE_ON_CPU = True
+
+_FUSABLE_DTYPES = (torch.float32, torch.bfloat16)
+
+
+def _fused_kernel_available() -> bool:
+    return torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_convolution_pointwise")
+
+
+_AVAILABLE = _fused_kernel_available()
+
+
+def can_fuse(conv: nn.Conv2d, x: torch.Tensor) -> bool:
+    """Whether :func:`conv_leaky_relu` takes the fused oneDNN kernel for this call."""
+    return (
+        FUSE_ON_CPU
+        and _AVAILABLE
+        and x.device.type == "cpu"
+        and x.dtype in _FUSABLE_DTYPES
+        and conv.weight.dtype == x.dtype
+        and not torch.is_grad_enabled()
+        and conv.padding_mode == "zeros"
+        and not isinstance(conv.padding, str)
+        and not torch.onnx.is_in_onnx_export()
+        and not torch.jit.is_tracing()
+        and not torch.compiler.is_compiling()
+    )
+
+
+def conv_leaky_relu(conv: nn.Conv2d, x: torch.Tensor, negative_slope: float = 0.1) -> torch.Tensor:
+    """``leaky_relu(conv(x), negative_slope)``; x: (B, C_in, H, W) -> (B, C_out, H', W'), the
+    memory format of ``x`` is kept (channels-last in, channels-last out)."""
+    if can_fuse(conv, x):
+        return torch.ops.mkldnn._convolution_pointwise(
+            x, conv.weight, conv.bias, list(conv.padding), list(conv.stride), list(conv.dilation), conv.groups,
+            "leaky_relu", [negative_slope], "",
+        )
+    return F.leaky_relu(conv(x), negative_slope)

@@ -1,0 +1,161 @@
+"""The CPU fast paths: fused conv + LeakyReLU (exact) and the reduced-precision refiners (deploy)."""
+
+import copy
+import warnings
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+import m4depthu.model.fused_conv as fused_conv
+from m4depthu.inference import Predictor
+from m4depthu.inference.precision import cpu_has_native_bf16, precision_dtype, refiner_precision, set_refiner_precision
+from m4depthu.model import M4DepthU
+from m4depthu.model.encoder import FeaturePyramidEncoder
+from m4depthu.model.fused_conv import can_fuse, conv_leaky_relu
+from m4depthu.model.refiner import ParallaxRefiner
+
+needs_fused_kernel = pytest.mark.skipif(not fused_conv._AVAILABLE, reason="PyTorch built without oneDNN")
+
+
+def _stream(net, frames=3, size=64, seed=1):
+    """Depth maps of a short stream of random frames with a constant forward motion."""
+    g = torch.Generator().manual_seed(seed)
+    images = torch.rand(frames, 1, 3, size, size, generator=g)
+    rotation = torch.tensor([[0.9999, 0.005, 0.01, 0.0]])
+    rotation = rotation / rotation.norm()
+    translation = torch.tensor([[0.05, -0.02, 0.4]])
+    focal, principal = torch.tensor([[size * 0.6, size * 0.6]]), torch.tensor([[size / 2, size / 2]])
+    state, depths = None, []
+    with torch.inference_mode():
+        for t in range(frames):
+            out, state = net.step(images[t], rotation, translation, focal, principal, t == 0, state)
+            depths.append(out["depth"])
+    return depths
+
+
+@needs_fused_kernel
+@pytest.mark.parametrize("channels_last", [False, True])
+@pytest.mark.parametrize("stride,padding", [(1, 1), (2, 0)])
+def test_fused_conv_equals_conv_then_leaky_relu(channels_last, stride, padding):
+    torch.manual_seed(0)
+    conv = torch.nn.Conv2d(12, 20, 3, stride=stride, padding=padding)
+    x = torch.randn(2, 12, 17, 16) * 3
+    if channels_last:
+        x = x.contiguous(memory_format=torch.channels_last)
+    with torch.inference_mode():
+        assert can_fuse(conv, x)
+        fused = conv_leaky_relu(conv, x, 0.1)
+        reference = F.leaky_relu(conv(x), 0.1)
+    assert fused.shape == reference.shape == ((2, 20, 17, 16) if stride == 1 else (2, 20, 8, 7))
+    if channels_last:  # the layout is kept: no re-layout between the refiner's convs
+        assert fused.is_contiguous(memory_format=torch.channels_last)
+    assert torch.allclose(fused, reference, rtol=1e-5, atol=1e-5)
+    assert (fused < 0).any()  # the negative slope was applied, not a plain ReLU
+    assert torch.allclose(fused[fused < 0], reference[fused < 0], rtol=1e-5, atol=1e-6)
+
+
+def test_fused_path_is_not_taken_where_it_cannot_be():
+    conv = torch.nn.Conv2d(4, 4, 3, padding=1)
+    x = torch.randn(1, 4, 8, 8)
+    assert not can_fuse(conv, x)  # gradients recorded: the fused kernel has no autograd formula
+    with torch.no_grad():
+        assert can_fuse(conv, x) == fused_conv._AVAILABLE
+        assert not can_fuse(conv, x.double())
+        assert not can_fuse(torch.nn.Conv2d(4, 4, 3, padding="same"), x)
+        saved = fused_conv.FUSE_ON_CPU
+        fused_conv.FUSE_ON_CPU = False
+        try:
+            assert not can_fuse(conv, x)
+        finally:
+            fused_conv.FUSE_ON_CPU = saved
+    # training: the unfused path, and gradients flow
+    y = conv_leaky_relu(conv, x.requires_grad_())
+    y.sum().backward()
+    assert x.grad is not None and conv.weight.grad is not None
+
+
+@needs_fused_kernel
+def test_network_outputs_do_not_depend_on_the_fusion():
+    torch.manual_seed(0)
+    net = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)).eval()
+    fused = _stream(net)
+    saved = fused_conv.FUSE_ON_CPU
+    fused_conv.FUSE_ON_CPU = False
+    try:
+        plain = _stream(net)
+    finally:
+        fused_conv.FUSE_ON_CPU = saved
+    for a, b in zip(fused, plain):
+        assert torch.allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test_encoder_and_refiner_fused_equal_unfused():
+    torch.manual_seed(0)
+    encoder, refiner = FeaturePyramidEncoder((8, 16)), ParallaxRefiner(30)
+    image, x = torch.rand(1, 3, 32, 32), torch.randn(1, 30, 16, 16)
+    with torch.inference_mode():
+        fast = encoder(image), refiner(x)
+    with torch.no_grad(), torch.enable_grad():  # grad mode on: the unfused path
+        slow = encoder(image), refiner(x)
+    assert len(fast[0]) == 2 and len(fast[1]) == 3
+    for a, b in [*zip(fast[0], slow[0]), *zip(fast[1], slow[1])]:
+        assert a.shape == b.shape
+        assert torch.allclose(a, b, rtol=1e-5, atol=1e-5)  # float rounding of the accumulation order
+
+
+def test_precision_names_and_errors():
+    assert precision_dtype("float32") is torch.float32 and precision_dtype("bf16") is torch.bfloat16
+    assert precision_dtype("fp16") is torch.float16
+    net = M4DepthU(levels=3, encoder_channels=(8, 8, 8))
+    with pytest.raises(ValueError, match=r"precision='int4'; expected one of \['float32', 'bf16', 'fp16'\]"):
+        set_refiner_precision(net, "int4")
+    with pytest.raises(ValueError, match="'fp16' is for CUDA"):
+        set_refiner_precision(net, "fp16")
+    assert refiner_precision(net) == "float32"
+    assert cpu_has_native_bf16() in (True, False, None)
+
+
+def test_bf16_refiners_only_and_close_to_float32():
+    torch.manual_seed(0)
+    exact = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)).eval()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a CPU without bf16 units only warns
+        reduced = set_refiner_precision(copy.deepcopy(exact), "bf16")
+    assert refiner_precision(reduced) == "bf16"
+    dtypes = {name: p.dtype for name, p in reduced.named_parameters()}
+    assert all((d is torch.bfloat16) == (".refiner." in name) for name, d in dtypes.items())
+    assert any(".refiner." in name for name in dtypes) and any(".refiner." not in name for name in dtypes)
+    a, b = _stream(exact), _stream(reduced)
+    for t, (x, y) in enumerate(zip(a, b)):
+        assert y.dtype is torch.float32 and y.shape == x.shape
+        relative = ((y - x).abs() / x.abs().clamp_min(0.1)).flatten()
+        if t == 0:
+            assert torch.equal(x, y)  # first frame: no refiner runs
+        else:
+            assert relative.median() < 2e-2, (t, relative.median())
+            assert relative.max() > 0  # the bf16 path did run
+    set_refiner_precision(reduced, "float32")
+    assert refiner_precision(reduced) == "float32"
+
+
+def test_predictor_precision():
+    torch.manual_seed(0)
+    net = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        predictor = Predictor(copy.deepcopy(net), input_size=(64, 64), precision="bf16")
+    exact = Predictor(net, input_size=(64, 64))
+    assert predictor.precision == "bf16" and refiner_precision(predictor.net) == "bf16"
+    assert exact.precision == "float32"
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 255, (64, 64, 3), dtype=np.uint8) for _ in range(3)]
+    for t, image in enumerate(images):
+        motion = {} if t == 0 else {"rotation": [1.0, 0.0, 0.0, 0.0], "translation": [0.0, 0.0, 0.5]}
+        a = exact.step(image, (40.0, 40.0, 32.0, 32.0), **motion)
+        b = predictor.step(image, (40.0, 40.0, 32.0, 32.0), **motion)
+        assert b.depth.dtype == np.float32 and b.depth.shape == (64, 64)
+        assert np.median(np.abs(b.depth - a.depth) / np.maximum(a.depth, 0.1)) < 2e-2
+    with pytest.raises(ValueError, match="fp16"):
+        Predictor(copy.deepcopy(net), input_size=(64, 64), precision="fp16")
