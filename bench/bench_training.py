@@ -21,6 +21,7 @@ import time
 import torch
 
 import bench_common as bc
+import m4depthu.model.cost_volumes as cost_volumes_module
 from bench_inference import motion, test_frame
 from m4depthu.losses import RelativeParallaxLoss
 from m4depthu.model import M4DepthU
@@ -117,6 +118,28 @@ def bench(batch_size: int, frames: int, height: int, width: int, device: str, it
     return result
 
 
+def ab(batch_size: int, frames: int, height: int, width: int, iterations: int) -> dict:
+    """Interleaved A/B on CPU: SNCV gradient by autograd ("autograd_sncv") vs the hand-written
+    backward ("current"), one optimizer step of each in turn on its own copy of the network."""
+    variants = {"autograd_sncv": False, "current": True}
+    trainers = {name: Trainer("cpu", False) for name in variants}
+    batch = make_batch(batch_size, frames, height, width, "cpu")
+    samples: dict[str, list[float]] = {name: [] for name in variants}
+    saved = cost_volumes_module.SNCV_CUSTOM_BACKWARD
+    try:
+        for step in range(iterations + 1):
+            for name, custom in variants.items():
+                cost_volumes_module.SNCV_CUSTOM_BACKWARD = custom
+                t0 = time.perf_counter()
+                trainers[name].step(batch)
+                if step:  # the first step of each is warm-up
+                    samples[name].append(time.perf_counter() - t0)
+    finally:
+        cost_volumes_module.SNCV_CUSTOM_BACKWARD = saved
+    return {"batch": batch_size, "size": f"{height}x{width}", "seconds_per_step": {k: bc.quantiles(v) for k, v in samples.items()},
+            "load_average": bc.load_average()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--size", default="384x384")
@@ -128,6 +151,7 @@ def main() -> None:
     parser.add_argument("--amp", action="store_true", help="also run under autocast (fp16 + GradScaler on CUDA, bf16 on CPU)")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--name", default=None, help="results/<name>.json (default training_<device>)")
+    parser.add_argument("--ab", action="store_true", help="interleaved A/B of the SNCV backward (CPU, first batch size)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -154,6 +178,11 @@ def main() -> None:
               f"{r['forward_loss_seconds_median']:8.2f} {r['backward_adam_seconds_median']:8.2f} {r['samples_per_second']:6.2f} "
               f"{r['gflop_per_step']:7.1f} {100 * r['fraction_of_ceiling']:5.0f}% {mem:7.0f}  {r['load_average']}")
     print(f"ceiling (median): before {report['ceiling_before']['gflops_median']:.1f}, after {report['ceiling_after']['gflops_median']:.1f} GFLOP/s; best {report['ceiling_gflops_best']:.1f}")
+    if args.ab:
+        report["ab"] = ab(args.batches[0], args.frames, height, width, args.iterations)
+        print(f"\nA/B, batch {args.batches[0]}, {args.size} (interleaved, {args.iterations} steps each, load {report['ab']['load_average']}):")
+        for name, q in report["ab"]["seconds_per_step"].items():
+            print(f"  {name:<14} median {q['median']:6.2f} s  min {q['min']:6.2f} s")
     path = bc.write_json(args.name or f"training_{args.device}", report)
     print(f"\nwrote {path}")
 

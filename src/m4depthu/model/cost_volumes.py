@@ -18,6 +18,9 @@ import torch.nn.functional as F
 from m4depthu.geometry.parallax import VirtualCamera
 from m4depthu.geometry.warp import bilinear_sample
 
+#: Use the SNCV's hand-written backward when a gradient is recorded (benchmarks A/B it).
+SNCV_CUSTOM_BACKWARD = True
+
 
 def _group_mean_products(a: torch.Tensor, b: torch.Tensor, groups: int) -> torch.Tensor:
     """Mean over each channel group of a*b. a: (B, C, ...), b broadcastable -> (B, groups, ...)."""
@@ -64,16 +67,23 @@ def parallax_sweeping_cost_volume(
     return cost.reshape(batch, groups * n_candidates, height, width)
 
 
-def spatial_neighbourhood_cost_volume(features: torch.Tensor, groups: int, search_range: int = 3) -> torch.Tensor:
-    """SNCV ("autocorrelation").
+def _sncv_offsets(height: int, width: int, search_range: int):
+    """The 25 (of 49) offsets whose products are computed, with their valid windows:
+    (index, mirror index, dy, dx, (y0, y1, x0, x1)); the window is empty where the neighbour is
+    outside the image everywhere."""
+    size = 2 * search_range + 1
+    for dy in range(0, search_range + 1):
+        for dx in range(-search_range, search_range + 1):
+            if dy == 0 and dx < 0:
+                continue  # filled with its mirror (-dy, -dx)
+            index = (dy + search_range) * size + (dx + search_range)
+            mirror = (search_range - dy) * size + (search_range - dx)
+            window = (max(0, -dy), min(height, height - dy), max(0, -dx), min(width, width - dx))
+            yield index, mirror, dy, dx, window
 
-    Args:
-        features: (B, C, H, W) group-normalised current features.
 
-    Returns:
-        (B, (2r+1)^2 * groups, H, W); channel ``((dy + r)(2r+1) + (dx + r)) * groups + g`` is the
-        mean over group g of ``f(i, j) f(i+dy, j+dx)`` (0 outside the image), then LeakyReLU(0.1).
-    """
+def _sncv_pre_activation(features: torch.Tensor, groups: int, search_range: int) -> torch.Tensor:
+    """(B, C, H, W) -> (B, (2r+1)^2, groups, H, W): group means of f(p) f(p+d), 0 outside."""
     batch, channels, height, width = features.shape
     size = 2 * search_range + 1
     group_size = channels // groups
@@ -84,24 +94,71 @@ def spatial_neighbourhood_cost_volume(features: torch.Tensor, groups: int, searc
     # as plain Pad/Concat. Same values as the direct formulation up to float rounding of the mean.
     maps: list[torch.Tensor | None] = [None] * (size * size)
     zeros = None
-    for dy in range(-search_range, search_range + 1):
-        for dx in range(-search_range, search_range + 1):
-            if dy < 0 or (dy == 0 and dx < 0):
-                continue  # filled with its mirror (-dy, -dx)
-            index = (dy + search_range) * size + (dx + search_range)
-            mirror = (search_range - dy) * size + (search_range - dx)
-            y0, y1 = max(0, -dy), min(height, height - dy)
-            x0, x1 = max(0, -dx), min(width, width - dx)
-            if y1 <= y0 or x1 <= x0:  # the neighbour is outside the image everywhere
-                if zeros is None:
-                    zeros = features.new_zeros(batch, groups, height, width)
-                maps[index] = maps[mirror] = zeros
+    for index, mirror, dy, dx, (y0, y1, x0, x1) in _sncv_offsets(height, width, search_range):
+        if y1 <= y0 or x1 <= x0:
+            if zeros is None:
+                zeros = features.new_zeros(batch, groups, height, width)
+            maps[index] = maps[mirror] = zeros
+            continue
+        here = features[:, :, y0:y1, x0:x1]
+        there = features[:, :, y0 + dy : y1 + dy, x0 + dx : x1 + dx]
+        cost = (here * there).reshape(batch, groups, group_size, y1 - y0, x1 - x0).mean(dim=2)
+        maps[index] = F.pad(cost, (x0, width - x1, y0, height - y1))
+        if dy or dx:
+            maps[mirror] = F.pad(cost, (x0 + dx, width - x1 - dx, y0 + dy, height - y1 - dy))
+    return torch.stack(maps, dim=1)
+
+
+class _SNCVFunction(torch.autograd.Function):
+    """SNCV with a hand-written backward. Autograd of the windowed formulation materialises a
+    zero-filled full-size gradient per slice, pad and mirror (~100 per level); here the gradient
+    of each offset is accumulated in place into one (B, C, H, W) buffer. Same values as autograd
+    (tests/test_cost_volumes_backward.py)."""
+
+    @staticmethod
+    def forward(ctx, features: torch.Tensor, groups: int, search_range: int) -> torch.Tensor:
+        pre = _sncv_pre_activation(features, groups, search_range)
+        ctx.save_for_backward(features, pre)
+        ctx.groups, ctx.search_range = groups, search_range
+        return F.leaky_relu(pre, 0.1)
+
+    @staticmethod
+    def backward(ctx, grad_output: torch.Tensor):
+        features, pre = ctx.saved_tensors
+        groups, search_range = ctx.groups, ctx.search_range
+        batch, channels, height, width = features.shape
+        group_size = channels // groups
+        # through the LeakyReLU, and the 1/group_size of the mean
+        grad_pre = torch.where(pre > 0, grad_output, grad_output * 0.1) / group_size  # (B, 49, G, H, W)
+        grad = torch.zeros_like(features).reshape(batch, groups, group_size, height, width)
+        f = features.reshape(batch, groups, group_size, height, width)
+        for index, mirror, dy, dx, (y0, y1, x0, x1) in _sncv_offsets(height, width, search_range):
+            if y1 <= y0 or x1 <= x0:
                 continue
-            here = features[:, :, y0:y1, x0:x1]
-            there = features[:, :, y0 + dy : y1 + dy, x0 + dx : x1 + dx]
-            cost = (here * there).reshape(batch, groups, group_size, y1 - y0, x1 - x0).mean(dim=2)
-            maps[index] = F.pad(cost, (x0, width - x1, y0, height - y1))
+            # the map of offset d at q and the map of -d at q + d are the same product
+            g = grad_pre[:, index, :, y0:y1, x0:x1]
             if dy or dx:
-                maps[mirror] = F.pad(cost, (x0 + dx, width - x1 - dx, y0 + dy, height - y1 - dy))
-    cost_volume = torch.stack(maps, dim=1)  # (B, size*size, groups, H, W)
-    return F.leaky_relu(cost_volume.reshape(batch, size * size * groups, height, width), 0.1)
+                g = g + grad_pre[:, mirror, :, y0 + dy : y1 + dy, x0 + dx : x1 + dx]
+            g = g.unsqueeze(2)
+            grad[:, :, :, y0:y1, x0:x1].addcmul_(g, f[:, :, :, y0 + dy : y1 + dy, x0 + dx : x1 + dx])
+            grad[:, :, :, y0 + dy : y1 + dy, x0 + dx : x1 + dx].addcmul_(g, f[:, :, :, y0:y1, x0:x1])
+        return grad.reshape(batch, channels, height, width), None, None
+
+
+def spatial_neighbourhood_cost_volume(features: torch.Tensor, groups: int, search_range: int = 3) -> torch.Tensor:
+    """SNCV ("autocorrelation").
+
+    Args:
+        features: (B, C, H, W) group-normalised current features.
+
+    Returns:
+        (B, (2r+1)^2 * groups, H, W); channel ``((dy + r)(2r+1) + (dx + r)) * groups + g`` is the
+        mean over group g of ``f(i, j) f(i+dy, j+dx)`` (0 outside the image), then LeakyReLU(0.1).
+    """
+    batch, _, height, width = features.shape
+    size = 2 * search_range + 1
+    if SNCV_CUSTOM_BACKWARD and torch.is_grad_enabled() and features.requires_grad and not torch.jit.is_tracing():
+        cost_volume = _SNCVFunction.apply(features, groups, search_range)
+    else:
+        cost_volume = F.leaky_relu(_sncv_pre_activation(features, groups, search_range), 0.1)
+    return cost_volume.reshape(batch, size * size * groups, height, width)
