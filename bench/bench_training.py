@@ -22,6 +22,8 @@ import torch
 
 import bench_common as bc
 import m4depthu.model.cost_volumes as cost_volumes_module
+import m4depthu.model.dinl as dinl_module
+import m4depthu.model.encoder as encoder_module
 from bench_inference import motion, test_frame
 from m4depthu.losses import RelativeParallaxLoss
 from m4depthu.model import M4DepthU
@@ -118,24 +120,44 @@ def bench(batch_size: int, frames: int, height: int, width: int, device: str, it
     return result
 
 
-def ab(batch_size: int, frames: int, height: int, width: int, iterations: int) -> dict:
-    """Interleaved A/B on CPU: SNCV gradient by autograd ("autograd_sncv") vs the hand-written
-    backward ("current"), one optimizer step of each in turn on its own copy of the network."""
-    variants = {"autograd_sncv": False, "current": True}
-    trainers = {name: Trainer("cpu", False) for name in variants}
-    batch = make_batch(batch_size, frames, height, width, "cpu")
-    samples: dict[str, list[float]] = {name: [] for name in variants}
-    saved = cost_volumes_module.SNCV_CUSTOM_BACKWARD
+# A/B variants of the training step, each adding one optimisation to the previous one:
+# (SNCV backward, PSCV correlation backward, channels-last encoder, DINL backward).
+AB_VARIANTS = {
+    "before": (False, False, False, False),
+    "+sncv_backward": (True, False, False, False),
+    "+pscv_backward": (True, True, False, False),
+    "+encoder_channels_last": (True, True, True, False),
+    "current": (True, True, True, True),
+}
+
+
+@contextlib.contextmanager
+def training_variant(name: str):
+    flags = AB_VARIANTS[name]
+    saved = (cost_volumes_module.SNCV_CUSTOM_BACKWARD, cost_volumes_module.PSCV_CUSTOM_BACKWARD,
+             encoder_module.TRAIN_CHANNELS_LAST_ON_CPU, dinl_module.CUSTOM_BACKWARD)
+    (cost_volumes_module.SNCV_CUSTOM_BACKWARD, cost_volumes_module.PSCV_CUSTOM_BACKWARD,
+     encoder_module.TRAIN_CHANNELS_LAST_ON_CPU, dinl_module.CUSTOM_BACKWARD) = flags
     try:
-        for step in range(iterations + 1):
-            for name, custom in variants.items():
-                cost_volumes_module.SNCV_CUSTOM_BACKWARD = custom
+        yield
+    finally:
+        (cost_volumes_module.SNCV_CUSTOM_BACKWARD, cost_volumes_module.PSCV_CUSTOM_BACKWARD,
+         encoder_module.TRAIN_CHANNELS_LAST_ON_CPU, dinl_module.CUSTOM_BACKWARD) = saved
+
+
+def ab(batch_size: int, frames: int, height: int, width: int, iterations: int, names=tuple(AB_VARIANTS)) -> dict:
+    """Interleaved A/B on CPU: one optimizer step of each variant in turn (``AB_VARIANTS``), each
+    on its own copy of the network, so that a change of machine load hits all alike."""
+    trainers = {name: Trainer("cpu", False) for name in names}
+    batch = make_batch(batch_size, frames, height, width, "cpu")
+    samples: dict[str, list[float]] = {name: [] for name in names}
+    for step in range(iterations + 1):
+        for name in names:
+            with training_variant(name):
                 t0 = time.perf_counter()
                 trainers[name].step(batch)
                 if step:  # the first step of each is warm-up
                     samples[name].append(time.perf_counter() - t0)
-    finally:
-        cost_volumes_module.SNCV_CUSTOM_BACKWARD = saved
     return {"batch": batch_size, "size": f"{height}x{width}", "seconds_per_step": {k: bc.quantiles(v) for k, v in samples.items()},
             "load_average": bc.load_average()}
 
@@ -151,7 +173,7 @@ def main() -> None:
     parser.add_argument("--amp", action="store_true", help="also run under autocast (fp16 + GradScaler on CUDA, bf16 on CPU)")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--name", default=None, help="results/<name>.json (default training_<device>)")
-    parser.add_argument("--ab", action="store_true", help="interleaved A/B of the SNCV backward (CPU, first batch size)")
+    parser.add_argument("--ab", action="store_true", help="interleaved A/B of the training-step optimisations (CPU, first batch size)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -182,7 +204,7 @@ def main() -> None:
         report["ab"] = ab(args.batches[0], args.frames, height, width, args.iterations)
         print(f"\nA/B, batch {args.batches[0]}, {args.size} (interleaved, {args.iterations} steps each, load {report['ab']['load_average']}):")
         for name, q in report["ab"]["seconds_per_step"].items():
-            print(f"  {name:<14} median {q['median']:6.2f} s  min {q['min']:6.2f} s")
+            print(f"  {name:<24} median {q['median']:6.2f} s  p10 {q['p10']:6.2f}  p90 {q['p90']:6.2f}  min {q['min']:6.2f} s")
     path = bc.write_json(args.name or f"training_{args.device}", report)
     print(f"\nwrote {path}")
 

@@ -56,12 +56,15 @@ def float16_cost_volumes():
         product = (shifted * half.unsqueeze(1)).reshape(b, size * size, groups, c // groups, h, w)
         return F.leaky_relu(product.mean(3).reshape(b, size * size * groups, h, w).float(), 0.1)
 
+    original_custom = cost_volumes.PSCV_CUSTOM_BACKWARD
     cost_volumes._group_mean_products = group_mean_half
+    cost_volumes.PSCV_CUSTOM_BACKWARD = False  # its backward would bypass group_mean_half
     level_module.spatial_neighbourhood_cost_volume = sncv_half
     try:
         yield
     finally:
         cost_volumes._group_mean_products = original_group
+        cost_volumes.PSCV_CUSTOM_BACKWARD = original_custom
         level_module.spatial_neighbourhood_cost_volume = original_sncv
 
 

@@ -159,3 +159,29 @@ def test_predictor_precision():
         assert np.median(np.abs(b.depth - a.depth) / np.maximum(a.depth, 0.1)) < 2e-2
     with pytest.raises(ValueError, match="fp16"):
         Predictor(copy.deepcopy(net), input_size=(64, 64), precision="fp16")
+
+
+def test_channels_last_encoder_training_equals_nchw():
+    import m4depthu.model.encoder as encoder_module
+
+    torch.manual_seed(0)
+    encoder = FeaturePyramidEncoder((8, 16, 16))
+    image = torch.rand(2, 3, 32, 32)
+    results = {}
+    for channels_last in (True, False):
+        encoder_module.TRAIN_CHANNELS_LAST_ON_CPU = channels_last
+        try:
+            encoder.zero_grad()
+            features = encoder(image)
+            sum((f * torch.linspace(-1, 1, f.numel()).view_as(f)).sum() for f in features).backward()
+        finally:
+            encoder_module.TRAIN_CHANNELS_LAST_ON_CPU = True
+        assert all(f.is_contiguous() for f in features)  # handed on in NCHW either way
+        results[channels_last] = ([f.detach() for f in features], [p.grad.clone() for p in encoder.parameters()])
+    for a, b in zip(results[True][0], results[False][0]):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    # (the first conv's bias gradient is 0 up to rounding: DINL removes the channel mean)
+    scale = max(float(g.abs().max()) for g in results[False][1])
+    assert scale > 0
+    for a, b in zip(results[True][1], results[False][1]):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5 * scale)

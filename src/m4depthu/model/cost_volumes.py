@@ -18,8 +18,11 @@ import torch.nn.functional as F
 from m4depthu.geometry.parallax import VirtualCamera
 from m4depthu.geometry.warp import bilinear_sample
 
-#: Use the SNCV's hand-written backward when a gradient is recorded (benchmarks A/B it).
+#: Use the hand-written backwards of the SNCV and of the PSCV correlation when a gradient is
+#: recorded (benchmarks A/B them; bench/fidelity_vs_reference.py switches them off to emulate
+#: the reference's float16 products).
 SNCV_CUSTOM_BACKWARD = True
+PSCV_CUSTOM_BACKWARD = True
 
 
 def _group_mean_products(a: torch.Tensor, b: torch.Tensor, groups: int) -> torch.Tensor:
@@ -27,6 +30,34 @@ def _group_mean_products(a: torch.Tensor, b: torch.Tensor, groups: int) -> torch
     product = a * b
     shape = product.shape
     return product.reshape(shape[0], groups, shape[1] // groups, *shape[2:]).mean(dim=2)
+
+
+class _GroupCorrelation(torch.autograd.Function):
+    """``_group_mean_products(current.unsqueeze(2), sampled, groups)`` with a hand-written
+    backward: autograd of the broadcast product and the mean materialises the expanded
+    gradient, divides it on a stride-0 view and copies it back (four passes over the (B, C, M,
+    H, W) tensor); here each input gradient is one broadcast product (and a sum over M)."""
+
+    @staticmethod
+    def forward(ctx, current: torch.Tensor, sampled: torch.Tensor, groups: int) -> torch.Tensor:
+        ctx.save_for_backward(current, sampled)
+        ctx.groups = groups
+        return _group_mean_products(current.unsqueeze(2), sampled, groups)
+
+    @staticmethod
+    def backward(ctx, grad_cost: torch.Tensor):
+        current, sampled = ctx.saved_tensors
+        batch, channels, candidates, height, width = sampled.shape
+        groups = ctx.groups
+        group_size = channels // groups
+        grad = (grad_cost / group_size).unsqueeze(2)  # (B, G, 1, M, H, W)
+        grad_current = grad_sampled = None
+        if ctx.needs_input_grad[0]:
+            products = sampled.reshape(batch, groups, group_size, candidates, height, width) * grad
+            grad_current = products.sum(dim=3).reshape(batch, channels, height, width)
+        if ctx.needs_input_grad[1]:
+            grad_sampled = (grad * current.reshape(batch, groups, group_size, 1, height, width)).reshape(sampled.shape)
+        return grad_current, grad_sampled, None
 
 
 def parallax_sweeping_cost_volume(
@@ -63,7 +94,10 @@ def parallax_sweeping_cost_volume(
     # One sampling call for all candidates: stack them along the output height.
     sampled = bilinear_sample(previous, rows.reshape(batch, n_candidates * height, width), cols.reshape(batch, n_candidates * height, width))
     sampled = sampled.reshape(batch, channels, n_candidates, height, width)
-    cost = _group_mean_products(current.unsqueeze(2), sampled, groups)  # (B, G, M, H, W)
+    if PSCV_CUSTOM_BACKWARD and torch.is_grad_enabled() and (current.requires_grad or sampled.requires_grad) and not torch.jit.is_tracing():
+        cost = _GroupCorrelation.apply(current, sampled, groups)
+    else:
+        cost = _group_mean_products(current.unsqueeze(2), sampled, groups)  # (B, G, M, H, W)
     return cost.reshape(batch, groups * n_candidates, height, width)
 
 

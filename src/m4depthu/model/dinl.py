@@ -5,6 +5,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+#: Use the hand-written backward when a gradient is recorded (benchmarks A/B it).
+CUSTOM_BACKWARD = True
+
 
 def domain_invariant_normalize(x: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
     """Per-sample channel standardisation by the *variance*, then per-pixel L2 normalisation.
@@ -17,10 +20,41 @@ def domain_invariant_normalize(x: torch.Tensor, eps: float = 1e-12) -> torch.Ten
         by the variance, not the standard deviation, as the reference does), then
         ``y / sqrt(max(sum_c y^2, eps))`` at every pixel.
     """
+    if CUSTOM_BACKWARD and torch.is_grad_enabled() and x.requires_grad and not torch.jit.is_tracing():
+        return _DomainInvariantNormalize.apply(x, eps)
     mean = x.mean(dim=(2, 3), keepdim=True)
     variance = ((x - mean) ** 2).mean(dim=(2, 3), keepdim=True)
     y = (x - mean) / (variance + eps)
     return y / torch.sqrt(torch.clamp((y * y).sum(dim=1, keepdim=True), min=eps))
+
+
+class _DomainInvariantNormalize(torch.autograd.Function):
+    """``domain_invariant_normalize`` with a hand-written backward. At level 1 it runs on
+    full-resolution maps, where autograd's chain of a dozen elementwise gradients was about half
+    of the encoder's training time (docs/performance.md). With y = (x - mean) * inv,
+    inv = 1 / (var + eps), r = 1 / sqrt(max(sum_c y^2, eps)) and z = y r:
+    g_y = r g_z - y r^3 sum_c(g_z y)  (second term only where sum_c y^2 > eps),
+    g_d = inv g_y - (2 / N) y sum_pixels(g_y y),  g_x = g_d - mean_pixels(g_d)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, eps: float) -> torch.Tensor:
+        mean = x.mean(dim=(2, 3), keepdim=True)
+        centred = x - mean
+        inv = 1.0 / ((centred * centred).mean(dim=(2, 3), keepdim=True) + eps)
+        y = centred * inv
+        squares = (y * y).sum(dim=1, keepdim=True)
+        r = 1.0 / torch.sqrt(torch.clamp(squares, min=eps))
+        ctx.save_for_backward(y, inv, r, squares > eps)
+        return y * r
+
+    @staticmethod
+    def backward(ctx, grad_z: torch.Tensor):
+        y, inv, r, unclamped = ctx.saved_tensors
+        pixels = y.shape[2] * y.shape[3]
+        along_y = (grad_z * y).sum(dim=1, keepdim=True)
+        grad_y = grad_z * r - y * (r * r * r * along_y * unclamped)
+        grad_d = grad_y * inv - y * ((2.0 / pixels) * (grad_y * y).sum(dim=(2, 3), keepdim=True))
+        return grad_d - grad_d.mean(dim=(2, 3), keepdim=True), None
 
 
 class DomainInvariantNorm(nn.Module):

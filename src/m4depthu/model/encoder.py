@@ -14,6 +14,10 @@ from m4depthu.model.fused_conv import conv_leaky_relu
 from m4depthu.model.init import he_normal_truncated_
 
 DEFAULT_ENCODER_CHANNELS = (16, 32, 64, 96, 128, 192)
+# When training on CPU, run the encoder in channels-last (NHWC) layout: oneDNN's backward of its
+# few-channel convolutions is 2-3x faster there (docs/performance.md); inference is as fast in
+# either layout. The features are handed on in NCHW; the values are equal up to float rounding.
+TRAIN_CHANNELS_LAST_ON_CPU = True
 
 
 class FeaturePyramidEncoder(nn.Module):
@@ -33,12 +37,13 @@ class FeaturePyramidEncoder(nn.Module):
     def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
         """(B, 3, H, W) RGB -> list of features, finest (level 1) first."""
         features = []
-        x = image
+        channels_last = TRAIN_CHANNELS_LAST_ON_CPU and image.device.type == "cpu" and torch.is_grad_enabled()
+        x = image.contiguous(memory_format=torch.channels_last) if channels_last else image
         for index, (conv_a, conv_b) in enumerate(zip(self.conv_s1, self.conv_s2)):
             if index == 0 and self.dinl is not None:
                 x = F.leaky_relu(self.dinl(conv_a(x)), 0.1)
             else:
                 x = conv_leaky_relu(conv_a, x, 0.1)
             x = conv_leaky_relu(conv_b, pad_tf_same(x, 3, 2), 0.1)
-            features.append(x)
+            features.append(x.contiguous() if channels_last else x)
         return features
