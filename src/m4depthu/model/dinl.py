@@ -51,6 +51,9 @@ class _DomainInvariantNormalize(torch.autograd.Function):
     def backward(ctx, grad_z: torch.Tensor):
         y, inv, r, unclamped = ctx.saved_tensors
         pixels = y.shape[2] * y.shape[3]
+        # elementwise ops on mixed layouts (channels-last y, NCHW gradient) take a slow strided path
+        layout = torch.channels_last if y.is_contiguous(memory_format=torch.channels_last) and not y.is_contiguous() else torch.contiguous_format
+        grad_z = grad_z.contiguous(memory_format=layout)
         along_y = (grad_z * y).sum(dim=1, keepdim=True)
         grad_y = grad_z * r - y * (r * r * r * along_y * unclamped)
         grad_d = grad_y * inv - y * ((2.0 / pixels) * (grad_y * y).sum(dim=(2, 3), keepdim=True))
