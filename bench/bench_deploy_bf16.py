@@ -2,6 +2,7 @@
 
     python bench/bench_deploy_bf16.py --checkpoints outputs/.../last.ckpt [more.ckpt ...]
     python bench/bench_deploy_bf16.py --threads 1 --name deploy_bf16_1thread --skip-accuracy
+    python bench/bench_deploy_bf16.py --device cuda --precision fp16 --skip-accuracy   # GPU
 
 Speed: streaming inference (batch 1) at each --sizes, random weights (seed 0), one float32 and one
 bf16-refiner network (``m4depthu.inference.precision``) fed interleaved frames (each with its own
@@ -33,22 +34,20 @@ REPO = Path(__file__).resolve().parents[1]
 REPORTED = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta1")
 
 
-def speed(height: int, width: int, frames: int) -> dict:
-    exact = build("cpu")
-    reduced = set_refiner_precision(copy.deepcopy(exact), "bf16")
-    streams = {"float32": Streamer(exact, height, width, "cpu"), "bf16": Streamer(reduced, height, width, "cpu")}
+def speed(height: int, width: int, frames: int, device: str = "cpu", precision: str = "bf16") -> dict:
+    exact = build(device)
+    reduced = set_refiner_precision(copy.deepcopy(exact), precision)
+    streams = {"float32": Streamer(exact, height, width, device), precision: Streamer(reduced, height, width, device)}
     for s in streams.values():  # warm-up: the first frame (prior only) and one continuation frame
         s()
         s()
     samples: dict[str, list[float]] = {name: [] for name in streams}
     for _ in range(frames):
         for name, s in streams.items():
-            t0 = time.perf_counter()
-            s()
-            samples[name].append(time.perf_counter() - t0)
+            samples[name] += bc.time_calls(s, 1, warmup=0, device=device)
     result = {name: bc.quantiles(v) for name, v in samples.items()}
-    return {"size": f"{height}x{width}", "seconds": result, "speedup_median": result["float32"]["median"] / result["bf16"]["median"],
-            "load_average": bc.load_average()}
+    return {"size": f"{height}x{width}", "device": device, "precision": precision, "seconds": result,
+            "speedup_median": result["float32"]["median"] / result[precision]["median"], "load_average": bc.load_average()}
 
 
 def accuracy(checkpoint: Path, output_dir: Path) -> dict:
@@ -73,21 +72,23 @@ def main() -> None:
     parser.add_argument("--sizes", nargs="+", default=["384x384", "256x768", "384x512"])
     parser.add_argument("--frames", type=int, default=10, help="timed frames per variant and size")
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--device", default="cpu", help="speed part only; the accuracy part runs eval on the CPU")
+    parser.add_argument("--precision", default="bf16", choices=["bf16", "fp16"], help="speed part (fp16: CUDA)")
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
     parser.add_argument("--name", default="deploy_bf16")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    report = {"machine": bc.machine_info("cpu"), "speed": [], "accuracy": []}
+    report = {"machine": bc.machine_info(args.device), "speed": [], "accuracy": []}
     print(f"machine: {report['machine']['cpu_model']}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
     if not args.skip_speed:
         for size in args.sizes:
-            r = speed(*bc.parse_size(size), args.frames)
+            r = speed(*bc.parse_size(size), args.frames, args.device, args.precision)
             report["speed"].append(r)
-            s = r["seconds"]
-            print(f"{size}: float32 {s['float32']['median'] * 1e3:.0f} ms (p10 {s['float32']['p10'] * 1e3:.0f}, p90 {s['float32']['p90'] * 1e3:.0f}), "
-                  f"bf16 {s['bf16']['median'] * 1e3:.0f} ms (p10 {s['bf16']['p10'] * 1e3:.0f}, p90 {s['bf16']['p90'] * 1e3:.0f}): "
+            s, p = r["seconds"], args.precision
+            print(f"{size}: float32 {s['float32']['median'] * 1e3:.1f} ms (p10 {s['float32']['p10'] * 1e3:.1f}, p90 {s['float32']['p90'] * 1e3:.1f}), "
+                  f"{p} {s[p]['median'] * 1e3:.1f} ms (p10 {s[p]['p10'] * 1e3:.1f}, p90 {s[p]['p90'] * 1e3:.1f}): "
                   f"x{r['speedup_median']:.2f}, load {r['load_average']}")
     if not args.skip_accuracy:
         for k, checkpoint in enumerate(args.checkpoints):

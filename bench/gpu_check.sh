@@ -29,6 +29,8 @@ run 30 nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --f
 run 30 "$PY" -c "import torch; print(torch.__version__, torch.version.cuda, torch.cuda.is_available(), torch.cuda.get_device_name(0))"
 # Streaming inference, batch 1, the three sizes, float32 and AMP (fp16), 30 timed frames each.
 run 150 "$PY" bench/bench_inference.py --device cuda --amp --frames 30 --profile --name inference_cuda
+# Deploy path: fp16 refiners (m4depthu.inference.precision) against float32, interleaved.
+run 90 "$PY" bench/bench_deploy_bf16.py --device cuda --precision fp16 --skip-accuracy --frames 30 --name deploy_fp16_cuda
 # Training step, seq 4, batch 1 and 3 at 384x384, float32 and AMP.
 run 200 "$PY" bench/bench_training.py --device cuda --amp --iterations 5 --warmup 2 --name training_cuda
 # Larger training batches (where the GPU is meant to be used): memory and throughput.
