@@ -7,10 +7,10 @@
 # synthetic test set). Run it on an otherwise idle machine: with 2 threads, a second CPU-bound
 # process on a 2-core machine slows every frame 25-50x (docs/performance.md, "Machine").
 set -eu
-cd "$(dirname "$0")"
 PY=${PYTHON:-python}
 CKPTS=()
-for c in "$@"; do CKPTS+=("$(realpath "$c")"); done
+for c in "$@"; do CKPTS+=("$(realpath -e "$c")"); done  # before the cd: paths relative to the caller
+cd "$(dirname "$0")"
 uptime
 "$PY" bench_inference.py --frames 12 --ab --profile --amp                      # -> results/inference_cpu.json
 "$PY" bench_inference.py --threads 1 --sizes 384x384 --frames 10 --ab --name inference_cpu_1thread

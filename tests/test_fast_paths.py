@@ -64,6 +64,15 @@ def test_fused_path_is_not_taken_where_it_cannot_be():
         assert can_fuse(conv, x) == fused_conv._AVAILABLE
         assert not can_fuse(conv, x.double())
         assert not can_fuse(torch.nn.Conv2d(4, 4, 3, padding="same"), x)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            assert not can_fuse(conv, x)  # autocast would not apply to the fused kernel
+        from torch.utils.flop_counter import FlopCounterMode
+
+        counter = FlopCounterMode(display=False)
+        with counter:
+            assert not can_fuse(conv, x)
+            conv_leaky_relu(conv, x)
+        assert counter.get_total_flops() == 2 * 4 * 4 * 9 * 64  # FLOPs of the plain conv, counted
         saved = fused_conv.FUSE_ON_CPU
         fused_conv.FUSE_ON_CPU = False
         try:

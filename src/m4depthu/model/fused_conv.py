@@ -6,9 +6,10 @@ floats per layer) that pass costs as much as a fifth of the convolution itself o
 registers, with the same float32 arithmetic, so the fused and the unfused results are equal.
 
 The fused kernel (``torch.ops.mkldnn._convolution_pointwise``, the one Inductor's CPU backend
-uses) has no autograd formula and no ONNX symbolic: it is used only when no gradient is recorded,
-outside ONNX export and ``torch.compile`` tracing, on CPU tensors of float32 or bfloat16, and when
-PyTorch is built with oneDNN. Everything else takes ``leaky_relu(conv(x))``.
+uses) has no autograd formula, no ONNX symbolic, no autocast rule and no FLOP formula: it is used
+only when no gradient is recorded, outside ONNX export, ``torch.compile`` tracing, CPU autocast and
+dispatch modes (``FlopCounterMode``), on CPU tensors of float32 or bfloat16, and when PyTorch is
+built with oneDNN. Everything else takes ``leaky_relu(conv(x))``.
 """
 
 from __future__ import annotations
@@ -21,6 +22,16 @@ from torch import nn
 FUSE_ON_CPU = True
 
 _FUSABLE_DTYPES = (torch.float32, torch.bfloat16)
+
+
+def _dispatch_mode_active() -> bool:
+    """A TorchDispatchMode (FlopCounterMode, fake tensors, ...) is active: it may not know the
+    fused kernel (FlopCounterMode would count no FLOPs for it), so the plain ops are used."""
+    try:
+        from torch.utils._python_dispatch import _get_current_dispatch_mode
+    except ImportError:  # pragma: no cover - private API moved
+        return False
+    return _get_current_dispatch_mode() is not None
 
 
 def _fused_kernel_available() -> bool:
@@ -44,6 +55,8 @@ def can_fuse(conv: nn.Conv2d, x: torch.Tensor) -> bool:
         and not torch.onnx.is_in_onnx_export()
         and not torch.jit.is_tracing()
         and not torch.compiler.is_compiling()
+        and not torch.is_autocast_enabled("cpu")  # autocast does not cast the fused kernel's inputs
+        and not _dispatch_mode_active()
     )
 
 
