@@ -31,7 +31,7 @@ from m4depthu.evaluation.run import evaluate
 from m4depthu.inference.precision import set_refiner_precision
 
 REPO = Path(__file__).resolve().parents[1]
-REPORTED = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta1")
+REPORTED = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
 
 
 def speed(height: int, width: int, frames: int, device: str = "cpu", precision: str = "bf16") -> dict:

@@ -134,8 +134,14 @@ def test_bf16_refiners_only_and_close_to_float32():
         reduced = set_refiner_precision(copy.deepcopy(exact), "bf16")
     assert refiner_precision(reduced) == "bf16"
     dtypes = {name: p.dtype for name, p in reduced.named_parameters()}
-    assert all((d is torch.bfloat16) == (".refiner." in name) for name, d in dtypes.items())
-    assert any(".refiner." in name for name in dtypes) and any(".refiner." not in name for name in dtypes)
+
+    def output_conv(name):  # the last conv of each head writes the outputs: kept in float32
+        return any(f".refiner.{head}.{len(getattr(reduced.levels[0].refiner, head)) - 1}." in name
+                   for head in ("parallax_head", "uncertainty_head"))
+
+    assert all((d is torch.bfloat16) == (".refiner." in name and not output_conv(name)) for name, d in dtypes.items())
+    assert sum(d is torch.bfloat16 for d in dtypes.values()) == 2 * 6 * len(reduced.levels)  # 6 trunk convs, weight + bias
+    assert sum(output_conv(name) for name in dtypes) == 4 * len(reduced.levels)
     a, b = _stream(exact), _stream(reduced)
     for t, (x, y) in enumerate(zip(a, b)):
         assert y.dtype is torch.float32 and y.shape == x.shape

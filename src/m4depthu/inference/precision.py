@@ -1,13 +1,16 @@
 """Numeric precision of a deployed network: the exact float32 path, or reduced-precision refiners.
 
 ``"float32"`` is the exact path (the one the golden tests check). ``"bf16"`` / ``"fp16"`` convert
-the parameters of every decoder level's refiner (96 % of the network's FLOPs) to bfloat16 /
-float16; the refiner casts its input to that dtype and its outputs back to float32, so the
-encoder, the feature normalisation, both cost volumes, the geometry and the recurrent state stay
-in float32. That keeps the parts to which the estimate is most sensitive (the cost volumes, see
-docs/fidelity.md) exact while the convolutions run on the bf16 units (AMX / AVX512-BF16 on
-recent x86 CPUs) or half-precision tensor cores. Measured speed and accuracy cost:
-docs/performance.md ("Deploy path").
+the convolutions of every decoder level's refiner (96 % of the network's FLOPs) to bfloat16 /
+float16, except the last convolution of each head: those write the log-parallax, the level
+memory and the log-uncertainty, and rounding them to 8 mantissa bits moved the depth of a trained
+network by up to 0.8 % per frame (AbsRel changed by 4 % on the synthetic test set, 0.5 % with
+those two convolutions in float32; their cost is negligible). Each conv casts its input to its
+own dtype and the refiner returns float32, so the encoder, the feature normalisation, both cost
+volumes, the geometry and the recurrent state stay in float32 too: the parts to which the
+estimate is most sensitive (the cost volumes, see docs/fidelity.md) are exact while the bulk of
+the convolutions runs on the bf16 units (AMX / AVX512-BF16 on recent x86 CPUs) or half-precision
+tensor cores. Measured speed and accuracy cost: docs/performance.md ("Deploy path").
 
 * ``bf16``: CPU with AMX or AVX512-BF16 (elsewhere it is emulated and slower than float32:
   a warning says so), or a GPU with bfloat16 support.
@@ -63,7 +66,10 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
             stacklevel=2,
         )
     for level in net.levels:
-        level.refiner.to(dtype)
+        refiner = level.refiner
+        output_convs = (refiner.parallax_head[-1], refiner.uncertainty_head[-1])
+        for conv in (*refiner.trunk, *refiner.parallax_head, *refiner.uncertainty_head):
+            conv.to(torch.float32 if conv in output_convs else dtype)
     return net
 
 

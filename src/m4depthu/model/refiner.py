@@ -44,19 +44,19 @@ class ParallaxRefiner(nn.Module):
     @staticmethod
     def _run(layers: nn.ModuleList, x: torch.Tensor, last_activation: bool) -> torch.Tensor:
         for index, conv in enumerate(layers):
+            x = x.to(conv.weight.dtype)  # each conv runs in its parameters' dtype (no-op in float32)
             x = conv_leaky_relu(conv, x, 0.1) if last_activation or index < len(layers) - 1 else conv(x)
         return x
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(B, C_in, h, w) -> (raw log-parallax (B,1,h,w), memory (B,4,h,w), raw log-uncertainty (B,1,h,w)).
 
-        The convolutions run in the dtype of this module's parameters (float32 unless a
-        reduced-precision deploy path converted them, ``m4depthu.inference.precision``); the
+        Each convolution runs in the dtype of its own parameters (all float32 unless a
+        reduced-precision deploy path converted some, ``m4depthu.inference.precision``); the
         outputs come back in the dtype of ``x``.
         """
-        compute_dtype = self.trunk[0].weight.dtype
         out_dtype = x.dtype
-        trunk = self._run(self.trunk, x.to(compute_dtype), last_activation=True)
+        trunk = self._run(self.trunk, x, last_activation=True)
         parallax = self._run(self.parallax_head, trunk, last_activation=False).to(out_dtype)
         uncertainty = self._run(self.uncertainty_head, trunk, last_activation=False).to(out_dtype)
         return parallax[:, :1], parallax[:, 1:], uncertainty
