@@ -173,12 +173,18 @@ def main() -> None:
     parser.add_argument("--amp", action="store_true", help="also run under autocast (fp16 + GradScaler on CUDA, bf16 on CPU)")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--name", default=None, help="results/<name>.json (default training_<device>)")
+    parser.add_argument("--keep-freed-memory", action="store_true",
+                        help="m4depthu.training.host_memory.keep_freed_memory() first, as train.py does (compare in separate processes)")
     parser.add_argument("--ab", action="store_true", help="interleaved A/B of the training-step optimisations (CPU, first batch size)")
     args = parser.parse_args()
+    if args.keep_freed_memory:
+        from m4depthu.training.host_memory import keep_freed_memory
+
+        print(f"keep_freed_memory: {keep_freed_memory()}")
     if args.threads:
         torch.set_num_threads(args.threads)
     height, width = bc.parse_size(args.size)
-    report = {"machine": bc.machine_info(args.device), "ceiling_before": bc.matmul_ceiling(device=args.device), "results": []}
+    report = {"keep_freed_memory": args.keep_freed_memory, "machine": bc.machine_info(args.device), "ceiling_before": bc.matmul_ceiling(device=args.device), "results": []}
     print(f"machine: {report['machine']['cpu_model']}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
     print(f"float32 matmul ceiling: {report['ceiling_before']['gflops_median']:.1f} GFLOP/s")
     for batch_size in args.batches:

@@ -16,6 +16,9 @@ task_name: train
 seed: 42
 # Resume: a checkpoint path, "auto" (the newest last.ckpt under this task's outputs), or null.
 ckpt_path: null
+# Linux/glibc: keep freed host memory in the process instead of returning it to the kernel after
+# every step (CPU training steps ~15 % faster with 2 threads, ~100 MB more RSS; docs/performance.md).
+keep_freed_memory: true
 # After training, evaluate the best checkpoint (by the monitored validation metric) on data's test split.
 test: true
 tags: [dev]

@@ -11,6 +11,7 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
+from m4depthu.training.host_memory import keep_freed_memory
 from m4depthu.training.report import markdown_table, plain_metrics, print_table, write_json, write_text_atomic
 
 
@@ -49,6 +50,8 @@ def build_module(cfg: DictConfig, run_config: dict | None = None):
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit, then (``cfg.test``) evaluate the best checkpoint; returns the test metrics."""
     offline_by_default()
+    if cfg.get("keep_freed_memory", True):
+        keep_freed_memory()
     L.seed_everything(cfg.seed, workers=True)
     output_dir = Path(cfg.paths.output_dir)
     run_config = OmegaConf.to_container(cfg, resolve=True)
