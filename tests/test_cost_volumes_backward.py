@@ -133,3 +133,15 @@ def test_dinl_backward_matches_autograd():
     finally:
         dinl.CUSTOM_BACKWARD = True
     torch.testing.assert_close(custom_grad, plain_grad, rtol=1e-10, atol=1e-12)
+
+
+def test_sncv_backward_with_channels_last_features():
+    torch.manual_seed(6)
+    base = torch.randn(1, 4, 6, 7, dtype=torch.float64)
+    grads = []
+    for layout in (torch.contiguous_format, torch.channels_last):
+        features = base.contiguous(memory_format=layout).requires_grad_()
+        out = spatial_neighbourhood_cost_volume(features, 2, 2)
+        grads.append(torch.autograd.grad(out, features, torch.ones_like(out))[0])
+    assert grads[0].abs().max() > 0
+    torch.testing.assert_close(grads[1], grads[0], rtol=1e-12, atol=1e-12)

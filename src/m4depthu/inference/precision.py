@@ -3,9 +3,9 @@
 ``"float32"`` is the exact path (the one the golden tests check). ``"bf16"`` / ``"fp16"`` convert
 the convolutions of every decoder level's refiner (96 % of the network's FLOPs) to bfloat16 /
 float16, except the last convolution of each head: those write the log-parallax, the level
-memory and the log-uncertainty, and rounding them to 8 mantissa bits moved the depth of a trained
-network by up to 0.8 % per frame (AbsRel changed by 4 % on the synthetic test set, 0.5 % with
-those two convolutions in float32; their cost is negligible). Each conv casts its input to its
+memory and the log-uncertainty, and rounding a log-parallax to 8 mantissa bits is an error of up
+to 0.8 % in parallax (half an ulp for |log| in [2, 4)): a trained network's AbsRel changed by 4 %
+on the synthetic test set, by 0.5 % with those two convolutions in float32 (negligible FLOPs). Each conv casts its input to its
 own dtype and the refiner returns float32, so the encoder, the feature normalisation, both cost
 volumes, the geometry and the recurrent state stay in float32 too: the parts to which the
 estimate is most sensitive (the cost volumes, see docs/fidelity.md) are exact while the bulk of

@@ -164,7 +164,8 @@ class _SNCVFunction(torch.autograd.Function):
         group_size = channels // groups
         # through the LeakyReLU, and the 1/group_size of the mean
         grad_pre = torch.where(pre > 0, grad_output, grad_output * 0.1) / group_size  # (B, 49, G, H, W)
-        grad = torch.zeros_like(features).reshape(batch, groups, group_size, height, width)
+        # a fresh contiguous buffer: the in-place adds below must not land in a reshape copy
+        grad = features.new_zeros(batch, groups, group_size, height, width)
         f = features.reshape(batch, groups, group_size, height, width)
         for index, mirror, dy, dx, (y0, y1, x0, x1) in _sncv_offsets(height, width, search_range):
             if y1 <= y0 or x1 <= x0:
