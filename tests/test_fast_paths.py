@@ -200,3 +200,19 @@ def test_channels_last_encoder_training_equals_nchw():
     assert scale > 0
     for a, b in zip(results[True][1], results[False][1]):
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5 * scale)
+
+
+def test_refiner_under_autocast_leaves_the_casts_to_autocast():
+    """Under autocast the refiner adds no casts of its own: the outputs are what autocast's convs
+    give (bf16), exactly as with plain conv + LeakyReLU layers."""
+    torch.manual_seed(0)
+    refiner = ParallaxRefiner(12)
+    x = torch.randn(1, 12, 8, 8)
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        parallax, memory, uncertainty = refiner(x)
+        h = x
+        for conv in refiner.trunk:
+            h = F.leaky_relu(conv(h), 0.1)
+        expected = refiner.parallax_head[0](h)
+    assert parallax.dtype == memory.dtype == uncertainty.dtype == torch.bfloat16
+    torch.testing.assert_close(parallax, expected[:, :1], rtol=0, atol=0)

@@ -24,6 +24,14 @@ FUSE_ON_CPU = True
 _FUSABLE_DTYPES = (torch.float32, torch.bfloat16)
 
 
+def autocast_enabled(device_type: str) -> bool:
+    """``torch.is_autocast_enabled(device_type)`` (torch >= 2.4), with the torch 2.3 spellings."""
+    try:
+        return torch.is_autocast_enabled(device_type)
+    except TypeError:  # torch 2.3: no device argument
+        return torch.is_autocast_cpu_enabled() if device_type == "cpu" else torch.is_autocast_enabled()
+
+
 def _dispatch_mode_active() -> bool:
     """A TorchDispatchMode (FlopCounterMode, fake tensors, ...) is active: it may not know the
     fused kernel (FlopCounterMode would count no FLOPs for it), so the plain ops are used."""
@@ -55,7 +63,7 @@ def can_fuse(conv: nn.Conv2d, x: torch.Tensor) -> bool:
         and not torch.onnx.is_in_onnx_export()
         and not torch.jit.is_tracing()
         and not torch.compiler.is_compiling()
-        and not torch.is_autocast_enabled("cpu")  # autocast does not cast the fused kernel's inputs
+        and not autocast_enabled("cpu")  # autocast does not cast the fused kernel's inputs
         and not _dispatch_mode_active()
     )
 

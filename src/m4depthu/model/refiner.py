@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from m4depthu.model.fused_conv import conv_leaky_relu
+from m4depthu.model.fused_conv import autocast_enabled, conv_leaky_relu
 from m4depthu.model.init import he_normal_truncated_
 
 _BASE_CHANNELS = (128, 128, 96, 64, 32, 16)
@@ -43,8 +43,10 @@ class ParallaxRefiner(nn.Module):
 
     @staticmethod
     def _run(layers: nn.ModuleList, x: torch.Tensor, last_activation: bool) -> torch.Tensor:
+        autocast = autocast_enabled(x.device.type)  # then autocast picks the conv dtype itself
         for index, conv in enumerate(layers):
-            x = x.to(conv.weight.dtype)  # each conv runs in its parameters' dtype (no-op in float32)
+            if x.dtype != conv.weight.dtype and not autocast:
+                x = x.to(conv.weight.dtype)  # each conv runs in its parameters' dtype
             x = conv_leaky_relu(conv, x, 0.1) if last_activation or index < len(layers) - 1 else conv(x)
         return x
 
@@ -57,6 +59,8 @@ class ParallaxRefiner(nn.Module):
         """
         out_dtype = x.dtype
         trunk = self._run(self.trunk, x, last_activation=True)
-        parallax = self._run(self.parallax_head, trunk, last_activation=False).to(out_dtype)
-        uncertainty = self._run(self.uncertainty_head, trunk, last_activation=False).to(out_dtype)
+        parallax = self._run(self.parallax_head, trunk, last_activation=False)
+        uncertainty = self._run(self.uncertainty_head, trunk, last_activation=False)
+        if not autocast_enabled(x.device.type):
+            parallax, uncertainty = parallax.to(out_dtype), uncertainty.to(out_dtype)
         return parallax[:, :1], parallax[:, 1:], uncertainty
