@@ -123,7 +123,22 @@ def test_precision_names_and_errors():
     with pytest.raises(ValueError, match="'fp16' is for CUDA"):
         set_refiner_precision(net, "fp16")
     assert refiner_precision(net) == "float32"
-    assert cpu_has_native_bf16() in (True, False, None)
+
+
+def test_bf16_support_is_read_from_cpuinfo_and_a_missing_unit_warns(tmp_path, monkeypatch):
+    import m4depthu.inference.precision as precision
+
+    with_amx, without = tmp_path / "amx", tmp_path / "plain"
+    with_amx.write_text("flags\t\t: fpu sse2 avx512f amx_bf16 amx_tile\n")
+    without.write_text("flags\t\t: fpu sse2 avx2 avx512f\n")
+    assert cpu_has_native_bf16(with_amx) is True
+    assert cpu_has_native_bf16(without) is False
+    assert cpu_has_native_bf16(tmp_path / "missing") is None
+    net = M4DepthU(levels=3, encoder_channels=(8, 8, 8))
+    monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: False)
+    with pytest.warns(RuntimeWarning, match="without AMX or AVX512-BF16"):
+        set_refiner_precision(net, "bf16")
+    assert refiner_precision(net) == "bf16"  # a warning, not a refusal
 
 
 def test_bf16_refiners_only_and_close_to_float32():

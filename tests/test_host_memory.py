@@ -44,6 +44,6 @@ def test_freed_blocks_are_reused_without_page_faults():
     assert kept_faults < 1_000
 
 
-def test_returns_a_bool_and_is_idempotent():
-    assert keep_freed_memory() in (True, False)
-    assert keep_freed_memory() == keep_freed_memory()
+def test_other_platforms_are_left_alone(monkeypatch):
+    monkeypatch.setattr(sys, "platform", "darwin")
+    assert keep_freed_memory() is False

@@ -37,11 +37,11 @@ def precision_dtype(precision: str) -> torch.dtype:
     return _DTYPES[precision]
 
 
-def cpu_has_native_bf16() -> bool | None:
-    """True if the CPU reports AMX-BF16 or AVX512-BF16 (Linux /proc/cpuinfo), False if it does
-    not, None if unknown (no /proc/cpuinfo)."""
+def cpu_has_native_bf16(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
+    """True if the CPU reports AMX-BF16 or AVX512-BF16 (Linux ``/proc/cpuinfo`` flags), False if
+    it does not, None if unknown (no such file)."""
     try:
-        flags = Path("/proc/cpuinfo").read_text().split()
+        flags = Path(cpuinfo).read_text().split()
     except OSError:
         return None
     return "amx_bf16" in flags or "avx512_bf16" in flags

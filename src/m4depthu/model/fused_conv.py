@@ -32,14 +32,16 @@ def autocast_enabled(device_type: str) -> bool:
         return torch.is_autocast_cpu_enabled() if device_type == "cpu" else torch.is_autocast_enabled()
 
 
+try:
+    from torch.utils._python_dispatch import _get_current_dispatch_mode
+except ImportError:  # pragma: no cover - private API moved
+    _get_current_dispatch_mode = None
+
+
 def _dispatch_mode_active() -> bool:
     """A TorchDispatchMode (FlopCounterMode, fake tensors, ...) is active: it may not know the
     fused kernel (FlopCounterMode would count no FLOPs for it), so the plain ops are used."""
-    try:
-        from torch.utils._python_dispatch import _get_current_dispatch_mode
-    except ImportError:  # pragma: no cover - private API moved
-        return False
-    return _get_current_dispatch_mode() is not None
+    return _get_current_dispatch_mode is not None and _get_current_dispatch_mode() is not None
 
 
 def _fused_kernel_available() -> bool:
