@@ -1,3 +1,7 @@
+defaults:
+  - optimizer: keras_adam  # the reference's Keras Adam; model/optimizer=adam for torch.optim.Adam
+  - scheduler: constant    # the reference's constant rate; model/scheduler=warmup_cosine for short runs
+
 _target_: m4depthu.training.module.M4DepthULitModule
 net:
   _target_: m4depthu.model.M4DepthU
@@ -10,12 +14,8 @@ net:
   normalize_features: true
   subdivide_features: true
   use_level_memory: true
-optimizer:
-  _target_: torch.optim.Adam
-  _partial_: true
-  lr: 1.0e-4
-  eps: 1.0e-7  # Keras' default epsilon, as the reference (PyTorch's default is 1e-8)
 val_dataset_name: ${data.val_kind}  # null = same rules as the test set
 test_dataset_name: ${data.kind}
 picture_every_n_steps: 500
-val_ause_stride: 1  # validation windows restart every 4 frames; the test protocol keeps the reference's 4
+val_ause_stride: 4  # the test protocol's every-4th-frame AuSE (validation streams whole trajectories); 1 with data.val_seq_len=4
+test_random_ause: ${test_baselines}  # test table: also the AuSE of a random ordering of the same predictions
