@@ -10,6 +10,9 @@ defaults:
   - trainer: default
   - paths: default
   - hydra: default
+  # Each training dataset brings its default schedule (steps, validation cadence): schedule/<data>.yaml
+  # (data=midair: the paper's 250k steps; data=synthetic: minutes on a CPU). trainer.* overrides win.
+  - optional schedule: ${data}
   - experiment: null
 
 task_name: train
@@ -21,4 +24,7 @@ ckpt_path: null
 keep_freed_memory: true
 # After training, evaluate the best checkpoint (by the monitored validation metric) on data's test split.
 test: true
+# Also test the untrained network of this seed and report the AuSE of a random ordering of each
+# model's predictions (set per data set by schedule/<data>.yaml: on for the synthetic default).
+test_baselines: false
 tags: [dev]

@@ -166,3 +166,33 @@ def test_bad_inputs():
         p.update(x, torch.ones(2, 1, 4, 5), x, [False, False])
     with pytest.raises(ValueError, match="ause_stride"):
         EvaluationProtocol(ause_stride=0)
+
+
+def test_random_ordering_ause_is_the_same_pixels_under_a_seeded_random_uncertainty():
+    n = 8
+    est, unc, gt = _frames(n, h=32, w=32)
+    new_traj = [i == 0 for i in range(n)]
+    p = EvaluationProtocol(kitti_like=False, ause_stride=1, random_ause=True)
+    _feed(p, est, unc, gt, new_traj)
+    out = p.compute()
+    # By hand: the same half-resolution pixels, uncertainty drawn from a generator seeded 0.
+    reference = SparsificationAuSE()
+    gen = torch.Generator().manual_seed(0)
+    for i in range(1, n):
+        e, g, valid = _clip(est[i : i + 1], gt[i : i + 1])
+        half = lambda x: F.interpolate(x, size=(16, 16), mode="nearest-exact")  # noqa: E731
+        reference.update(half(e), half(g), torch.rand((1, 1, 16, 16), generator=gen), half(valid.float()) > 0.5)
+    assert reference.num_pixels > 999
+    expected = reference.compute()
+    for name in ("AbsRel", "RMSE_log", "Delta"):
+        assert float(out[f"RandomAuSE_{name}"]) == pytest.approx(float(expected[f"AuSE_{name}"]), rel=1e-6)
+    # An uncertainty equal to the error ranks like the oracle: far below the random ordering.
+    oracle = EvaluationProtocol(kitti_like=False, ause_stride=1, random_ause=True)
+    _feed(oracle, est, (est - gt).abs() / gt.clamp_min(1e-3), gt, new_traj)
+    ranked = oracle.compute()
+    assert float(ranked["AuSE_AbsRel"]) < 0.2 * float(ranked["RandomAuSE_AbsRel"])
+    # reset() restarts the random stream: the same frames give the same value again.
+    p.reset()
+    _feed(p, est, unc, gt, new_traj)
+    assert float(p.compute()["RandomAuSE_AbsRel"]) == float(out["RandomAuSE_AbsRel"])
+    assert "RandomAuSE_AbsRel" not in EvaluationProtocol(kitti_like=False).compute()

@@ -40,7 +40,7 @@ def _fit(cfg, max_steps, ckpt_path=None, callbacks=()):
     module = build_module(cfg)
     checkpoint = hydra.utils.instantiate(cfg.callbacks.model_checkpoint)
     trainer = L.Trainer(
-        accelerator="cpu", max_steps=max_steps, limit_train_batches=2, limit_val_batches=2, val_check_interval=1.0,
+        accelerator="cpu", max_steps=max_steps, limit_train_batches=2, limit_val_batches=12, val_check_interval=1.0,
         check_val_every_n_epoch=1, logger=False, enable_progress_bar=False, enable_model_summary=False,
         callbacks=[checkpoint, *callbacks], default_root_dir=cfg.paths.output_dir, num_sanity_val_steps=0,
     )
@@ -51,12 +51,14 @@ def _fit(cfg, max_steps, ckpt_path=None, callbacks=()):
 def test_seeded_runs_are_reproducible_and_resume_continues_exactly(tmp_path):
     record_a, record_b = RecordLosses(), RecordLosses()
     trainer_a, module_a = _fit(compose_train(tmp_path / "a"), 4, callbacks=[record_a])
-    # Checkpoint selection: the best of the validated checkpoints by the pooled AuSE on AbsRel.
+    # Checkpoint selection (the synthetic default): the lowest AbsRel + pooled AuSE on AbsRel.
     selection = trainer_a.checkpoint_callback
-    assert selection.monitor == "val/AuSE_AbsRel" and selection.mode == "min"
+    assert selection.monitor == "val/AbsRel_plus_AuSE" and selection.mode == "min"
     scores = {path: float(score) for path, score in selection.best_k_models.items()}
     assert len(scores) == 2 and all(torch.isfinite(torch.tensor(list(scores.values()))))
     assert selection.best_model_path == min(scores, key=scores.get)
+    logged = trainer_a.callback_metrics
+    assert float(logged["val/AbsRel_plus_AuSE"]) == pytest.approx(float(logged["val/AbsRel"]) + float(logged["val/AuSE_AbsRel"]))
     _, module_b = _fit(compose_train(tmp_path / "b"), 4, callbacks=[record_b])
     assert len(record_a.losses) == 4
     assert record_a.losses == record_b.losses  # same seed -> same loss curve on CPU

@@ -51,6 +51,10 @@ class EvaluationProtocol(nn.Module):
             always uses the eval-mode g, e, valid.
         robustmvd_ause: also feed a :class:`RobustMVDAuSE` with the AuSE frames
             (e, g·valid, u), at the AuSE resolution.
+        random_ause: also compute the AuSE of the same predictions ordered by a random
+            uncertainty (uniform, seeded at every :meth:`reset`): ``RandomAuSE_AbsRel``,
+            ``RandomAuSE_RMSE_log``, ``RandomAuSE_Delta``. A learned uncertainty is informative
+            only where its AuSE is well below these (the AuSE is 0 for the oracle ordering).
         rmse_log_mask, empty_image: passed to :class:`EigenDepthMetrics`.
     """
 
@@ -67,6 +71,7 @@ class EvaluationProtocol(nn.Module):
         robustmvd_ause: bool = False,
         rmse_log_mask: Literal["reference", "valid"] = "reference",
         empty_image: Literal["zero", "skip"] = "zero",
+        random_ause: bool = False,
     ) -> None:
         super().__init__()
         if masking not in ("eval", "validation"):
@@ -89,6 +94,8 @@ class EvaluationProtocol(nn.Module):
         self.eigen = EigenDepthMetrics(**self._eigen_kwargs)
         self.ause = SparsificationAuSE()
         self.rmvd = RobustMVDAuSE() if robustmvd_ause else None
+        self.random_ause = SparsificationAuSE() if random_ause else None
+        self._random: torch.Generator | None = None
         self._traj: dict[str, EigenDepthMetrics] = {}
         self.frame_index = 0  # running index i of the next frame
 
@@ -187,6 +194,8 @@ class EvaluationProtocol(nn.Module):
                 self.ause.update(es, gs, us, vs)
                 if self.rmvd is not None:
                     self.rmvd.update(es, gs * vs, us, vs)
+                if self.random_ause is not None:
+                    self.random_ause.update(es, gs, self._random_like(us), vs)
             if return_frame_metrics:
                 values, _ = eigen_per_image(x, y, self._eigen_kwargs["rmse_log_mask"])
                 row = {name: float(values[0, k]) for k, name in enumerate(EIGEN_METRIC_NAMES)}
@@ -197,14 +206,22 @@ class EvaluationProtocol(nn.Module):
                 results.append(None)
         return results if return_frame_metrics else None
 
+    def _random_like(self, u: Tensor) -> Tensor:
+        if self._random is None or self._random.device != u.device:
+            self._random = torch.Generator(device=u.device).manual_seed(0)
+        return torch.rand(u.shape, generator=self._random, device=u.device, dtype=torch.float32)
+
     def compute(self) -> dict[str, Tensor]:
         """Eigen metrics (``AbsRel`` … ``Delta3``), ``AuSE_AbsRel``, ``AuSE_RMSE_log``,
-        ``AuSE_Delta`` (NaN if fewer than 999 AuSE pixels) and, if enabled, ``RMVD_AuSE``;
-        plus ``num_images`` (frames in the Eigen mean) and ``AuSE_num_pixels``."""
+        ``AuSE_Delta`` (NaN if fewer than 999 AuSE pixels) and, if enabled, ``RMVD_AuSE`` and
+        ``RandomAuSE_*``; plus ``num_images`` (frames in the Eigen mean) and ``AuSE_num_pixels``."""
         out: dict[str, Tensor] = dict(self.eigen.compute())
         out.update(self.ause.compute())
         if self.rmvd is not None:
             out["RMVD_AuSE"] = self.rmvd.compute()["RMVD_AuSE"]
+        if self.random_ause is not None:
+            out.update({k.replace("AuSE_", "RandomAuSE_"): v for k, v in self.random_ause.compute().items()
+                        if k.startswith("AuSE_") and k != "AuSE_num_pixels"})
         return out
 
     def sparsification_curves(self) -> dict[str, dict[str, Tensor]]:
@@ -221,5 +238,8 @@ class EvaluationProtocol(nn.Module):
         self.ause.reset()
         if self.rmvd is not None:
             self.rmvd.reset()
+        if self.random_ause is not None:
+            self.random_ause.reset()
+        self._random = None
         self._traj.clear()
         self.frame_index = 0

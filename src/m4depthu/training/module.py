@@ -28,13 +28,17 @@ class M4DepthULitModule(L.LightningModule):
         loss: the training strategy (``RelativeParallaxLoss`` = U_rho or ``ProbabilisticDepthLoss``
             = U_z); its ``uncertainty_mode`` must be the network's.
         optimizer: a partial optimizer taking the parameters (``torch.optim.Adam`` with the
-            reference's lr 1e-4 and Keras' eps 1e-7 in conf/model/m4depthu.yaml).
+            reference's Keras Adam, lr 1e-4, eps 1e-7 in conf/model/optimizer/keras_adam.yaml).
+        scheduler: a partial learning-rate scheduler taking the optimizer, stepped after every
+            optimizer step (a skipped non-finite step advances neither); None = constant.
         val_dataset_name, test_dataset_name: pick the evaluation rules (KITTI's 4th-frame rule if
             the name contains "kitti", dense rules otherwise); validation defaults to the test's.
         picture_every_n_steps: log gt/estimate pictures every N optimizer steps (0 = never).
-        val_ause_stride: validation feeds the AuSE every N-th frame. Validation windows start a
-            trajectory every ``seq_len`` frames, so the test's stride of 4 would pick only the
-            skipped first frames: default 1 (every evaluated frame, at half resolution).
+        val_ause_stride: validation feeds the AuSE every N-th frame: 4 as the test when validation
+            streams whole trajectories; 1 for 4-frame validation windows (``data.val_seq_len=4``),
+            where a stride of 4 would pick only the skipped first frames.
+        test_random_ause: the test also reports ``RandomAuSE_*``, the AuSE of the same predictions
+            ordered by a random uncertainty (the level an uninformative uncertainty reaches).
         run_config: the resolved run configuration (plain dict), stored in checkpoints.
     """
 
@@ -43,10 +47,12 @@ class M4DepthULitModule(L.LightningModule):
         net: M4DepthU,
         loss: MultiLevelLoss,
         optimizer: Callable[..., torch.optim.Optimizer],
+        scheduler: Callable[[torch.optim.Optimizer], torch.optim.lr_scheduler.LRScheduler] | None = None,
         val_dataset_name: str | None = None,
         test_dataset_name: str = "midair",
         picture_every_n_steps: int = 500,
-        val_ause_stride: int = 1,
+        val_ause_stride: int = 4,
+        test_random_ause: bool = False,
         run_config: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
@@ -58,10 +64,11 @@ class M4DepthULitModule(L.LightningModule):
         self.net = net
         self.loss = loss
         self.optimizer_factory = optimizer
+        self.scheduler_factory = scheduler
         self.picture_every_n_steps = picture_every_n_steps
         self.run_config = run_config
         self.val_protocol = EvaluationProtocol.from_dataset_name(val_dataset_name or test_dataset_name, ause_stride=val_ause_stride)
-        self.test_protocol = EvaluationProtocol.from_dataset_name(test_dataset_name)
+        self.test_protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, random_ause=test_random_ause)
         self.automatic_optimization = False  # manual steps: a non-finite step is skipped on every rank
         self.register_buffer("skipped_steps", torch.zeros((), dtype=torch.long))
         self._stream_state: StreamingState | None = None
@@ -87,20 +94,26 @@ class M4DepthULitModule(L.LightningModule):
         finite = self.trainer.strategy.reduce_boolean_decision(finite, all=True)
         if finite:
             optimizer.step()
+            if self.scheduler_factory is not None:
+                self.lr_schedulers().step()
         else:
             optimizer.zero_grad(set_to_none=True)
             self.skipped_steps += 1
         batch_size = batch["image"].shape[0]
         self.log_dict({f"train/{k}": v.detach() for k, v in losses.items()}, prog_bar=False, batch_size=batch_size)
         self.log("train/skipped_steps", self.skipped_steps.float(), batch_size=batch_size)
+        self.log("train/lr", float(optimizer.optimizer.param_groups[0]["lr"]), batch_size=batch_size)
         self.log("train/loss_step", losses["loss"].detach(), prog_bar=True, logger=False, batch_size=batch_size)
         step = self.global_step
         if finite and self.picture_every_n_steps and step % self.picture_every_n_steps == 0 and self.global_rank == 0:
             log_pictures(self.logger, "train/pictures", training_pictures(batch, outputs), step)
         return losses["loss"].detach()
 
-    def configure_optimizers(self) -> torch.optim.Optimizer:
-        return self.optimizer_factory(params=self.net.parameters())
+    def configure_optimizers(self) -> Any:
+        optimizer = self.optimizer_factory(params=self.net.parameters())
+        if self.scheduler_factory is None:
+            return optimizer
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer), "interval": "step"}}
 
     # ------------------------------------------------------------------------ validation and test
     def _stream(self, batch: dict[str, torch.Tensor], protocol: EvaluationProtocol) -> None:
@@ -119,9 +132,16 @@ class M4DepthULitModule(L.LightningModule):
             )
             protocol.update(outputs["depth"], self.net.prediction_uncertainty(outputs), batch["depth"][:, t], new_traj)
 
+    @staticmethod
+    def _first_frame(dataloaders: Any) -> int:
+        """Stream position of this rank's first frame (0 in one process), see StreamShardSampler."""
+        loader = dataloaders[0] if isinstance(dataloaders, (list, tuple)) and dataloaders else dataloaders
+        return int(getattr(getattr(loader, "sampler", None), "first_frame", 0))
+
     def on_validation_epoch_start(self) -> None:
         self._stream_state = None
         self.val_protocol.reset()
+        self.val_protocol.frame_index = self._first_frame(self.trainer.val_dataloaders)
 
     def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
         self._stream(batch, self.val_protocol)
@@ -132,6 +152,7 @@ class M4DepthULitModule(L.LightningModule):
     def on_test_epoch_start(self) -> None:
         self._stream_state = None
         self.test_protocol.reset()
+        self.test_protocol.frame_index = self._first_frame(self.trainer.test_dataloaders)
 
     def test_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
         self._stream(batch, self.test_protocol)
@@ -144,6 +165,9 @@ class M4DepthULitModule(L.LightningModule):
         values = {f"{stage}/{k}": v.float() for k, v in results.items() if torch.is_tensor(v) and v.numel() == 1}
         # An unevaluable AuSE (fewer than 999 pixels) must not become the "best" checkpoint.
         values = {k: torch.nan_to_num(v, nan=float("inf")) if "AuSE" in k else v for k, v in values.items()}
+        if f"{stage}/AbsRel" in values and f"{stage}/AuSE_AbsRel" in values:
+            # A selection score that a better ranking of worse depths cannot win for free.
+            values[f"{stage}/AbsRel_plus_AuSE"] = values[f"{stage}/AbsRel"] + values[f"{stage}/AuSE_AbsRel"]
         self.log_dict(values, sync_dist=False)  # torchmetrics already reduced the states across ranks
         protocol.reset()
         self._stream_state = None

@@ -30,8 +30,21 @@ def plain_metrics(metrics: Mapping[str, object], prefix: str = "") -> dict[str, 
     return out
 
 
+def with_random_ordering_rows(rows: Mapping[str, Mapping[str, float]]) -> dict[str, dict[str, float]]:
+    """Insert, after each row that has ``RandomAuSE_*`` values, a row with those values as its AuSE
+    (the same predictions ordered by a random uncertainty: what an uninformative uncertainty gets)."""
+    out: dict[str, dict[str, float]] = {}
+    for label, metrics in rows.items():
+        out[label] = dict(metrics)
+        random = {k.replace("RandomAuSE_", "AuSE_"): v for k, v in metrics.items() if k.startswith("RandomAuSE_")}
+        if random:
+            out[f"{label}: random uncertainty"] = random
+    return out
+
+
 def metrics_table(rows: Mapping[str, Mapping[str, float]], title: str) -> Table:
     """A rich table with one row per entry of ``rows`` (e.g. {"M4Depth+U_rho": metrics})."""
+    rows = with_random_ordering_rows(rows)
     table = Table(title=title)
     table.add_column("")
     for name in (*HEADLINE_METRICS, *OTHER_METRICS):
@@ -50,7 +63,7 @@ def markdown_table(rows: Mapping[str, Mapping[str, float]]) -> str:
     names = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
     header = "| Method | AbsRel | AuSE AbsRel | RMSE log | AuSE RMSE log | δ<1.25 | AuSE δ |"
     lines = [header, "|---" * 7 + "|"]
-    for label, metrics in rows.items():
+    for label, metrics in with_random_ordering_rows(rows).items():
         cells = [f"{metrics[n]:.3f}" if n in metrics and not math.isnan(metrics[n]) else "–" for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

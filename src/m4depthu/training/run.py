@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +49,12 @@ def build_module(cfg: DictConfig, run_config: dict | None = None):
     return module
 
 
+def best_label(path: str) -> str:
+    """``"best checkpoint: step 300"`` from a checkpoint file name (``step0000300-ause...``)."""
+    match = re.search(r"step(\d+)", Path(path).name) if path else None
+    return f"best checkpoint: step {int(match.group(1))}" if match else "final weights"
+
+
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit, then (``cfg.test``) evaluate the best checkpoint; returns the test metrics."""
     offline_by_default()
@@ -61,6 +69,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
     loggers = instantiate_list(cfg.get("logger"))
     trainer: L.Trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
     ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg.paths.log_dir, cfg.task_name)
+    # The seed's initial weights, for the untrained row of the test table (test_baselines).
+    initial_weights = copy.deepcopy(module.net.state_dict()) if cfg.get("test_baselines") else None
     if trainer.global_rank == 0:
         write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
@@ -70,11 +80,18 @@ def train(cfg: DictConfig) -> dict[str, float]:
         best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
         results = trainer.test(module, datamodule=datamodule, ckpt_path=best or None, verbose=False)
         metrics = plain_metrics(results[0] if results else {}, prefix="test/")
+        label = f"{cfg.task_name} ({cfg.loss.uncertainty_mode})"
+        table = {f"{label}, {best_label(best)}": metrics}
+        if cfg.get("test_baselines"):
+            module.net.load_state_dict(initial_weights)
+            results = trainer.test(module, datamodule=datamodule, verbose=False)
+            table[f"untrained network (seed {cfg.seed})"] = plain_metrics(results[0] if results else {}, prefix="test/")
         if trainer.global_rank == 0:
-            label = f"{cfg.task_name} ({cfg.loss.uncertainty_mode})"
-            print_table({label: metrics}, title=f"Test metrics on {cfg.data.get('test_split')}")
+            print_table(table, title=f"Test metrics on {cfg.data.get('test_split')}")
             write_json(output_dir / "test_metrics.json", metrics)
-            write_text_atomic(output_dir / "test_metrics.md", markdown_table({label: metrics}))
+            if cfg.get("test_baselines"):
+                write_json(output_dir / "test_baselines.json", table)
+            write_text_atomic(output_dir / "test_metrics.md", markdown_table(table))
     if trainer.global_rank == 0:
         print(f"checkpoints: {output_dir / 'checkpoints'}")
         if best_path := (trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""):

@@ -1,0 +1,25 @@
+# @package _global_
+# The default run's recipe (data=synthetic: 128x128, 2 CPU cores, minutes). It deviates from the
+# paper's on purpose, each change measured in docs/training.md ("Why it learns slowly"):
+# peak lr 1e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant) and no
+# augmentation (data/synthetic.yaml: flips/transposes/colour inversion kept 300 steps from learning).
+trainer:
+  max_steps: 300
+  val_check_interval: 100
+  log_every_n_steps: 5
+model:
+  optimizer:
+    lr: 1.0e-3
+  scheduler:  # = model/scheduler/warmup_cosine.yaml (a group override is not possible from here)
+    _target_: m4depthu.training.lr_schedule.warmup_cosine
+    _partial_: true
+    warmup_steps: 30
+    total_steps: ${trainer.max_steps}
+    final_factor: 0.05
+  picture_every_n_steps: 500
+callbacks:
+  model_checkpoint:
+    # AbsRel + AuSE(AbsRel): by AuSE alone a 300-step run kept its step-100 checkpoint, whose depth
+    # was worse than step 300's on validation and test (docs/training.md). The paper presets keep AuSE.
+    monitor: val/AbsRel_plus_AuSE
+test_baselines: true  # the test table shows the untrained network and random-uncertainty AuSE beside it
