@@ -8,7 +8,7 @@ import os
 import shutil
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -20,16 +20,20 @@ from .terrain import make_terrain
 from .trajectory import GT_PER_FRAME, GT_RATE_HZ, Flight, make_flight
 from .writer import write_disparity_png, write_jpeg, write_sensor_records
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2  # 2: Mid-Air-like motion (faster, fewer turns per row)
 MARKER_NAME = "synthetic_midair_complete.json"
 IN_PROGRESS_NAME = "synthetic_midair_in_progress.json"
 
 
-def trajectory_scene(seed: int, climate: Climate, number: int, n_gt: int) -> tuple[Scene, Flight]:
-    """Scene and flight of trajectory ``number`` (e.g. 4002) — a pure function of its arguments."""
+def trajectory_scene(seed: int, climate: Climate, number: int, n_gt: int, **flight_options: Any) -> tuple[Scene, Flight]:
+    """Scene and flight of trajectory ``number`` (e.g. 4002) — a pure function of its arguments.
+
+    ``flight_options`` are keyword arguments of :func:`make_flight` (benches compare motions with
+    them; the generated dataset uses the defaults).
+    """
     rng = np.random.default_rng(np.random.SeedSequence([seed, number]))
     terrain = make_terrain(rng)
-    flight = make_flight(rng, terrain, n_gt)
+    flight = make_flight(rng, terrain, n_gt, **flight_options)
     objects = place_objects(rng, terrain, flight.position[::10, :2],
                             foliage_palette=climate.foliage_palette, wall_palette=climate.wall_palette)
     return Scene(terrain, objects, climate, *make_textures(rng)), flight

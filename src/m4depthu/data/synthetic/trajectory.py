@@ -56,9 +56,11 @@ def _gaussian_smooth(x: np.ndarray, sigma: float, half: int) -> np.ndarray:
 
 
 def make_flight(rng: np.random.Generator, terrain: Terrain, n_gt: int, *,
-                speed_mps: tuple[float, float] = (3.0, 9.0),
+                speed_mps: tuple[float, float] = (6.0, 14.0),
                 agl_m: tuple[float, float] = (3.0, 20.0),
-                clearance_radius_m: float = 4.0) -> Flight:
+                clearance_radius_m: float = 4.0,
+                heading_rate_rps: float = 0.2,
+                yaw_offset_deg: float = 12.0) -> Flight:
     """Random smooth flight: speed, heading rate, height above ground, yaw offset, pitch, roll vary.
 
     The altitude follows the terrain's running maximum (over +-1.5 s and +-``clearance_radius_m``
@@ -72,10 +74,16 @@ def make_flight(rng: np.random.Generator, terrain: Terrain, n_gt: int, *,
         speed_mps: range of the horizontal speed (m/s).
         agl_m: range of the height above the (locally maximal) ground, metres.
         clearance_radius_m: horizontal radius over which the ground maximum is taken, metres.
+        heading_rate_rps: largest turn rate of the flight path, rad/s.
+        yaw_offset_deg: largest angle between the camera's heading and the flight path, degrees.
+
+    The defaults give Mid-Air-like motion per split row (0.16 s): translation and rotation close
+    to the real Mid-Air poses' (``python bench/motion_statistics.py``, docs/synthetic.md); the
+    first version (3-9 m/s, 0.45 rad/s, 25 deg) moved 1.6x less and turned 2.8x more per row.
     """
     dt = 1.0 / GT_RATE_HZ
     speed = smooth_signal(rng, n_gt, 250, *speed_mps)
-    heading_rate = smooth_signal(rng, n_gt, 200, -0.45, 0.45)  # rad/s
+    heading_rate = smooth_signal(rng, n_gt, 200, -heading_rate_rps, heading_rate_rps)
     heading = rng.uniform(-np.pi, np.pi) + np.cumsum(heading_rate) * dt
     start = rng.uniform(0.0, terrain.period, 2)
     north = start[0] + np.cumsum(speed * np.cos(heading)) * dt
@@ -89,7 +97,7 @@ def make_flight(rng: np.random.Generator, terrain: Terrain, n_gt: int, *,
     ground = _gaussian_smooth(_running_max(ground.astype(np.float64), half), sigma=half / 3.0, half=half)
     altitude = ground + smooth_signal(rng, n_gt, 300, *agl_m)
 
-    yaw = heading + np.deg2rad(smooth_signal(rng, n_gt, 250, -25.0, 25.0))
+    yaw = heading + np.deg2rad(smooth_signal(rng, n_gt, 250, -yaw_offset_deg, yaw_offset_deg))
     pitch = np.deg2rad(smooth_signal(rng, n_gt, 250, -35.0, 0.0))
     bank = np.arctan(speed * heading_rate / 9.81)  # coordinated-turn roll
     roll = bank + np.deg2rad(smooth_signal(rng, n_gt, 150, -6.0, 6.0))
