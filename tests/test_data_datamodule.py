@@ -25,14 +25,15 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 
 @pytest.fixture(scope="module")
 def midair(tmp_path_factory):
-    root = write_fake_midair(tmp_path_factory.mktemp("midair"), size=32, trajectories=4, rows=17)
+    root = write_fake_midair(tmp_path_factory.mktemp("midair"), size=32, trajectories=6, rows=17)
     generate_training_splits(root, root / "splits")
     return root
 
 
 def _module(root, **kwargs):
-    args = dict(kind="midair", root=root, train_split=root / "splits/train_data", val_split=root / "splits/test_data",
-                test_split=root / "splits/test_data", image_size=(16, 16), batch_size=2, seed=0)
+    args = dict(kind="midair", root=root, train_split=root / "splits/train_data", val_split=root / "splits/train_data",
+                val_trajectories=["traj_0004"], test_split=root / "splits/test_data", image_size=(16, 16), batch_size=2,
+                seed=0)
     args.update(kwargs)
     return M4DepthDataModule(**args)
 
@@ -40,7 +41,7 @@ def _module(root, **kwargs):
 def test_midair_fit_batches(midair):
     dm = _module(midair)
     dm.setup("fit")
-    assert len(dm.train_dataset) == 2 * 2  # train trajectories: index 1, 2 (0, 3 are test) × floor(17 / 8)
+    assert len(dm.train_dataset) == 3 * 2  # train: index 1, 2, 5 (0, 3 are test, 4 validation) × floor(17 / 8)
     batch = next(iter(dm.train_dataloader()))
     assert batch["image"].shape == (2, 4, 3, 16, 16) and batch["depth"].shape == (2, 4, 1, 16, 16)
     torch.testing.assert_close(batch["focal"], torch.full((2, 2), 8.0))
@@ -49,8 +50,10 @@ def test_midair_fit_batches(midair):
         assert torch.isfinite(batch[key]).all(), key
     # zero disparity rows (sky) are far but finite, nowhere NaN
     assert float(batch["depth"].max()) <= MIDAIR_MAX_DEPTH and float(batch["depth"].max()) > 500
-    val = next(iter(dm.val_dataloader()))
-    assert val["image"].shape == (1, 4, 3, 16, 16) and val["new_traj"].tolist() == [[True, False, False, False]]
+    val = list(dm.val_dataloader())  # the held-out flight, streamed whole
+    assert len(val) == 17 and val[0]["image"].shape == (1, 1, 3, 16, 16)
+    assert [bool(b["new_traj"]) for b in val] == [True] + [False] * 16
+    assert all(b["sample_id"][0].split(":")[0].endswith("traj_0004.csv") for b in val)
 
 
 def test_midair_test_stream_and_motion(midair):

@@ -20,3 +20,11 @@ def test_shards_are_contiguous_whole_groups_covering_everything_once(sizes, repl
 def test_balanced_by_items():
     assert [len(s) for s in contiguous_shards([1] * 9, 3)] == [3, 3, 3]
     assert list(StreamShardSampler([2, 2, 2, 2], num_replicas=2, rank=1)) == [4, 5, 6, 7]
+
+
+def test_first_frame_is_the_global_stream_position_of_the_shard():
+    sizes = [5, 3, 4, 4]  # trajectories of 5, 3, 4, 4 frames
+    starts = [StreamShardSampler(sizes, num_replicas=2, rank=r).first_frame for r in range(2)]
+    assert starts == [0, 8]
+    windows = [StreamShardSampler([1] * 6, num_replicas=3, rank=r, frames_per_item=4).first_frame for r in range(3)]
+    assert windows == [0, 8, 16]

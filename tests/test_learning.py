@@ -5,18 +5,22 @@ from __future__ import annotations
 import hydra
 import lightning as L
 import torch
+from torch.utils.data import DataLoader
 from train_helpers import compose_train
 
+from m4depthu.data.windows import TrainingWindowDataset
 from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.training.run import build_module
 
 
 @torch.no_grad()
 def evaluate(module, datamodule, generator):
-    """Stream the validation windows; metrics with the learned and with a random uncertainty."""
+    """Stream the training flights' 4-frame windows; metrics with the learned and a random uncertainty."""
     learned, random = EvaluationProtocol(ause_stride=1), EvaluationProtocol(ause_stride=1)
+    windows = TrainingWindowDataset(datamodule.train_dataset.source, seq_len=4, db_seq_len=4, augment=False,
+                                    evaluation=True)
     net = module.net.eval()
-    for batch in datamodule.val_dataloader():
+    for batch in DataLoader(windows, batch_size=1):
         state = None
         for t in range(batch["image"].shape[1]):
             new_traj = bool(batch["new_traj"][0, t]) or state is None
@@ -34,7 +38,7 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
     pipeline (data, geometry, network, loss, optimiser) must drive the error down. Generalisation
     to held-out flights is measured by the default run (README)."""
     cfg = compose_train(tmp_path, "data.batch_size=3", "model.optimizer.lr=3e-4", "data.augment=false",
-                        "data.val_split=${data.train_split}")
+                        "data.val_split=null")
     L.seed_everything(0)
     datamodule = hydra.utils.instantiate(cfg.data)
     datamodule.setup("fit")

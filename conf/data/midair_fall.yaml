@@ -9,7 +9,8 @@ val_split: null
 val_kind: null
 val_root: null
 val_image_size: null
-val_seq_len: 4
+val_seq_len: null
+val_trajectories: null
 test_split: ${paths.midair_eval_splits}/midair-fall
 image_size: [384, 384]
 seq_len: 4

@@ -1,28 +1,32 @@
 # Synthetic Mid-Air-format dataset: generated on first use into ${paths.cache_dir}/synthetic by
 # m4depthu.data.synthetic.generate_synthetic_midair, split into <root>/splits/{train,test}_data by
 # the Mid-Air split generator (m4depthu.data.midair_splits), then read by the Mid-Air loader.
+# 9 flights per climate (sunny, fall): test = traj_0000/0003/0006 (6 flights), validation =
+# traj_0001/0004 held out of train_data (4 flights), training = the other 8 flights.
 # 128x128 so that CPU training takes minutes.
 _target_: m4depthu.data.datamodule.M4DepthDataModule
 kind: midair
 root: ${paths.cache_dir}/synthetic
 train_split: ${paths.cache_dir}/synthetic/splits/train_data
-val_split: ${paths.cache_dir}/synthetic/splits/test_data
+val_split: ${paths.cache_dir}/synthetic/splits/train_data
 val_kind: null
 val_root: null
 val_image_size: null
-val_seq_len: 4
+val_seq_len: null
+val_trajectories: [traj_0001, traj_0004]
 test_split: ${paths.cache_dir}/synthetic/splits/test_data
 image_size: [128, 128]
 seq_len: 4
 db_seq_len: 8
 batch_size: 3
 num_workers: 0   # on a 2-core CPU, loader workers only compete with the training threads
-augment: true
+augment: false  # measured: flips, transposes and colour inversion keep a 300-step run from learning (docs/training.md)
 augmentations: null
 seed: 42
 split_hint: null
 synthetic:              # keyword arguments of generate_synthetic_midair
   seed: 0
   resolution: 128
+  trajectories_per_climate: 9
 pin_memory: false
 persistent_workers: false

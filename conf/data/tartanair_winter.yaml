@@ -7,7 +7,8 @@ val_split: null
 val_kind: null
 val_root: null
 val_image_size: null
-val_seq_len: 4
+val_seq_len: null
+val_trajectories: null
 test_split: tartanair/unstructured/test_data/seasonsforest_winter
 image_size: [384, 512]
 seq_len: 4

@@ -8,6 +8,7 @@ docs/conventions.md.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,6 +36,7 @@ class FrameSource:
     """Frames of one split of one dataset.
 
     Subclasses set the class attributes and implement :meth:`load_frame` and :meth:`camera`.
+    ``include`` / ``exclude`` select trajectories by file name (:func:`~m4depthu.data.csv_split.read_split`).
 
     Attributes:
         kind: dataset kind ("midair", "kitti", "tartanair").
@@ -52,7 +54,15 @@ class FrameSource:
     download_hint: str = ""
     default_size: tuple[int, int] = (384, 384)
 
-    def __init__(self, root: str | Path, split: str | Path, size: tuple[int, int] | None = None) -> None:
+    def __init__(
+        self,
+        root: str | Path,
+        split: str | Path,
+        size: tuple[int, int] | None = None,
+        *,
+        include: Collection[str] | None = None,
+        exclude: Collection[str] | None = None,
+    ) -> None:
         self.root = Path(root).expanduser()
         self.size: tuple[int, int] = tuple(int(s) for s in (size or self.default_size))  # type: ignore[assignment]
         if not self.root.is_dir():
@@ -62,7 +72,7 @@ class FrameSource:
             )
         columns = COMMON_COLUMNS + (self.depth_column,) + self.extra_columns
         self.split = split
-        self.trajectories: list[Trajectory] = read_split(split, columns)
+        self.trajectories: list[Trajectory] = read_split(split, columns, include=include, exclude=exclude)
         self._motion = [self._motion_arrays(t) for t in self.trajectories]
         first = self.trajectories[0]
         probe = self.root / first.table["camera_l"].iloc[0]

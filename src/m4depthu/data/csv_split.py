@@ -11,6 +11,7 @@ A split can be named by a *shipped* name relative to ``m4depthu/data/splits`` (f
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -135,6 +136,63 @@ def read_split_csv(path: Path, required_columns: tuple[str, ...] = COMMON_COLUMN
     return Trajectory(csv_path=path, table=table.reset_index(drop=True))
 
 
-def read_split(split: str | Path, required_columns: tuple[str, ...] = COMMON_COLUMNS) -> list[Trajectory]:
-    """Read every CSV of a split (sorted paths), see :func:`read_split_csv`."""
-    return [read_split_csv(p, required_columns) for p in list_split_files(split)]
+def trajectory_name(path: str | Path) -> str:
+    """Name of a split CSV file without its extension (``traj_0001``, ``2011_09_26_drive_0001_sync``).
+
+    Mid-Air renders each flight in every climate of its set, so the name, not the path, identifies
+    the flight: ``.../sunny/traj_0001.csv.xz`` and ``.../cloudy/traj_0001.csv.xz`` are one flight.
+    """
+    name = Path(path).name
+    for suffix in (".csv.xz", ".csv"):
+        if name.endswith(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
+def select_trajectories(
+    files: list[Path],
+    *,
+    include: Collection[str] | None = None,
+    exclude: Collection[str] | None = None,
+    split: str | Path = "",
+) -> list[Path]:
+    """The split files whose :func:`trajectory_name` is in ``include`` (None = all) and not in ``exclude``.
+
+    Raises:
+        SplitError: a name of ``include`` matches no file, or nothing is left (``split`` names the
+            split in the message).
+    """
+    if include is not None:
+        wanted = set(include)
+        missing = sorted(wanted - {trajectory_name(p) for p in files})
+        if missing:
+            raise SplitError(f"split {str(split)!r} has no trajectory named {missing} (file names without .csv/.csv.xz)")
+        files = [p for p in files if trajectory_name(p) in wanted]
+    if exclude is not None:
+        unwanted = set(exclude)
+        files = [p for p in files if trajectory_name(p) not in unwanted]
+    if not files:
+        raise SplitError(f"split {str(split)!r}: no trajectory left after include={include} exclude={exclude}")
+    return files
+
+
+def read_split(
+    split: str | Path,
+    required_columns: tuple[str, ...] = COMMON_COLUMNS,
+    *,
+    include: Collection[str] | None = None,
+    exclude: Collection[str] | None = None,
+) -> list[Trajectory]:
+    """Read the CSVs of a split (sorted paths), see :func:`read_split_csv`.
+
+    Args:
+        split: split folder or shipped name.
+        required_columns: columns every file must have.
+        include: only the files whose :func:`trajectory_name` is listed (in every sub-folder).
+        exclude: leave out the files whose :func:`trajectory_name` is listed.
+
+    Raises:
+        SplitError: a name of ``include`` matches no file, or the selection leaves no file.
+    """
+    files = select_trajectories(list_split_files(split), include=include, exclude=exclude, split=split)
+    return [read_split_csv(p, required_columns) for p in files]

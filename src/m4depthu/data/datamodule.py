@@ -2,8 +2,12 @@
 
 * ``fit``: training windows (:class:`~m4depthu.data.windows.TrainingWindowDataset`, shuffled by
   :class:`~m4depthu.data.windows.WindowSampler`, ``batch_size`` windows, last incomplete batch
-  dropped) and, if ``val_split`` is set, validation sequences: non-overlapping ``val_seq_len``-row
-  chunks (offset 0, no augmentation, ``new_traj = [True, False, …]``, evaluation masks), batch 1.
+  dropped) and, if ``val_split`` is set, validation streams: by default whole trajectories frame
+  by frame (:class:`~m4depthu.data.windows.StreamingDataset`, what the test measures), or with
+  ``val_seq_len`` non-overlapping ``val_seq_len``-row chunks (offset 0, no augmentation,
+  ``new_traj = [True, False, …]``, evaluation masks), batch 1. ``val_trajectories`` holds whole
+  trajectories of the training split out for validation. A training split that shares a
+  trajectory name with the validation or test split is refused (:func:`check_disjoint_splits`).
   The validation dataset may be another dataset kind (the reference validated its Mid-Air
   training on KITTI ``kitti-raw-filtered/val_data`` with 4-frame sequences).
 * ``validate``: the validation sequences only. ``test``/``predict``: frame streaming
@@ -16,7 +20,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +28,7 @@ import lightning as L
 from torch.utils.data import DataLoader
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
-from m4depthu.data.csv_split import SplitError
+from m4depthu.data.csv_split import SplitError, list_split_files, select_trajectories, trajectory_name
 from m4depthu.data.evaluation_sampler import StreamShardSampler
 from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair import MidAirSource
@@ -37,11 +41,35 @@ SOURCES: dict[str, type[FrameSource]] = {"midair": MidAirSource, "kitti": KittiS
 _SYNTHETIC_MARKER = ".m4depthu_synthetic_complete"
 
 
-def make_source(kind: str, root: str | Path, split: str | Path, image_size: tuple[int, int] | None = None) -> FrameSource:
-    """Frame source of a dataset kind ("midair", "kitti", "tartanair")."""
+def make_source(kind: str, root: str | Path, split: str | Path, image_size: tuple[int, int] | None = None, *,
+                include: Collection[str] | None = None, exclude: Collection[str] | None = None) -> FrameSource:
+    """Frame source of a dataset kind ("midair", "kitti", "tartanair"), optionally a subset of its trajectories."""
     if kind not in SOURCES:
         raise ValueError(f"unknown dataset kind {kind!r}; expected one of {sorted(SOURCES)}")
-    return SOURCES[kind](root, split, None if image_size is None else tuple(image_size))  # type: ignore[arg-type]
+    size = None if image_size is None else tuple(image_size)
+    return SOURCES[kind](root, split, size, include=include, exclude=exclude)  # type: ignore[arg-type]
+
+
+def check_disjoint_splits(splits: Mapping[str, Sequence[Path]]) -> None:
+    """Raise if two splits share a trajectory name (the same flight or drive, in any climate folder).
+
+    Args:
+        splits: ``{"train": csv paths, "val": ..., "test": ...}``.
+
+    Raises:
+        SplitError: naming both splits and up to five shared trajectories.
+    """
+    names = {stage: {trajectory_name(p) for p in paths} for stage, paths in splits.items()}
+    stages = list(names)
+    for i, a in enumerate(stages):
+        for b in stages[i + 1:]:
+            shared = sorted(names[a] & names[b])
+            if shared:
+                raise SplitError(
+                    f"the {a} and {b} splits share {len(shared)} trajectories, e.g. {shared[:5]} (Mid-Air renders each "
+                    f"flight in every climate, so a name means one flight): model selection would see data it is "
+                    f"trained or tested on; hold them out with data.val_trajectories or choose disjoint splits"
+                )
 
 
 def prepare_synthetic_midair(root: str | Path, **generator_kwargs: Any) -> Path:
@@ -81,7 +109,12 @@ class M4DepthDataModule(L.LightningDataModule):
             per-dataset flags (keys of :class:`~m4depthu.data.base.AugmentationFlags`).
         seed: seed of the window offsets, augmentations and shuffle.
         val_kind, val_root, val_image_size: validation dataset (default: same as training).
-        val_seq_len: frames per validation sequence (4).
+        val_trajectories: trajectory names (CSV file names without extension, e.g. ``traj_0001``)
+            held out for validation: left out of ``train_split`` and the only ones read from
+            ``val_split`` (so both may name the same folder). None = all of ``val_split``.
+        val_seq_len: None (default) streams whole validation trajectories frame by frame, as the
+            test protocol does; an integer cuts them into self-contained windows of that many
+            frames (the reference's KITTI validation: 4).
         synthetic: kwargs for the synthetic generator (see module docstring), or None.
         split_hint: text appended to a "split not found" error (e.g. how to generate the split).
         pin_memory, persistent_workers: DataLoader options.
@@ -105,7 +138,8 @@ class M4DepthDataModule(L.LightningDataModule):
         val_kind: str | None = None,
         val_root: str | Path | None = None,
         val_image_size: tuple[int, int] | list[int] | None = None,
-        val_seq_len: int = 4,
+        val_seq_len: int | None = None,
+        val_trajectories: Sequence[str] | None = None,
         synthetic: Mapping[str, Any] | None = None,
         split_hint: str | None = None,
         pin_memory: bool = False,
@@ -128,13 +162,14 @@ class M4DepthDataModule(L.LightningDataModule):
             self.val_image_size: tuple[int, int] | None = (int(val_image_size[0]), int(val_image_size[1]))
         else:
             self.val_image_size = self.image_size if self.val_kind == kind else None
-        self.val_seq_len = val_seq_len
+        self.val_seq_len = None if val_seq_len is None else int(val_seq_len)
+        self.val_trajectories = None if val_trajectories is None else [str(n) for n in val_trajectories]
         self.synthetic = None if synthetic is None else dict(synthetic)
         self.split_hint = split_hint
         self._data_root: Path | None = None
         self.pin_memory, self.persistent_workers = pin_memory, persistent_workers
         self.train_dataset: TrainingWindowDataset | None = None
-        self.val_dataset: TrainingWindowDataset | None = None
+        self.val_dataset: TrainingWindowDataset | StreamingDataset | None = None
         self.test_dataset: StreamingDataset | None = None
 
     @property
@@ -157,9 +192,9 @@ class M4DepthDataModule(L.LightningDataModule):
             raise ValueError(f"M4DepthDataModule: no {what} split configured (set data.{what}_split)")
         return split
 
-    def _source(self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None) -> FrameSource:
+    def _source(self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None, **select: Any) -> FrameSource:
         try:
-            return make_source(kind, root, split, size)
+            return make_source(kind, root, split, size, **select)
         except SplitError as exc:
             if self.split_hint and "split folder not found" in str(exc):
                 raise SplitError(f"{exc}; {self.split_hint}") from exc
@@ -172,7 +207,9 @@ class M4DepthDataModule(L.LightningDataModule):
         data_root = self._data_root or self.root
         val_root = self.val_root if self.val_root != self.root else data_root
         if stage in ("fit", None) and (self.train_split is not None or stage == "fit"):
-            source = self._source(self.kind, data_root, self._require(self.train_split, "train"), self.image_size)
+            held_out = self.val_trajectories if self.val_split is not None else None
+            source = self._source(self.kind, data_root, self._require(self.train_split, "train"), self.image_size,
+                                  exclude=held_out)
             self.train_dataset = TrainingWindowDataset(
                 source,
                 seq_len=self.seq_len,
@@ -182,13 +219,47 @@ class M4DepthDataModule(L.LightningDataModule):
                 augmentations=self.augmentations,
             )
         if stage in ("fit", "validate", None) and (self.val_split is not None or stage == "validate"):
-            source = self._source(self.val_kind, val_root, self._require(self.val_split, "val"), self.val_image_size)
-            self.val_dataset = TrainingWindowDataset(
-                source, seq_len=self.val_seq_len, db_seq_len=self.val_seq_len, augment=False, evaluation=True
-            )
+            source = self._source(self.val_kind, val_root, self._require(self.val_split, "val"), self.val_image_size,
+                                  include=self.val_trajectories)
+            if self.val_seq_len is None:
+                self.val_dataset = StreamingDataset(source, evaluation=True)
+            else:
+                self.val_dataset = TrainingWindowDataset(
+                    source, seq_len=self.val_seq_len, db_seq_len=self.val_seq_len, augment=False, evaluation=True
+                )
+        if stage in ("fit", None) and self.train_dataset is not None:
+            self._check_disjoint()
         if stage in ("test", "predict") or (stage is None and self.test_split is not None):
             source = self._source(self.kind, data_root, self._require(self.test_split, "test"), self.image_size)
             self.test_dataset = StreamingDataset(source, evaluation=True)
+
+    def split_files(self) -> dict[str, list[Path]]:
+        """CSV files of each configured split after the validation hold-out (no dataset root needed).
+
+        Returns:
+            ``{"train": ..., "val": ..., "test": ...}`` for the splits that are set and present
+            (the synthetic splits exist once the set is generated).
+        """
+        held_out = self.val_trajectories if self.val_split is not None else None
+        files: dict[str, list[Path]] = {}
+        for stage, split, select in (("train", self.train_split, {"exclude": held_out}),
+                                     ("val", self.val_split, {"include": self.val_trajectories}),
+                                     ("test", self.test_split, {})):
+            if split is not None:
+                files[stage] = select_trajectories(list_split_files(split), split=split, **select)
+        return files
+
+    def _check_disjoint(self) -> None:
+        """No flight/drive of one split in another (the test split only if its CSVs are here)."""
+        splits: dict[str, list[Path]] = {"train": [t.csv_path for t in self.train_dataset.source.trajectories]}
+        if self.val_dataset is not None:
+            splits["val"] = [t.csv_path for t in self.val_dataset.source.trajectories]
+        if self.test_split is not None:
+            try:
+                splits["test"] = list_split_files(self.test_split)
+            except SplitError:
+                pass  # the test split is not needed to train
+        check_disjoint_splits(splits)
 
     def _loader(self, dataset: Any, **kwargs: Any) -> DataLoader:
         return DataLoader(
@@ -212,9 +283,11 @@ class M4DepthDataModule(L.LightningDataModule):
                 return []
             self.setup("validate")
         assert self.val_dataset is not None
-        # Windows are self-contained streams: under DDP each rank takes a contiguous share.
-        sampler = StreamShardSampler([1] * len(self.val_dataset))
-        return self._loader(self.val_dataset, batch_size=1, sampler=sampler)
+        if isinstance(self.val_dataset, StreamingDataset):  # whole trajectories per rank, as the test
+            sizes, frames = [len(trajectory) for trajectory in self.val_dataset.source.trajectories], 1
+        else:  # windows are self-contained streams: under DDP each rank takes a contiguous share
+            sizes, frames = [1] * len(self.val_dataset), int(self.val_seq_len or 1)
+        return self._loader(self.val_dataset, batch_size=1, sampler=StreamShardSampler(sizes, frames_per_item=frames))
 
     def test_dataloader(self) -> DataLoader:
         if self.test_dataset is None:
