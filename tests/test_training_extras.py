@@ -1,16 +1,19 @@
-"""Training pictures reach file-based loggers; the SLURM launcher config composes."""
+"""Training pictures reach file-based loggers; the SLURM launcher config composes; the test table's baselines."""
 
 from __future__ import annotations
+
+import json
 
 import cv2
 import torch
 from hydra import compose, initialize_config_dir
 from lightning.pytorch.loggers import CSVLogger
 from reference_setup import golden_inputs
-from train_helpers import CONF
+from train_helpers import CONF, compose_train
 
 from m4depthu.model import M4DepthU
 from m4depthu.training.pictures import log_pictures, training_pictures
+from m4depthu.training.run import train
 
 
 def test_training_pictures_are_written_for_a_csv_logger(tmp_path):
@@ -35,3 +38,20 @@ def test_slurm_launcher_config_composes():
         cfg = compose("train", overrides=["hydra/launcher=slurm", "loss.beta=0.02"], return_hydra_config=True)
     assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
     assert cfg.hydra.launcher.gpus_per_node == 1 and cfg.loss.beta == 0.02
+
+
+def test_the_test_table_shows_the_untrained_network_and_random_orderings(tmp_path):
+    """train() with test_baselines: the kept checkpoint, the seed's untrained network, and under each
+    the AuSE of a random ordering of its own predictions (test_baselines.json, test_metrics.md)."""
+    cfg = compose_train(tmp_path, "trainer.max_steps=2", "trainer.val_check_interval=2", "+trainer.limit_val_batches=12",
+                        "+trainer.limit_test_batches=16", "test_baselines=true")
+    metrics = train(cfg)
+    table = json.loads((tmp_path / "test_baselines.json").read_text())
+    trained_label, untrained_label = list(table)
+    assert "best checkpoint: step 2" in trained_label and untrained_label == "untrained network (seed 42)"
+    for row in table.values():
+        assert {"AbsRel", "AuSE_AbsRel", "RandomAuSE_AbsRel", "RandomAuSE_RMSE_log", "RandomAuSE_Delta"} <= set(row)
+    assert table[trained_label] == metrics
+    assert table[untrained_label]["AbsRel"] != metrics["AbsRel"]  # other weights, same frames
+    markdown = (tmp_path / "test_metrics.md").read_text()
+    assert markdown.count("random uncertainty") == 2 and "untrained network (seed 42)" in markdown
