@@ -2,7 +2,8 @@
 # The longer CPU recipe on the synthetic flights (base of experiment=cpu_urho / cpu_uz; same data,
 # budget and seed for both strategies). Deviates from the paper like the default run does
 # (peak lr 1e-3, warm-up + cosine decay, no augmentation: docs/training.md), only longer:
-# 2,000 steps of batch 3 at 128x128, about 40 min on 2 CPU cores, validation every 250 steps.
+# 800 steps of batch 3 at 128x128 (2.7x the default run), 15-30 min on 2 CPU cores (docs/training.md),
+# validation every 200 steps.
 defaults:
   - override /data: synthetic
   - override /model/scheduler: warmup_cosine
@@ -10,8 +11,8 @@ defaults:
 task_name: cpu_synthetic
 tags: [cpu, synthetic]
 trainer:
-  max_steps: 2000
-  val_check_interval: 250
+  max_steps: 800
+  val_check_interval: 200
   log_every_n_steps: 10
 model:
   optimizer:
