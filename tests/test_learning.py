@@ -54,7 +54,7 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
     print(f"AbsRel untrained {float(untrained['AbsRel']):.3f} -> trained {float(trained['AbsRel']):.3f}; "
           f"RMSE_log {float(untrained['RMSE_log']):.3f} -> {float(trained['RMSE_log']):.3f}; "
           f"AuSE_AbsRel learned {float(trained['AuSE_AbsRel']):.4f} vs random {float(random['AuSE_AbsRel']):.4f}")
-    # Measured (2026-12-13, 2 threads, lr 3e-4, 200 steps): AbsRel 0.767 -> 0.504, RMSE_log 2.56 ->
+    # Measured (2026-12-13, torch Adam, synthetic generator v1, 2 threads, lr 3e-4, 200 steps): AbsRel 0.767 -> 0.504, RMSE_log 2.56 ->
     # 0.57, AuSE_AbsRel 0.186 vs 0.324 for a random uncertainty (0.543 / 0.59 / 0.190 vs 0.361 before
     # the hand-written backwards, which round differently). (The exact values move with the
     # generated data and the thread count; lr 1e-3 gave 0.43 or 0.69 on two data versions.)
