@@ -19,22 +19,22 @@ def test_warmup_cosine_factors_by_hand():
     assert f(13) == f(50) == 0.1
 
 
-def test_schedulers_drive_the_optimizer_rate():
-    w = torch.nn.Parameter(torch.zeros(1))
-    opt = torch.optim.SGD([w], lr=2.0)
-    sched = warmup_cosine(opt, warmup_steps=1, total_steps=3, final_factor=0.0)
-    rates = []
-    for _ in range(4):
-        rates.append(opt.param_groups[0]["lr"])
+def rates(lr: float, make_scheduler, steps: int) -> list[float]:
+    """The learning rate of each of ``steps`` optimizer steps under ``make_scheduler(optimizer)``."""
+    opt = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=lr)
+    sched = make_scheduler(opt)
+    out = []
+    for _ in range(steps):
+        out.append(opt.param_groups[0]["lr"])
         opt.step()
         sched.step()
-    assert rates == pytest.approx([1.0, 2.0, 1.0, 0.0])
-    opt2 = torch.optim.SGD([w], lr=0.3)
-    sched2 = constant(opt2)
-    for _ in range(3):
-        opt2.step()
-        sched2.step()
-    assert opt2.param_groups[0]["lr"] == 0.3
+    return out
+
+
+def test_schedulers_drive_the_optimizer_rate():
+    schedule = rates(2.0, lambda opt: warmup_cosine(opt, warmup_steps=1, total_steps=3, final_factor=0.0), 4)
+    assert schedule == pytest.approx([1.0, 2.0, 1.0, 0.0])
+    assert rates(0.3, constant, 3) == [0.3, 0.3, 0.3]
 
 
 def test_bad_schedule_arguments_are_refused():
@@ -43,17 +43,10 @@ def test_bad_schedule_arguments_are_refused():
         warmup_cosine(opt, warmup_steps=-1, total_steps=10)
     with pytest.raises(ValueError, match="total_steps"):
         warmup_cosine(opt, warmup_steps=3, total_steps=0)
+    with pytest.raises(ValueError, match="final_factor"):
+        warmup_cosine(opt, warmup_steps=1, total_steps=10, final_factor=1.5)
 
 
 def test_a_run_shorter_than_the_warm_up_still_reaches_the_peak():
-    w = torch.nn.Parameter(torch.zeros(1))
-    opt = torch.optim.SGD([w], lr=1.0)
-    sched = warmup_cosine(opt, warmup_steps=30, total_steps=2, final_factor=0.0)
-    rates = []
-    for _ in range(2):
-        rates.append(opt.param_groups[0]["lr"])
-        opt.step()
-        sched.step()
-    assert rates == pytest.approx([0.5, 1.0])
-    with pytest.raises(ValueError, match="final_factor"):
-        warmup_cosine(opt, warmup_steps=1, total_steps=10, final_factor=1.5)
+    schedule = rates(1.0, lambda opt: warmup_cosine(opt, warmup_steps=30, total_steps=2, final_factor=0.0), 2)
+    assert schedule == pytest.approx([0.5, 1.0])

@@ -207,9 +207,8 @@ class M4DepthDataModule(L.LightningDataModule):
         data_root = self._data_root or self.root
         val_root = self.val_root if self.val_root != self.root else data_root
         if stage in ("fit", None) and (self.train_split is not None or stage == "fit"):
-            held_out = self.val_trajectories if self.val_split is not None else None
             source = self._source(self.kind, data_root, self._require(self.train_split, "train"), self.image_size,
-                                  exclude=held_out)
+                                  exclude=self._held_out)
             self.train_dataset = TrainingWindowDataset(
                 source,
                 seq_len=self.seq_len,
@@ -228,38 +227,35 @@ class M4DepthDataModule(L.LightningDataModule):
                     source, seq_len=self.val_seq_len, db_seq_len=self.val_seq_len, augment=False, evaluation=True
                 )
         if stage in ("fit", None) and self.train_dataset is not None:
-            self._check_disjoint()
+            check_disjoint_splits(self.split_files())
         if stage in ("test", "predict") or (stage is None and self.test_split is not None):
             source = self._source(self.kind, data_root, self._require(self.test_split, "test"), self.image_size)
             self.test_dataset = StreamingDataset(source, evaluation=True)
+
+    @property
+    def _held_out(self) -> list[str] | None:
+        """Trajectories kept out of training (only when there is a validation split to use them)."""
+        return self.val_trajectories if self.val_split is not None else None
 
     def split_files(self) -> dict[str, list[Path]]:
         """CSV files of each configured split after the validation hold-out (no dataset root needed).
 
         Returns:
-            ``{"train": ..., "val": ..., "test": ...}`` for the splits that are set and present
-            (the synthetic splits exist once the set is generated).
+            ``{"train": ..., "val": ..., "test": ...}`` for the splits that are set; the test split
+            only if its CSVs are present (it is not needed to train; the synthetic splits exist
+            once the set is generated).
         """
-        held_out = self.val_trajectories if self.val_split is not None else None
         files: dict[str, list[Path]] = {}
-        for stage, split, select in (("train", self.train_split, {"exclude": held_out}),
-                                     ("val", self.val_split, {"include": self.val_trajectories}),
-                                     ("test", self.test_split, {})):
+        for stage, split, select in (("train", self.train_split, {"exclude": self._held_out}),
+                                     ("val", self.val_split, {"include": self.val_trajectories})):
             if split is not None:
                 files[stage] = select_trajectories(list_split_files(split), split=split, **select)
-        return files
-
-    def _check_disjoint(self) -> None:
-        """No flight/drive of one split in another (the test split only if its CSVs are here)."""
-        splits: dict[str, list[Path]] = {"train": [t.csv_path for t in self.train_dataset.source.trajectories]}
-        if self.val_dataset is not None:
-            splits["val"] = [t.csv_path for t in self.val_dataset.source.trajectories]
         if self.test_split is not None:
             try:
-                splits["test"] = list_split_files(self.test_split)
+                files["test"] = list_split_files(self.test_split)
             except SplitError:
-                pass  # the test split is not needed to train
-        check_disjoint_splits(splits)
+                pass
+        return files
 
     def _loader(self, dataset: Any, **kwargs: Any) -> DataLoader:
         return DataLoader(
