@@ -7,8 +7,6 @@ global backend switch). Every PNG is written through a temporary file and a rena
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import torch
 from matplotlib import colormaps
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullLocator
 
+from m4depthu import result_files
 from m4depthu.visualization import to_rgb8
 
 #: Display name, y-axis label of the curves, and the AuSE key of each sparsification metric.
@@ -33,19 +31,7 @@ INVALID_COLOUR = "#9a9a9a"  # grey: distinct from both ends of magma_r / inferno
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 
 
-def save_figure_atomic(fig: Figure, path: str | Path, dpi: int = 110) -> None:
-    """Render ``fig`` to PNG at ``path`` via a temporary file in the same folder and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)  # attach an Agg canvas (a bare Figure has none bound to a backend)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+save_figure_atomic = result_files.save_figure
 
 
 def _np(x: torch.Tensor | np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from m4depthu.inference.writers import atomic_write
+from m4depthu.result_files import atomic_write
 from m4depthu.model.checkpoint import load_network
 from m4depthu.model.network import LevelState, M4DepthU
 

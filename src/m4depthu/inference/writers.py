@@ -13,14 +13,12 @@ either kept or replaced whole.
 
 from __future__ import annotations
 
-import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from m4depthu import result_files
 from m4depthu.visualization import colorize as colorize_unit_range
 
 DEPTH_PNG_SCALE: float = 256.0
@@ -30,23 +28,7 @@ DEPTH_COLORMAP = "turbo_r"  # near = red, far = blue (log depth)
 UNCERTAINTY_COLORMAP = "magma"  # low = dark, high = bright (log relative uncertainty)
 
 
-def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(temporary_path)`` then rename the temporary file to ``path``.
-
-    The temporary file sits in the same folder (so the rename is atomic) and keeps ``path``'s
-    suffix (encoders choose the format from it). It is removed if ``write`` fails.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+atomic_write = result_files.atomic_write
 
 
 def write_npy(path: str | Path, array: np.ndarray) -> Path:
@@ -148,9 +130,7 @@ class PreviewVideo:
         self.path = Path(path)
         self.fps = float(fps)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.stem}.", suffix=".tmp.mp4", dir=self.path.parent)
-        os.close(fd)
-        self._tmp = Path(tmp)
+        self._tmp = result_files.temporary_path(self.path)
         self._writer: cv2.VideoWriter | None = None
         self._size: tuple[int, int] | None = None
 
@@ -170,7 +150,7 @@ class PreviewVideo:
             self._writer.release()
             self._writer = None
         if keep and self._tmp.exists() and self._size is not None:
-            os.replace(self._tmp, self.path)
+            result_files.commit(self._tmp, self.path)
         else:
             self._tmp.unlink(missing_ok=True)
 

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
-from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
+
+from m4depthu import result_files
 
 # The paper's Table I columns, then the other Eigen metrics.
 HEADLINE_METRICS = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
@@ -73,15 +71,5 @@ def print_table(rows: Mapping[str, Mapping[str, float]], title: str) -> None:
     Console(width=200).print(metrics_table(rows, title))
 
 
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write via a temporary file and rename, so an interrupted run never leaves half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as handle:
-        handle.write(text)
-    os.replace(tmp, path)
-
-
-def write_json(path: str | Path, data: object) -> None:
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True, default=float) + "\n")
+write_text_atomic = result_files.write_text
+write_json = result_files.write_json

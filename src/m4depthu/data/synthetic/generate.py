@@ -12,6 +12,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from m4depthu import result_files
+
 from .climate import CLIMATES, Climate
 from .objects import place_objects
 from .render import render
@@ -131,8 +133,6 @@ def generate_synthetic_midair(root: Path, *, seed: int = 0, resolution: int = 25
         c = CLIMATES[name]
         recs = {traj: (att, pos) for (traj, att, pos), job in zip(results, jobs) if job[2] == name}
         write_sensor_records(root / c.set_name / c.name / "sensor_records.hdf5", recs)
-    tmp = root / f".{MARKER_NAME}.tmp"
-    tmp.write_text(json.dumps(params))
-    os.replace(tmp, marker)
+    result_files.write_text(marker, json.dumps(params))
     in_progress.unlink(missing_ok=True)
     return root

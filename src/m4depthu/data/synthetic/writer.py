@@ -1,17 +1,18 @@
 """Mid-Air file formats: colour JPEG, float16-bit-cast disparity PNG, sensor_records.hdf5.
 
-All writes are atomic (temporary file in the same folder, then ``os.replace``), so an interrupted
+All writes are atomic (``m4depthu.result_files``: temporary file in the same folder, then a rename), so an interrupted
 generation never leaves a truncated file under a final name.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
 import h5py
 import numpy as np
+
+from m4depthu import result_files
 
 DISPARITY_SCALE = 512.0  # Mid-Air: depth [m] = 512 / disparity, whatever the image resolution
 _MIN_DEPTH_M = DISPARITY_SCALE / 65504.0  # largest finite float16 disparity
@@ -28,17 +29,10 @@ def decode_disparity(png: np.ndarray) -> np.ndarray:
     return (DISPARITY_SCALE / png.view(np.float16).astype(np.float32)).astype(np.float32)
 
 
-def _tmp_name(path: Path) -> Path:
-    return path.with_name(f".{path.name}.tmp{os.getpid()}")
-
-
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (creating parent folders)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_name(path)
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-    os.replace(tmp, path)
+    """Write ``data`` to ``path`` atomically (creating parent folders; the data set is re-creatable,
+    so no fsync per file)."""
+    result_files.write_bytes(path, data, durable=False)
 
 
 def write_jpeg(path: Path, rgb: np.ndarray, quality: int = 95) -> None:
@@ -64,12 +58,9 @@ def write_sensor_records(path: Path, trajectories: dict[str, tuple[np.ndarray, n
         trajectories: name -> (attitude (N, 4) quaternion w,x,y,z body->world NED,
             position (N, 3) metres NED), both sampled at 100 Hz.
     """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_name(path)
-    with h5py.File(tmp, "w") as f:
+    with result_files.atomic_output(path, durable=False) as tmp, h5py.File(tmp, "w") as f:
         for name in sorted(trajectories):
             att, pos = trajectories[name]
             g = f.create_group(f"{name}/groundtruth")
             g.create_dataset("attitude", data=np.asarray(att, dtype=np.float64))
             g.create_dataset("position", data=np.asarray(pos, dtype=np.float64))
-    os.replace(tmp, path)
