@@ -10,17 +10,17 @@ import hydra
 from omegaconf import DictConfig
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers used by conf/hydra (sweep folders)
-from m4depthu.evaluation.run import EvaluationError, evaluate
+from m4depthu.errors import UserError, exit_with_user_error, hydra_run_dir
+from m4depthu.evaluation.run import evaluate
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
     try:
         evaluate(cfg)
-    except EvaluationError as error:
-        # A user-side problem (checkpoint, dataset, option): the message says it all.
-        print(f"eval.py: error: {error}", file=sys.stderr)
-        sys.exit(2)
+    except UserError as error:
+        # A user-side problem (checkpoint, dataset, option, a corrupt data file): the message says it all.
+        exit_with_user_error("eval.py", error, hydra_run_dir())
     except KeyboardInterrupt:
         print("eval.py: interrupted (result files are written atomically: none is left half-written)", file=sys.stderr)
         sys.exit(130)

@@ -179,7 +179,7 @@ def test_missing_dataset_exits_with_the_data_module_message(env, tmp_path):
     assert "eval.py: error: dataset not available" in proc.stderr
     assert f"tartanair dataset root not found: {missing}" in proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout
-    assert not (tmp_path / "run" / "metrics.json").exists()
+    assert not (tmp_path / "run").exists()  # nothing created: Hydra's bookkeeping folder is removed too
 
 
 def test_helpers():

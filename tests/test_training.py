@@ -83,18 +83,63 @@ def test_seeded_runs_are_reproducible_and_resume_continues_exactly(tmp_path):
     assert net.config == module_c.net.config
 
 
-def test_ckpt_path_auto_picks_the_newest_last_checkpoint(tmp_path):
-    assert resolve_ckpt_path("auto", tmp_path, "train") is None
-    old = tmp_path / "train" / "runs" / "1" / "checkpoints" / "last.ckpt"
-    new = tmp_path / "train" / "runs" / "2" / "checkpoints" / "last.ckpt"
-    for path in (old, new):
-        path.parent.mkdir(parents=True)
-        path.write_bytes(b"x")
+def _training_checkpoint(path, mode="relative", levels=6, loss_target="m4depthu.losses.RelativeParallaxLoss"):
+    """A minimal Lightning training checkpoint as this framework writes it (what resume reads)."""
+    from m4depthu.model.network import M4DepthUConfig
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    network = M4DepthUConfig(levels=levels, uncertainty_mode=mode).to_dict()
+    loss = {"_target_": loss_target, "uncertainty_mode": mode, "beta": 0.05}
+    torch.save({"pytorch-lightning_version": "2.6.6", "optimizer_states": [], "state_dict": {},
+                "m4depthu": {"format_version": 1, "network_config": network, "run_config": {"loss": loss}}}, path)
+    return network, loss
+
+
+def test_ckpt_path_auto_picks_the_newest_matching_last_checkpoint(tmp_path):
     import os
 
-    os.utime(old, (1, 1))
-    assert resolve_ckpt_path("auto", tmp_path, "train") == str(new)
-    with pytest.raises(FileNotFoundError, match="nope.ckpt"):
+    from m4depthu.model.network import M4DepthUConfig
+
+    assert resolve_ckpt_path("auto", tmp_path, "train") is None
+    runs = tmp_path / "train" / "runs"
+    network, loss = _training_checkpoint(runs / "1" / "checkpoints" / "last.ckpt")
+    _training_checkpoint(runs / "2" / "checkpoints" / "last.ckpt")
+    _training_checkpoint(runs / "3" / "checkpoints" / "last.ckpt", mode="probabilistic",
+                         loss_target="m4depthu.losses.ProbabilisticDepthLoss")  # a U_z run, newest
+    _training_checkpoint(runs / "4" / "checkpoints" / "last.ckpt", levels=5)  # another network
+    (runs / "5" / "checkpoints").mkdir(parents=True)
+    (runs / "5" / "checkpoints" / "last.ckpt").write_bytes(b"x")  # a file cut short
+    for age, run in enumerate(("1", "2", "3", "4", "5")):
+        os.utime(runs / run / "checkpoints" / "last.ckpt", (1000 + age, 1000 + age))
+    assert resolve_ckpt_path("auto", tmp_path, "train", network, loss) == str(runs / "2" / "checkpoints" / "last.ckpt")
+    uz = M4DepthUConfig(uncertainty_mode="probabilistic").to_dict()
+    assert resolve_ckpt_path("auto", tmp_path, "train", uz, None).endswith("3/checkpoints/last.ckpt")
+    other_loss = dict(loss, beta=0.02)
+    assert resolve_ckpt_path("auto", tmp_path, "train", network, other_loss) is None  # nothing matches: start fresh
+
+
+def test_ckpt_path_refuses_what_it_cannot_resume(tmp_path):
+    from m4depthu.model.network import M4DepthU, M4DepthUConfig
+    from m4depthu.model.checkpoint import save_network
+    from m4depthu.training.resume import ResumeError
+
+    urho = tmp_path / "urho" / "last.ckpt"
+    network, loss = _training_checkpoint(urho)
+    assert resolve_ckpt_path(str(urho), tmp_path, "train", network, loss) == str(urho)
+    uz = M4DepthUConfig(uncertainty_mode="probabilistic").to_dict()
+    with pytest.raises(ResumeError, match=r"network configuration differs \(uncertainty_mode: checkpoint 'relative' vs run 'probabilistic'\)"):
+        resolve_ckpt_path(str(urho), tmp_path, "train", uz, None)
+    with pytest.raises(ResumeError, match=r"loss differs \(beta: checkpoint 0.05 vs run 0.02\)"):
+        resolve_ckpt_path(str(urho), tmp_path, "train", network, dict(loss, beta=0.02))
+    exported = tmp_path / "net.ckpt"
+    save_network(M4DepthU(levels=2), exported)
+    with pytest.raises(ResumeError, match="holds a network only"):
+        resolve_ckpt_path(str(exported), tmp_path, "train", network, loss)
+    foreign = tmp_path / "foreign.ckpt"
+    torch.save({"model": 1}, foreign)
+    with pytest.raises(ResumeError, match="is not an m4depthu checkpoint"):
+        resolve_ckpt_path(str(foreign), tmp_path, "train")
+    with pytest.raises(ResumeError, match="nope.ckpt does not exist"):
         resolve_ckpt_path(str(tmp_path / "nope.ckpt"), tmp_path, "train")
 
 
@@ -114,13 +159,37 @@ class InjectNonFinite(Callback):
             self.after = {k: v.clone() for k, v in module.net.state_dict().items()}
 
 
-def test_non_finite_batch_skips_the_step(tmp_path):
+def test_non_finite_batch_skips_the_step_but_counts_it(tmp_path):
     inject = InjectNonFinite()
-    trainer, module = _fit(compose_train(tmp_path), 2, callbacks=[inject])
+    trainer, module = _fit(compose_train(tmp_path), 3, callbacks=[inject])
     for name, value in inject.before.items():
         torch.testing.assert_close(inject.after[name], value, msg=name)  # never reached the weights
     assert int(module.skipped_steps) == 1
-    assert trainer.global_step == 2  # two real steps; the skipped batch did not count
+    assert trainer.global_step == 3  # the skipped batch counts toward max_steps and the schedule
     assert all(torch.isfinite(p).all() for p in module.net.parameters())
     state = module.optimizers().optimizer.state_dict()["state"]
-    assert all(int(s["step"]) == 2 for s in state.values())
+    assert all(int(s["step"]) == 2 for s in state.values())  # two real updates
+
+
+class AllNonFinite(Callback):
+    def on_train_batch_start(self, trainer, module, batch, batch_idx):
+        batch["image"][:, 1, 0, 0, 0] = float("nan")
+
+
+def test_a_diverged_run_still_ends_and_keeps_writing_last_ckpt(tmp_path):
+    # Every step non-finite (as with model.optimizer.lr=1.0): before, global_step never moved and
+    # the run never ended. Now it ends at max_steps, and last.ckpt follows the steps.
+    cfg = compose_train(tmp_path, "model.max_consecutive_skipped_steps=0")
+    trainer, module = _fit(cfg, 4, callbacks=[AllNonFinite()])
+    assert trainer.global_step == 4 and int(module.skipped_steps) == 4
+    last = tmp_path / "checkpoints" / "last.ckpt"
+    assert torch.load(last, weights_only=True)["global_step"] == 4
+    assert module.optimizers().optimizer.state_dict()["state"] == {}  # no update ever applied
+
+
+def test_too_many_consecutive_non_finite_steps_stop_with_a_clear_error(tmp_path):
+    from m4depthu.training.module import TrainingDiverged
+
+    cfg = compose_train(tmp_path, "model.max_consecutive_skipped_steps=3")
+    with pytest.raises(TrainingDiverged, match=r"3 consecutive steps had a non-finite.*max_consecutive_skipped_steps"):
+        _fit(cfg, 10, callbacks=[AllNonFinite()])

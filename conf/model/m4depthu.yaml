@@ -18,4 +18,5 @@ val_dataset_name: ${data.val_kind}  # null = same rules as the test set
 test_dataset_name: ${data.kind}
 picture_every_n_steps: 500
 val_ause_stride: 4  # the test protocol's every-4th-frame AuSE (validation streams whole trajectories); 1 with data.val_seq_len=4
+max_consecutive_skipped_steps: 100  # stop a diverged run (non-finite loss/gradients) with a clear error; 0 = never
 test_random_ause: ${test_baselines}  # test table: also the AuSE of a random ordering of the same predictions

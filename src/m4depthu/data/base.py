@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from m4depthu.errors import UserError
 from m4depthu.data.csv_split import COMMON_COLUMNS, Trajectory, read_split
 
 
-class DatasetRootError(FileNotFoundError):
+class DatasetRootError(UserError, FileNotFoundError):
     """A dataset root folder or a file below it is missing (the message says how to get it)."""
 
 

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from m4depthu.errors import UserError
+
 #: Folder holding the split CSVs shipped inside the package.
 SHIPPED_SPLITS_DIR: Path = Path(__file__).resolve().parent / "splits"
 
@@ -28,7 +30,7 @@ COMMON_COLUMNS: tuple[str, ...] = ("id", "camera_l", "qw", "qx", "qy", "qz", "tx
 QUATERNION_NORM_TOLERANCE: float = 1e-3
 
 
-class SplitError(ValueError):
+class SplitError(UserError, ValueError):
     """A split folder or a split CSV file is missing, empty or malformed."""
 
 

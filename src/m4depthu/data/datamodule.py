@@ -33,6 +33,7 @@ from m4depthu.data.evaluation_sampler import StreamShardSampler
 from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair import MidAirSource
 from m4depthu.data.tartanair import TartanAirSource
+from m4depthu.data.resumable_loader import ResumableDataLoader
 from m4depthu.data.windows import StreamingDataset, TrainingWindowDataset, WindowSampler
 
 #: Dataset kinds → frame source classes.
@@ -232,6 +233,13 @@ class M4DepthDataModule(L.LightningDataModule):
             source = self._source(self.kind, data_root, self._require(self.test_split, "test"), self.image_size)
             self.test_dataset = StreamingDataset(source, evaluation=True)
 
+    def check(self, test: bool = True) -> None:
+        """Build the training and validation (and ``test``) splits now, so that a missing dataset,
+        split file or an overlap of splits is reported before a run creates anything."""
+        self.setup("fit")
+        if test and self.test_split is not None:
+            self.setup("test")
+
     @property
     def _held_out(self) -> list[str] | None:
         """Trajectories kept out of training (only when there is a validation split to use them)."""
@@ -257,8 +265,8 @@ class M4DepthDataModule(L.LightningDataModule):
                 pass
         return files
 
-    def _loader(self, dataset: Any, **kwargs: Any) -> DataLoader:
-        return DataLoader(
+    def _loader(self, dataset: Any, loader_class: type[DataLoader] = DataLoader, **kwargs: Any) -> DataLoader:
+        return loader_class(
             dataset,
             num_workers=self.num_workers,
             pin_memory=self.pin_memory,
@@ -271,7 +279,9 @@ class M4DepthDataModule(L.LightningDataModule):
             self.setup("fit")
         assert self.train_dataset is not None
         sampler = WindowSampler(self.train_dataset, shuffle=True, seed=self.seed)
-        return self._loader(self.train_dataset, batch_size=self.batch_size, sampler=sampler, drop_last=True)
+        # Resumable mid-epoch: Lightning keeps how many batches of the epoch were trained on.
+        return self._loader(self.train_dataset, batch_size=self.batch_size, sampler=sampler, drop_last=True,
+                            loader_class=ResumableDataLoader)
 
     def val_dataloader(self) -> DataLoader | list:
         if self.val_dataset is None:

@@ -157,6 +157,13 @@ class WindowSampler(DistributedSampler):
         if rank is None:
             rank = dist.get_rank() if distributed else 0
         super().__init__(dataset, num_replicas=num_replicas, rank=rank, shuffle=shuffle, seed=seed, drop_last=drop_last)
+        self._start = 0
+
+    def skip_next(self, count: int) -> None:
+        """The next iteration starts at this rank's ``count``-th window (a mid-epoch resume)."""
+        if count < 0:
+            raise ValueError(f"cannot skip {count} windows")
+        self._start = int(count)
 
     def set_epoch(self, epoch: int) -> None:
         super().set_epoch(epoch)
@@ -174,7 +181,8 @@ class WindowSampler(DistributedSampler):
         if total > n:
             order = np.concatenate([order, order[: total - n]])
         mine = order[:total][self.rank :: self.num_replicas]
-        return iter([(self.epoch, int(i)) for i in mine])
+        start, self._start = self._start, 0
+        return iter([(self.epoch, int(i)) for i in mine[start:]])
 
     def __len__(self) -> int:
         n = len(self.dataset)  # type: ignore[arg-type]

@@ -22,6 +22,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from m4depthu.errors import UserError
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
 from m4depthu.data.decode import DecodeError
@@ -31,13 +32,14 @@ from m4depthu.inference.precision import set_refiner_precision
 from m4depthu.metrics.depth import EIGEN_METRIC_NAMES
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 from m4depthu.model.network import M4DepthU, StreamingState
-from m4depthu.training.report import markdown_table, plain_metrics, print_table, write_json, write_text_atomic
+from m4depthu.result_files import write_json, write_text as write_text_atomic
+from m4depthu.training.report import markdown_table, plain_metrics, print_table
 
 #: Table I labels of the two uncertainty strategies.
 METHOD_LABELS: dict[str, str] = {"relative": "M4Depth+U_rho", "probabilistic": "M4Depth+U_z"}
 
 
-class EvaluationError(RuntimeError):
+class EvaluationError(UserError, RuntimeError):
     """A problem the user must fix (checkpoint, dataset, option); eval.py prints only the message."""
 
 

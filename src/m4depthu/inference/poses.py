@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from m4depthu.errors import UserError
 from m4depthu.geometry.rotation import quaternion_to_rotation_matrix, rotation_matrix_to_quaternion
 
 POSE_FORMATS: tuple[str, ...] = ("matrices", "tum", "kitti")
@@ -50,7 +51,7 @@ CAMERA_AXES: dict[str, np.ndarray] = {
 }
 
 
-class PoseFileError(ValueError):
+class PoseFileError(UserError, ValueError):
     """A pose file cannot be read or holds something that is not a rigid transform."""
 
 

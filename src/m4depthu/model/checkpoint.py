@@ -8,20 +8,21 @@ so every checkpoint loads with ``torch.load(..., weights_only=True)``.
 
 from __future__ import annotations
 
-import os
-import tempfile
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from m4depthu import result_files
+from m4depthu.errors import UserError
 from m4depthu.model.network import M4DepthU, M4DepthUConfig
 
 FORMAT_VERSION = 1
 STATE_PREFIX = "net."
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UserError, ValueError):
     """A file is not a usable m4depthu checkpoint."""
 
 
@@ -31,17 +32,8 @@ def checkpoint_metadata(net: M4DepthU) -> dict[str, Any]:
 
 
 def atomic_torch_save(obj: Any, path: str | Path) -> None:
-    """Save to a temporary file in the same folder, then rename: a crash never leaves half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Save through a temporary file, fsync and rename: a crash never leaves half a file."""
+    result_files.save_torch(obj, path)
 
 
 def save_network(net: M4DepthU, path: str | Path, extra: dict[str, Any] | None = None) -> None:
@@ -73,14 +65,39 @@ def network_config_from_checkpoint(checkpoint: dict[str, Any]) -> M4DepthUConfig
     meta = checkpoint["m4depthu"]
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"unsupported checkpoint format_version {meta.get('format_version')!r} (expected {FORMAT_VERSION})")
-    return M4DepthUConfig(**meta["network_config"])
+    stored = meta.get("network_config")
+    if not isinstance(stored, dict):
+        raise CheckpointError("the checkpoint's m4depthu entry has no network_config table")
+    known = {f.name for f in dataclasses.fields(M4DepthUConfig)}
+    unknown = sorted(set(stored) - known)
+    if unknown:
+        raise CheckpointError(
+            f"network_config holds keys this version of m4depthu does not know: {unknown} "
+            f"(written by a newer or modified m4depthu?); known keys: {sorted(known)}"
+        )
+    try:
+        return M4DepthUConfig(**stored)
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(f"network_config {stored}: {error}") from error
 
 
 def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> M4DepthU:
     """Rebuild the network stored in ``path`` (training or exported checkpoint), in eval mode."""
     checkpoint = read_checkpoint(path)
-    net = M4DepthU(**network_config_from_checkpoint(checkpoint).to_dict())
+    try:
+        config = network_config_from_checkpoint(checkpoint)
+    except CheckpointError as error:
+        raise CheckpointError(f"{path}: {error}") from error
+    try:
+        net = M4DepthU(**config.to_dict())
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(f"{path}: its network_config does not build a network: {error}") from error
     state = {k[len(STATE_PREFIX) :]: v for k, v in checkpoint["state_dict"].items() if k.startswith(STATE_PREFIX)}
+    expected = net.state_dict()
+    wrong = [f"{k} {tuple(v.shape)} (network: {tuple(expected[k].shape)})" for k, v in state.items()
+             if k in expected and tuple(v.shape) != tuple(expected[k].shape)]
+    if wrong:
+        raise CheckpointError(f"{path}: {len(wrong)} weights have the wrong shape for the stored configuration, e.g. {wrong[:3]}")
     missing, unexpected = net.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise CheckpointError(f"{path}: weights do not fit the stored configuration (missing {missing[:3]}, unexpected {unexpected[:3]})")

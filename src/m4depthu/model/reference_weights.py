@@ -13,13 +13,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from m4depthu.errors import UserError
 from m4depthu.model.network import M4DepthU
 
 KEYS_FILE = Path(__file__).with_name("reference_checkpoint_keys.json")
 _SUFFIX = "/.ATTRIBUTES/VARIABLE_VALUE"
 
 
-class ReferenceWeightsError(ValueError):
+class ReferenceWeightsError(UserError, ValueError):
     """The given mapping does not fit the network (missing, unexpected or mis-shaped keys)."""
 
 

@@ -20,6 +20,10 @@ from m4depthu.model.network import M4DepthU, StreamingState
 from m4depthu.training.pictures import log_pictures, training_pictures
 
 
+class TrainingDiverged(RuntimeError):
+    """Too many consecutive training steps had a non-finite loss or gradient."""
+
+
 class M4DepthULitModule(L.LightningModule):
     """Trains and evaluates an ``M4DepthU``.
 
@@ -30,7 +34,11 @@ class M4DepthULitModule(L.LightningModule):
         optimizer: a partial optimizer taking the parameters (``torch.optim.Adam`` with the
             reference's Keras Adam, lr 1e-4, eps 1e-7 in conf/model/optimizer/keras_adam.yaml).
         scheduler: a partial learning-rate scheduler taking the optimizer, stepped after every
-            optimizer step (a skipped non-finite step advances neither); None = constant.
+            training step (a skipped non-finite step counts too); None = constant.
+        max_consecutive_skipped_steps: stop with ``TrainingDiverged`` after this many
+            consecutive non-finite steps (loss or gradients); 0 = never stop. A skipped step
+            leaves the weights and the optimizer state untouched but counts toward
+            ``trainer.max_steps``, so a diverged run still ends and keeps writing checkpoints.
         val_dataset_name, test_dataset_name: pick the evaluation rules (KITTI's 4th-frame rule if
             the name contains "kitti", dense rules otherwise); validation defaults to the test's.
         picture_every_n_steps: log gt/estimate pictures every N optimizer steps (0 = never).
@@ -53,9 +61,12 @@ class M4DepthULitModule(L.LightningModule):
         picture_every_n_steps: int = 500,
         val_ause_stride: int = 4,
         test_random_ause: bool = False,
+        max_consecutive_skipped_steps: int = 100,
         run_config: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
+        if max_consecutive_skipped_steps < 0:
+            raise ValueError(f"max_consecutive_skipped_steps must be >= 0, got {max_consecutive_skipped_steps}")
         if loss.uncertainty_mode != net.uncertainty_mode:
             raise ValueError(
                 f"loss {type(loss).__name__} trains the {loss.uncertainty_mode!r} uncertainty mode but the network "
@@ -70,7 +81,9 @@ class M4DepthULitModule(L.LightningModule):
         self.val_protocol = EvaluationProtocol.from_dataset_name(val_dataset_name or test_dataset_name, ause_stride=val_ause_stride)
         self.test_protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, random_ause=test_random_ause)
         self.automatic_optimization = False  # manual steps: a non-finite step is skipped on every rank
+        self.max_consecutive_skipped_steps = int(max_consecutive_skipped_steps)
         self.register_buffer("skipped_steps", torch.zeros((), dtype=torch.long))
+        self.register_buffer("consecutive_skipped_steps", torch.zeros((), dtype=torch.long))
         self._stream_state: StreamingState | None = None
 
     # ----------------------------------------------------------------------------------- training
@@ -93,17 +106,28 @@ class M4DepthULitModule(L.LightningModule):
         finite = bool(torch.isfinite(losses["loss"])) and self._gradients_finite()
         finite = self.trainer.strategy.reduce_boolean_decision(finite, all=True)
         if finite:
-            optimizer.step()
-            if self.scheduler_factory is not None:
-                self.lr_schedulers().step()
+            self.consecutive_skipped_steps.zero_()
         else:
+            # No gradient reaches the optimizer (it skips parameters without one), but the step
+            # is counted: global_step, the schedule and max_steps advance as for a real step.
             optimizer.zero_grad(set_to_none=True)
             self.skipped_steps += 1
+            self.consecutive_skipped_steps += 1
+        optimizer.step()
+        if self.scheduler_factory is not None:
+            self.lr_schedulers().step()
         batch_size = batch["image"].shape[0]
         self.log_dict({f"train/{k}": v.detach() for k, v in losses.items()}, prog_bar=False, batch_size=batch_size)
         self.log("train/skipped_steps", self.skipped_steps.float(), batch_size=batch_size)
         self.log("train/lr", float(optimizer.optimizer.param_groups[0]["lr"]), batch_size=batch_size)
         self.log("train/loss_step", losses["loss"].detach(), prog_bar=True, logger=False, batch_size=batch_size)
+        limit = self.max_consecutive_skipped_steps
+        if limit and int(self.consecutive_skipped_steps) >= limit:
+            raise TrainingDiverged(
+                f"training diverged: {limit} consecutive steps had a non-finite loss or gradient (step {self.global_step}, "
+                f"{int(self.skipped_steps)} skipped in all); the last checkpoints hold the weights before it. "
+                f"Lower model.optimizer.lr or raise model.max_consecutive_skipped_steps (0 = never stop)"
+            )
         step = self.global_step
         if finite and self.picture_every_n_steps and step % self.picture_every_n_steps == 0 and self.global_rank == 0:
             log_pictures(self.logger, "train/pictures", training_pictures(batch, outputs), step)

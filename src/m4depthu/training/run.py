@@ -13,26 +13,17 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
+from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.host_memory import keep_freed_memory
-from m4depthu.training.report import markdown_table, plain_metrics, print_table, write_json, write_text_atomic
+from m4depthu.training.resume import resolve_ckpt_path
+from m4depthu.result_files import write_json, write_text as write_text_atomic
+from m4depthu.training.report import markdown_table, plain_metrics, print_table
 
 
 def offline_by_default() -> None:
     """No call may need the internet: wandb stays offline unless the user says otherwise."""
     os.environ.setdefault("WANDB_MODE", "offline")
     os.environ.setdefault("WANDB_SILENT", "true")
-
-
-def resolve_ckpt_path(ckpt_path: str | None, log_dir: str | Path, task_name: str) -> str | None:
-    """``"auto"`` -> the newest ``last.ckpt`` of this task's runs (None if there is none yet)."""
-    if ckpt_path in (None, "", "null"):
-        return None
-    if ckpt_path != "auto":
-        if not Path(ckpt_path).is_file():
-            raise FileNotFoundError(f"ckpt_path={ckpt_path} does not exist")
-        return str(ckpt_path)
-    candidates = sorted(Path(log_dir, task_name).glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime)
-    return str(candidates[-1]) if candidates else None
 
 
 def instantiate_list(section: DictConfig | None) -> list[Any]:
@@ -47,6 +38,13 @@ def build_module(cfg: DictConfig, run_config: dict | None = None):
     module = hydra.utils.instantiate(cfg.model, loss=loss)
     module.run_config = run_config  # not through instantiate: it would build the _target_s inside
     return module
+
+
+def build_trainer(cfg: DictConfig, callbacks: list[Any], loggers: list[Any]) -> L.Trainer:
+    """The Trainer of ``cfg.trainer``, saving checkpoints atomically unless plugins are configured."""
+    plugins = None if cfg.trainer.get("plugins") else [AtomicCheckpointIO()]
+    extra = {"plugins": plugins} if plugins else {}
+    return hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False, **extra)
 
 
 def best_label(path: str) -> str:
@@ -65,10 +63,13 @@ def train(cfg: DictConfig) -> dict[str, float]:
     run_config = OmegaConf.to_container(cfg, resolve=True)
     datamodule = hydra.utils.instantiate(cfg.data)
     module = build_module(cfg, run_config)
+    # Everything the user gave is checked before anything is created (loggers, run files).
+    ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg.paths.log_dir, cfg.task_name,
+                                  module.net.config.to_dict(), run_config.get("loss"))
+    datamodule.check(test=bool(cfg.get("test")))
     callbacks = instantiate_list(cfg.get("callbacks"))
     loggers = instantiate_list(cfg.get("logger"))
-    trainer: L.Trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
-    ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg.paths.log_dir, cfg.task_name)
+    trainer = build_trainer(cfg, callbacks, loggers)
     # The seed's initial weights, for the untrained row of the test table (test_baselines).
     initial_weights = copy.deepcopy(module.net.state_dict()) if cfg.get("test_baselines") else None
     if trainer.global_rank == 0:

@@ -1,0 +1,59 @@
+"""One rule for train.py, eval.py and predict.py: a user error is one line on stderr, exit status
+2, and nothing is created (no run folder, no logger run, no output file)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+
+from m4depthu.errors import remove_if_only_bookkeeping
+from m4depthu.model.checkpoint import save_network
+from m4depthu.model.network import M4DepthU
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_script(script: str, *args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(REPO / script), *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def assert_user_error(result: subprocess.CompletedProcess, script: str, *needles: str) -> None:
+    assert result.returncode == 2, result.stderr[-3000:]
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    errors = [line for line in lines if line.startswith(f"{script}: error: ")]
+    assert len(errors) == 1 and "Traceback" not in result.stderr, result.stderr[-3000:]
+    for needle in needles:
+        assert needle in errors[0], errors[0]
+
+
+def test_train_with_a_missing_dataset_creates_nothing(tmp_path):
+    run_dir = tmp_path / "run"
+    result = run_script("train.py", "data=midair", f"paths.midair_root={tmp_path / 'no_midair'}",
+                        f"hydra.run.dir={run_dir}", "logger=wandb", f"paths.log_dir={tmp_path / 'logs'}")
+    assert_user_error(result, "train.py", "midair dataset root not found", str(tmp_path / "no_midair"))
+    assert not run_dir.exists()
+    assert not (tmp_path / "logs").exists()
+
+
+def test_train_refuses_to_resume_a_network_only_checkpoint(tmp_path):
+    exported = tmp_path / "net.ckpt"
+    save_network(M4DepthU(levels=2), exported)
+    run_dir = tmp_path / "run"
+    result = run_script("train.py", f"ckpt_path={exported}", f"hydra.run.dir={run_dir}", "logger=csv",
+                        f"paths.log_dir={tmp_path / 'logs'}")
+    assert_user_error(result, "train.py", f"ckpt_path={exported}", "holds a network only")
+    assert not run_dir.exists()
+
+
+def test_run_folder_is_removed_only_if_it_holds_nothing_but_bookkeeping(tmp_path):
+    bare = tmp_path / "bare"
+    (bare / ".hydra").mkdir(parents=True)
+    (bare / "train.log").write_text("")
+    assert remove_if_only_bookkeeping(bare) and not bare.exists()
+    used = tmp_path / "used"
+    (used / ".hydra").mkdir(parents=True)
+    (used / "checkpoints").mkdir()
+    assert not remove_if_only_bookkeeping(used) and used.exists()
+    assert not remove_if_only_bookkeeping(tmp_path / "absent")
