@@ -13,6 +13,8 @@ device: cpu           # cpu | cuda | cuda:0 ...
 precision: float32    # float32 (exact) | bf16 (refiners in bfloat16: ~2x faster on AMX CPUs) | fp16 (CUDA); docs/performance.md
 output_interpolation: nearest  # network size -> image size: nearest | bilinear
 output_dir: ${hydra:runtime.output_dir}
+overwrite: false      # true: delete predict.py's previous outputs in output_dir first (else a non-empty output_dir is refused)
+min_translation: 0.001  # metres since the last estimated frame; below it a frame gets no estimate (no parallax: depth unobservable)
 
 image_extensions: [.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp]
 save_npy: true        # depth/ uncertainty/ rel_uncertainty/ <stem>.npy float32

@@ -17,6 +17,7 @@ from m4depthu.data.decode import (
     read_kitti_depth,
     read_midair_depth,
     read_tartanair_depth,
+    read_uint16_png,
     resize_bilinear,
     resize_nearest,
 )
@@ -132,3 +133,31 @@ def test_garg_crop_at_kitti_resolution():
     cols = np.flatnonzero(mask.any(axis=0))
     assert (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1) == (104, 253, 27, 740)
     assert mask[104:253, 27:740].all()
+
+
+def test_truncated_jpeg_and_png_files_are_refused(tmp_path):
+    from m4depthu.data.decode import check_complete_file
+
+    y, x = np.mgrid[:64, :96]
+    image = np.stack([(x * 2) % 256, (y * 3) % 256, (x + y) % 256], -1).astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "whole.jpg"), image)
+    cv2.imwrite(str(tmp_path / "depth.png"), (y * 1000 + x).astype(np.uint16))
+    data = (tmp_path / "whole.jpg").read_bytes()
+    (tmp_path / "cut.jpg").write_bytes(data[: len(data) // 2])
+    (tmp_path / "padded.jpg").write_bytes(data + b"\x00" * 16)  # zero padding after EOI is fine
+    png = (tmp_path / "depth.png").read_bytes()
+    (tmp_path / "cut.png").write_bytes(png[:-20])
+    assert cv2.imread(str(tmp_path / "cut.jpg")) is not None  # OpenCV alone decodes it (grey rows)
+    assert read_color(tmp_path / "padded.jpg").shape == (64, 96, 3)
+    with pytest.raises(DecodeError, match=r"cut\.jpg: truncated or corrupt JPEG"):
+        read_color(tmp_path / "cut.jpg")
+    with pytest.raises(DecodeError, match=r"cut\.png: truncated or corrupt PNG"):
+        read_uint16_png(tmp_path / "cut.png")
+    big = np.random.default_rng(0).integers(0, 256, (256, 256, 3), dtype=np.uint8)  # > 4 KB: head + tail only
+    cv2.imwrite(str(tmp_path / "big.jpg"), big)
+    data = (tmp_path / "big.jpg").read_bytes()
+    assert len(data) > 8192
+    check_complete_file(tmp_path / "big.jpg")
+    (tmp_path / "big_cut.jpg").write_bytes(data[:-100])
+    with pytest.raises(DecodeError, match=rf"big_cut\.jpg: truncated or corrupt JPEG .*{len(data) - 100} bytes"):
+        check_complete_file(tmp_path / "big_cut.jpg")

@@ -1,6 +1,5 @@
 """predict.py end to end on tiny images, its error messages, and the output writers."""
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -20,10 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_predict_module():
-    spec = importlib.util.spec_from_file_location("predict_script", ROOT / "predict.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    import m4depthu.inference.run as predict
+
+    return predict
 
 
 @pytest.fixture(scope="module")
@@ -86,8 +84,9 @@ def test_predict_script_end_to_end(scene, tmp_path):
     assert (out / "predict_info.json").exists()
     assert not list(out.rglob(".*tmp*"))  # no temporary file left behind
     lines = (out / "frames.csv").read_text().splitlines()
-    assert lines[0] == "index,image,valid,depth_median_m"
-    assert [line.split(",")[1:3] for line in lines[1:]] == [[f"{s}.png", str(int(i > 0))] for i, s in enumerate(stems)]
+    assert lines[0] == "index,image,valid,status,depth_median_m"
+    assert [line.split(",")[1:4] for line in lines[1:]] == [
+        [f"{s}.png", str(int(i > 0)), "ok" if i else "first_frame"] for i, s in enumerate(stems)]
     # first frame: no estimate, written as 0 = invalid; later frames: float32 maps at image size, PNG = round(256 d)
     np.testing.assert_array_equal(np.load(out / "depth" / "frame_00.npy"), 0.0)
     depth = np.load(out / "depth" / "frame_02.npy")
@@ -139,7 +138,7 @@ def test_predict_errors_name_what_is_wrong(scene, tmp_path):
     for p in sorted((scene / "images").iterdir()):
         (broken / p.name).write_bytes(p.read_bytes())
     (broken / "frame_02.png").write_bytes(b"not a png")
-    with pytest.raises(predict.PredictError, match=r"cannot read image .*frame_02\.png"):
+    with pytest.raises(predict.PredictError, match=r"cannot decode image .*frame_02\.png"):
         predict.run(config(scene, tmp_path / "b", input=str(broken)))
     assert (tmp_path / "b" / "depth" / "frame_01.npy").exists()  # frames before the bad one are complete
 
@@ -201,3 +200,62 @@ def test_bf16_deploy_path_is_recorded_and_close(scene, tmp_path):
     assert not np.array_equal(a, b)
     # random weights, whose gain-20 heads amplify rounding; trained weights: bench_deploy_bf16.py
     assert np.median(np.abs(b - a) / np.maximum(a, 0.1)) < 0.15
+
+
+def test_bad_input_is_refused_before_anything_is_written(scene, tmp_path):
+    predict = load_predict_module()
+    out = tmp_path / "never"
+    with pytest.raises(predict.PredictError, match=r"intrinsics=.*4 finite numbers"):
+        predict.run(config(scene, out, intrinsics="[nan,60,40,24]"))
+    with pytest.raises(predict.PredictError, match=r"^input_size=\[30, 64\] must be \(H, W\), both multiples"):
+        predict.run(config(scene, out, input_size="[30,64]"))
+    # A JPEG cut short: OpenCV would decode it with grey rows and a mere warning.
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    for p in sorted((scene / "images").iterdir()):
+        ok, jpeg = cv2.imencode(".jpg", cv2.imread(str(p)))
+        (cut / f"{p.stem}.jpg").write_bytes(jpeg.tobytes())
+    whole = (cut / "frame_03.jpg").read_bytes()
+    (cut / "frame_03.jpg").write_bytes(whole[: len(whole) * 2 // 3])
+    assert cv2.imread(str(cut / "frame_03.jpg")) is not None  # what the decoder alone lets through
+    with pytest.raises(predict.PredictError, match=r"frame_03\.jpg: truncated or corrupt JPEG"):
+        predict.run(config(scene, out, input=str(cut)))
+    assert not out.exists()
+
+
+def test_checkpoints_that_do_not_rebuild_give_one_clear_error(scene, tmp_path):
+    predict = load_predict_module()
+    saved = torch.load(scene / "net.ckpt", weights_only=True)
+    unknown = dict(saved, m4depthu=dict(saved["m4depthu"], network_config=dict(saved["m4depthu"]["network_config"], wings=2)))
+    torch.save(unknown, tmp_path / "unknown.ckpt")
+    with pytest.raises(predict.PredictError, match=r"ckpt_path=.*unknown\.ckpt: .*keys this version of m4depthu does not know: \['wings'\]"):
+        predict.run(config(scene, tmp_path / "o", ckpt_path=str(tmp_path / "unknown.ckpt")))
+    state = dict(saved["state_dict"])
+    name = next(k for k, v in state.items() if v.ndim == 4)
+    state[name] = torch.zeros(3, 3, 3, 3)
+    torch.save(dict(saved, state_dict=state), tmp_path / "shape.ckpt")
+    with pytest.raises(predict.PredictError, match=r"weights have the wrong shape .*\(3, 3, 3, 3\)"):
+        predict.run(config(scene, tmp_path / "o", ckpt_path=str(tmp_path / "shape.ckpt")))
+
+
+def test_an_output_folder_holding_a_run_is_refused_unless_overwrite(scene, tmp_path):
+    predict = load_predict_module()
+    out = tmp_path / "out"
+    predict.run(config(scene, out, save_preview="false"))
+    (out / "depth" / "frame_99.npy").write_bytes(b"stale")  # a frame of an older, longer run
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(predict.PredictError, match=r"output_dir=.* is not empty .*overwrite=true"):
+        predict.run(config(scene, out, save_preview="false"))
+    predict.run(config(scene, out, save_preview="false", overwrite="true"))
+    assert sorted(p.name for p in (out / "depth").glob("*.npy")) == [f"frame_{i:02d}.npy" for i in range(4)]
+    assert (out / "notes.txt").read_text() == "mine"  # not one of predict.py's outputs: kept
+
+
+def test_frames_without_translation_are_marked_in_frames_csv(scene, tmp_path):
+    predict = load_predict_module()
+    poses = np.stack([np.eye(4)] * 4)
+    save_tum(tmp_path / "still.txt", np.arange(4) * 0.1, poses)
+    out = predict.run(config(scene, tmp_path / "s", poses=str(tmp_path / "still.txt"), save_preview="false"))
+    rows = [line.split(",") for line in (out / "frames.csv").read_text().splitlines()[1:]]
+    assert [(r[2], r[3]) for r in rows] == [("0", "first_frame")] + [("0", "no_translation")] * 3
+    assert not np.load(out / "depth" / "frame_02.npy").any()  # 0 = invalid

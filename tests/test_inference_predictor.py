@@ -199,3 +199,101 @@ def test_predictor_errors():
     predictor.step(image, (50, 50, 32, 32), rotation=[1, 0, 0, 0], translation=[0, 0, 1])
     with pytest.raises(ValueError, match="relative motions so far"):
         predictor.step(image, (50, 50, 32, 32), pose=np.eye(4))
+
+
+# --- unobservable and non-finite frames --------------------------------------------------------
+
+K64 = (40.0, 40.0, 32.0, 32.0)
+
+
+def _maps(result):
+    return result.depth, result.uncertainty, result.rel_uncertainty
+
+
+def test_a_camera_that_does_not_translate_gets_no_estimate_and_the_motion_is_carried_over():
+    images, poses = frames(5, *SIZE), trajectory(5)
+    hover = Predictor(tiny_net(), input_size=SIZE)
+    first = hover.step(images[0], K64, pose=poses[0])
+    assert first.status == "first_frame" and not first.valid
+    for image in images[1:4]:  # the same pose, again and again: no parallax at all
+        still = hover.step(image, K64, pose=poses[0])
+        assert (still.status, still.valid, still.outputs) == ("no_translation", False, {})
+        assert not still.depth.any() and still.depth.shape == SIZE
+    moved = hover.step(images[4], K64, pose=poses[4])
+    direct = Predictor(tiny_net(), input_size=SIZE)
+    direct.step(images[0], K64, pose=poses[0])
+    expected = direct.step(images[4], K64, pose=poses[4])
+    assert moved.status == "ok" and moved.valid and moved.frame_index == 4
+    for a, b in zip(_maps(moved), _maps(expected)):
+        np.testing.assert_array_equal(a, b)  # as if the hovering frames had never been seen
+
+
+def test_relative_motions_of_skipped_frames_are_composed():
+    images, poses = frames(3, *SIZE), trajectory(3)
+    q = lambda pose: rotation_matrix_to_quaternion(torch.from_numpy(pose[:3, :3])).numpy()  # noqa: E731
+    creep = np.linalg.inv(poses[0]) @ poses[0] @ make_pose(quaternion_to_matrix(q(poses[1])), [2e-4, 0.0, 3e-4])
+    rest = np.linalg.inv(creep) @ poses[2]  # from the creeping frame to frame 2
+    skipping = Predictor(tiny_net(), input_size=SIZE)
+    skipping.step(images[0], K64)
+    assert skipping.step(images[1], K64, rotation=q(creep), translation=creep[:3, 3]).status == "no_translation"
+    got = skipping.step(images[2], K64, rotation=q(rest), translation=rest[:3, 3])
+    total = creep @ rest
+    direct = Predictor(tiny_net(), input_size=SIZE)
+    direct.step(images[0], K64)
+    expected = direct.step(images[2], K64, rotation=q(total), translation=total[:3, 3])
+    assert got.status == "ok"
+    for a, b in zip(_maps(got), _maps(expected)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="min_translation"):
+        Predictor(tiny_net(), input_size=SIZE, min_translation=float("nan"))
+
+
+@pytest.mark.parametrize(
+    "motion, message",
+    [
+        ({"rotation": [float("nan"), 0, 0, 0], "translation": [0, 0, 1]}, "finite unit quaternion"),
+        ({"rotation": [1, 0, 0, 0], "translation": [0, float("inf"), 1]}, "3 finite numbers"),
+        ({"pose": np.diag([2.0, 2.0, 2.0, 1.0])}, "not a rigid transform"),
+        ({"pose": np.full((4, 4), np.nan)}, "NaN"),
+    ],
+)
+def test_non_finite_or_non_rigid_motion_is_rejected(motion, message):
+    predictor = Predictor(tiny_net(), input_size=SIZE)
+    predictor.step(frames(1, *SIZE)[0], K64, pose=np.eye(4) if "pose" in motion else None)
+    with pytest.raises(ValueError, match=message):
+        predictor.step(frames(1, *SIZE)[0], K64, **motion)
+
+
+def test_non_finite_images_are_rejected():
+    predictor = Predictor(tiny_net(), input_size=SIZE)
+    image = frames(1, *SIZE)[0].astype(np.float32) / 255.0
+    image[3, 4, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN or inf"):
+        predictor.step(image, K64)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        predictor.step(torch.from_numpy(image).permute(2, 0, 1), K64)
+
+
+def test_a_frame_with_non_finite_outputs_does_not_enter_the_state(monkeypatch):
+    images, poses = frames(3, *SIZE), trajectory(3)
+    net = tiny_net()
+    predictor = Predictor(net, input_size=SIZE)
+    predictor.step(images[0], K64, pose=poses[0])
+    real_step = net.step
+
+    def poisoned(*args, **kwargs):
+        outputs, state = real_step(*args, **kwargs)
+        outputs = dict(outputs, depth=outputs["depth"].clone().fill_(float("nan")))
+        return outputs, state
+
+    monkeypatch.setattr(net, "step", poisoned)
+    bad = predictor.step(images[1], K64, pose=poses[1])
+    assert (bad.status, bad.valid) == ("non_finite_output", False)
+    monkeypatch.setattr(net, "step", real_step)
+    after = predictor.step(images[2], K64, pose=poses[2])
+    direct = Predictor(net, input_size=SIZE)
+    direct.step(images[0], K64, pose=poses[0])
+    expected = direct.step(images[2], K64, pose=poses[2])
+    assert after.status == "ok"
+    for a, b in zip(_maps(after), _maps(expected)):
+        np.testing.assert_array_equal(a, b)

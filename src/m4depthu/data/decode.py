@@ -15,6 +15,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from m4depthu.errors import UserError
+
 #: Mid-Air: depth (m) = MIDAIR_DISPARITY_NUMERATOR / disparity (spec data.md §2.2).
 MIDAIR_DISPARITY_NUMERATOR: float = 512.0
 
@@ -26,7 +28,7 @@ MIDAIR_DISPARITY_NUMERATOR: float = 512.0
 MIDAIR_MAX_DEPTH: float = 1000.0
 
 
-class DecodeError(ValueError):
+class DecodeError(UserError, ValueError):
     """A data file exists but cannot be decoded (corrupt, wrong format, wrong size)."""
 
 
@@ -37,16 +39,69 @@ def _require_file(path: Path) -> Path:
     return path
 
 
+_JPEG_START, _JPEG_END = b"\xff\xd8", b"\xff\xd9"
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+
+
+def check_complete(data: bytes, path: Path) -> None:
+    """Raise ``DecodeError`` if a JPEG or PNG file was cut short.
+
+    OpenCV decodes a truncated JPEG with grey rows and only prints a libjpeg warning; metrics and
+    predictions computed from it would silently change. A complete JPEG ends with the end-of-image
+    marker (FFD9, trailing zero padding allowed), a complete PNG with its IEND chunk. Other formats
+    are left to the decoder.
+    """
+    if data.startswith(_JPEG_START):
+        if not data.rstrip(b"\x00").endswith(_JPEG_END):
+            raise DecodeError(f"{path}: truncated or corrupt JPEG (no end-of-image marker; {len(data)} bytes): re-copy or re-encode it")
+    elif data.startswith(_PNG_SIGNATURE):
+        if not data.endswith(_PNG_END):
+            raise DecodeError(f"{path}: truncated or corrupt PNG (no IEND chunk at the end; {len(data)} bytes): re-copy or re-encode it")
+
+
+def check_complete_file(path: Path, tail: int = 4096) -> None:
+    """:func:`check_complete` reading only the head and the last ``tail`` bytes of the file
+    (a cheap pre-check of a whole image sequence before any output is written)."""
+    path = _require_file(path)
+    with open(path, "rb") as handle:
+        head = handle.read(8)
+        size = handle.seek(0, 2)
+        handle.seek(max(0, size - tail))
+        end = handle.read()
+    if size <= tail + 8:
+        with open(path, "rb") as handle:
+            check_complete(handle.read(), path)
+        return
+    if head.startswith(_JPEG_START) or head.startswith(_PNG_SIGNATURE):
+        try:
+            check_complete(head + end, path)
+        except DecodeError as error:
+            raise DecodeError(str(error).replace(f"{len(head + end)} bytes", f"{size} bytes")) from None
+
+
+def decode_image_file(path: Path, flags: int) -> np.ndarray:
+    """``cv2.imread(path, flags)`` that refuses missing, truncated and undecodable files.
+
+    Raises:
+        FileNotFoundError: missing file.  DecodeError: truncated, corrupt or not an image.
+    """
+    path = _require_file(path)
+    data = path.read_bytes()
+    check_complete(data, path)
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
+    if image is None or image.size == 0:
+        raise DecodeError(f"cannot decode image {path} (corrupt or not an image)")
+    return image
+
+
 def read_color(path: Path) -> np.ndarray:
     """Read a colour image (JPEG/PNG) as RGB float32 in [0, 1], shape (H, W, 3).
 
     Raises:
         FileNotFoundError: missing file.  DecodeError: unreadable/corrupt file.
     """
-    path = _require_file(path)
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None or image.size == 0:
-        raise DecodeError(f"cannot decode colour image {path} (corrupt or not an image)")
+    image = decode_image_file(path, cv2.IMREAD_COLOR)
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0
 
 
@@ -56,10 +111,7 @@ def read_uint16_png(path: Path) -> np.ndarray:
     Raises:
         FileNotFoundError: missing file.  DecodeError: corrupt file or not 16-bit single-channel.
     """
-    path = _require_file(path)
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None or image.size == 0:
-        raise DecodeError(f"cannot decode 16-bit PNG {path} (corrupt or not an image)")
+    image = decode_image_file(path, cv2.IMREAD_UNCHANGED)
     if image.dtype != np.uint16 or image.ndim != 2:
         raise DecodeError(
             f"{path}: expected a single-channel 16-bit PNG, got dtype {image.dtype} and shape {image.shape}"

@@ -18,10 +18,20 @@ import numpy as np
 import torch
 
 from m4depthu.geometry.resize import resize_bilinear, resize_nearest
-from m4depthu.inference.poses import relative_motion
+from m4depthu.inference.poses import (
+    QUATERNION_NORM_TOLERANCE,
+    check_poses,
+    make_pose,
+    matrix_to_quaternion,
+    quaternion_to_matrix,
+    relative_motion,
+)
 from m4depthu.inference.precision import set_refiner_precision
 from m4depthu.model.checkpoint import load_network, read_checkpoint
 from m4depthu.model.network import M4DepthU, StreamingState
+
+#: Metres the camera must move between estimated frames (below: no parallax, depth unobservable).
+DEFAULT_MIN_TRANSLATION: float = 1e-3
 
 #: Network input (H, W) when neither the caller nor the checkpoint says otherwise (Mid-Air's).
 DEFAULT_INPUT_SIZE: tuple[int, int] = (384, 384)
@@ -40,11 +50,17 @@ class Prediction:
             "relative" mode, sigma_z in "probabilistic" mode).
         rel_uncertainty: (H0, W0) float32 unitless: ``rel_uncertainty_depth`` (Delta z, or
             sigma_z / z). In "relative" mode this is the uncertainty the paper evaluates.
-        valid: False on the first frame of a trajectory: the network then outputs the constant
-            1000 m prior (and uncertainty 1000 m / relative 1), which is no estimate.
+        valid: False when the frame has no estimate; ``status`` says why.
         frame_index: index of the frame within its trajectory (0 = first).
         outputs: every network output at the network resolution, (1, 1, H, W) tensors on the
-            predictor's device (``M4DepthU.full_resolution_outputs`` keys).
+            predictor's device (``M4DepthU.full_resolution_outputs`` keys); empty when the
+            network did not run (``status="no_translation"``).
+        status: ``"ok"``; ``"first_frame"`` (the network outputs its constant 1000 m prior,
+            uncertainty 1000 m / relative 1: no estimate); ``"no_translation"`` (the camera moved
+            less than ``min_translation`` since the last estimated frame: depth is unobservable,
+            the network does not run, the maps are 0 and the state waits for real motion);
+            ``"non_finite_output"`` (the network produced NaN/inf: the maps are returned as they
+            are, but the frame does not enter the temporal state).
     """
 
     depth: np.ndarray
@@ -53,6 +69,7 @@ class Prediction:
     valid: bool
     frame_index: int
     outputs: dict[str, torch.Tensor] = field(repr=False)
+    status: str = "ok"
 
 
 def intrinsics_vector(intrinsics: Intrinsics) -> np.ndarray:
@@ -76,13 +93,18 @@ def image_to_tensor(image: np.ndarray | torch.Tensor) -> torch.Tensor:
         if tensor.ndim != 4 or tensor.shape[:2] != (1, 3):
             raise ValueError(f"a torch image must be (3, H, W) or (1, 3, H, W) RGB, got shape {tuple(image.shape)}")
         scale = 255.0 if tensor.dtype == torch.uint8 else 1.0
-        return tensor.to(torch.float32) / scale
+        tensor = tensor.to(torch.float32) / scale
+        if not bool(torch.isfinite(tensor).all()):
+            raise ValueError("the image holds NaN or inf values")
+        return tensor
     array = np.asarray(image)
     if array.ndim != 3 or array.shape[2] != 3:
         raise ValueError(f"a numpy image must be (H, W, 3) RGB, got shape {array.shape}")
     scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(array.dtype, 1.0)
     if not (np.issubdtype(array.dtype, np.floating) or scale != 1.0):
         raise ValueError(f"a numpy image must be uint8, uint16 or float, got dtype {array.dtype}")
+    if scale == 1.0 and not np.isfinite(array).all():
+        raise ValueError("the image holds NaN or inf values")
     tensor = torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)).permute(2, 0, 1).unsqueeze(0)
     return tensor / scale if scale != 1.0 else tensor
 
@@ -99,6 +121,10 @@ class Predictor:
         precision: "float32" (exact, default), "bf16" (refiners in bfloat16: ~2x faster on CPUs
             with AMX, see docs/performance.md for its accuracy cost) or "fp16" (CUDA);
             ``m4depthu.inference.precision``.
+        min_translation: metres; a frame whose camera centre moved less than this since the last
+            estimated frame gets no estimate (``status="no_translation"``): without translation
+            there is no parallax and depth is unobservable. Its motion is carried over, so the
+            next frame is estimated against the last estimated one.
 
     Example::
 
@@ -116,7 +142,11 @@ class Predictor:
         device: str | torch.device = "cpu",
         output_interpolation: str = "nearest",
         precision: str = "float32",
+        min_translation: float = DEFAULT_MIN_TRANSLATION,
     ) -> None:
+        if not (np.isfinite(min_translation) and min_translation >= 0):
+            raise ValueError(f"min_translation={min_translation} must be a finite distance >= 0 (metres)")
+        self.min_translation = float(min_translation)
         if output_interpolation not in OUTPUT_INTERPOLATIONS:
             raise ValueError(f"output_interpolation={output_interpolation!r}; expected one of {OUTPUT_INTERPOLATIONS}")
         size = tuple(int(s) for s in (DEFAULT_INPUT_SIZE if input_size is None else input_size))
@@ -138,6 +168,7 @@ class Predictor:
         input_size: Sequence[int] | None = None,
         output_interpolation: str = "nearest",
         precision: str = "float32",
+        min_translation: float = DEFAULT_MIN_TRANSLATION,
     ) -> Predictor:
         """Load a checkpoint written by training or ``save_network`` (see ``Predictor``).
 
@@ -146,7 +177,8 @@ class Predictor:
         """
         if input_size is None:
             input_size = read_checkpoint(path)["m4depthu"].get("input_size")
-        return cls(load_network(path, map_location=device), input_size, device, output_interpolation, precision)
+        return cls(load_network(path, map_location=device), input_size, device, output_interpolation, precision,
+                   min_translation)
 
     @property
     def uncertainty_mode(self) -> str:
@@ -155,7 +187,8 @@ class Predictor:
     def reset(self) -> None:
         """Forget the trajectory: the next frame starts a new one (and is not valid)."""
         self._state: StreamingState | None = None
-        self._previous_pose: np.ndarray | None = None
+        self._previous_pose: np.ndarray | None = None  # pose of the last estimated frame
+        self._carried: np.ndarray | None = None  # motion (4, 4) of skipped frames, relative inputs
         self._frame_index = 0
 
     def prepare(self, image: np.ndarray | torch.Tensor, intrinsics: Intrinsics) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -179,31 +212,37 @@ class Predictor:
         return tensor, focal, principal
 
     def _motion(self, pose, rotation, translation) -> tuple[np.ndarray, np.ndarray]:
+        """Motion (quaternion (4,), translation (3,)) from the last estimated frame to this one.
+
+        Pure: the caller commits ``self._pending_pose`` / ``self._pending_step`` once it knows the
+        frame's outcome.
+        """
+        self._pending_pose = self._pending_step = None
         if pose is not None and (rotation is not None or translation is not None):
             raise ValueError("give either pose (world-from-camera 4x4) or rotation + translation, not both")
         if pose is not None:
-            pose = np.asarray(pose, dtype=np.float64)
-            if pose.shape != (4, 4) or not np.isfinite(pose).all():
-                raise ValueError(f"pose must be a finite world-from-camera 4x4 matrix, got shape {pose.shape}")
-            previous = self._previous_pose
-            if self._state is not None and previous is None:
+            pose = check_poses(np.asarray(pose, dtype=np.float64)[None], "pose")[0]
+            if self._state is not None and self._previous_pose is None:
                 raise ValueError("this trajectory was fed relative motions so far: keep doing so, or reset() first")
-            self._previous_pose = pose
+            self._pending_pose = pose
             if self._state is None:
                 return np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
-            return relative_motion(previous, pose)
-        self._previous_pose = None
+            return relative_motion(self._previous_pose, pose)
         if self._state is None:
             return np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)  # ignored on a trajectory's first frame
         if rotation is None or translation is None:
             raise ValueError("frames after the first need the motion: pose=..., or rotation=... and translation=...")
         rotation = np.asarray(rotation, dtype=np.float64).reshape(-1)
         translation = np.asarray(translation, dtype=np.float64).reshape(-1)
-        if rotation.shape != (4,) or abs(np.linalg.norm(rotation) - 1.0) > 1e-3:
-            raise ValueError(f"rotation must be a unit quaternion (w, x, y, z), got {rotation.tolist()}")
-        if translation.shape != (3,):
-            raise ValueError(f"translation must be 3 numbers (metres), got {translation.tolist()}")
-        return rotation / np.linalg.norm(rotation), translation
+        if rotation.shape != (4,) or not np.isfinite(rotation).all() or abs(np.linalg.norm(rotation) - 1.0) > QUATERNION_NORM_TOLERANCE:
+            raise ValueError(f"rotation must be a finite unit quaternion (w, x, y, z), got {rotation.tolist()}")
+        if translation.shape != (3,) or not np.isfinite(translation).all():
+            raise ValueError(f"translation must be 3 finite numbers (metres), got {translation.tolist()}")
+        step = make_pose(quaternion_to_matrix(rotation / np.linalg.norm(rotation)), translation)
+        if self._carried is not None:
+            step = self._carried @ step  # from the last estimated frame, through the skipped ones
+        self._pending_step = step
+        return matrix_to_quaternion(step[:3, :3]), step[:3, 3].copy()
 
     @torch.no_grad()
     def step(
@@ -238,12 +277,29 @@ class Predictor:
         q, t = self._motion(pose, rotation, translation)  # last: it updates the stored pose
         rotation_t = torch.tensor(q, dtype=torch.float32, device=self.device).view(1, 4)
         translation_t = torch.tensor(t, dtype=torch.float32, device=self.device).view(1, 3)
-        outputs, self._state = self.net.step(tensor, rotation_t, translation_t, focal, principal, first, self._state)
         index = self._frame_index
         self._frame_index += 1
         size = (int(original[0]), int(original[1]))
+        if not first and float(np.linalg.norm(t)) < self.min_translation:
+            # Unobservable: keep the state of the last estimated frame and carry the motion over.
+            if self._pending_step is not None:
+                self._carried = self._pending_step
+            empty = np.zeros(size, dtype=np.float32)
+            return Prediction(empty, empty.copy(), empty.copy(), valid=False, frame_index=index, outputs={},
+                              status="no_translation")
+        outputs, state = self.net.step(tensor, rotation_t, translation_t, focal, principal, first, self._state)
         maps = [self._to_image_size(outputs[k], size) for k in ("depth", "uncertainty_depth", "rel_uncertainty_depth")]
-        return Prediction(*maps, valid=not first, frame_index=index, outputs=outputs)
+        if not all(np.isfinite(m).all() for m in maps):
+            if first:
+                self.reset()  # nothing to keep: the next frame starts the trajectory again
+            elif self._pending_step is not None:
+                self._carried = self._pending_step  # the next frame is estimated against the last good one
+            return Prediction(*maps, valid=False, frame_index=index, outputs=outputs, status="non_finite_output")
+        self._state = state
+        self._carried = None
+        self._previous_pose = self._pending_pose  # None after relative motions
+        return Prediction(*maps, valid=not first, frame_index=index, outputs=outputs,
+                          status="first_frame" if first else "ok")
 
     def _to_image_size(self, x: torch.Tensor, size: tuple[int, int]) -> np.ndarray:
         if tuple(x.shape[-2:]) != size:

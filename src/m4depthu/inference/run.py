@@ -1,42 +1,51 @@
-"""Depth and uncertainty on your own image sequence with known camera poses.
+"""What ``python predict.py`` does: depth and uncertainty of a user's image sequence with known poses.
 
     python predict.py input=frames/ poses=traj.txt pose_format=tum intrinsics=[fx,fy,cx,cy] \
-        ckpt_path=m4depthu.ckpt [output_dir=out/] [video=true]
+        ckpt_path=m4depthu.ckpt [output_dir=out/] [video=true] [overwrite=true]
 
 Images are sorted by file name and form one trajectory (the first frame has no estimate). Writes,
 per image ``<stem>``: ``depth/<stem>.npy|.png``, ``uncertainty/<stem>.npy|.png``,
 ``rel_uncertainty/<stem>.npy|.png``, ``preview/<stem>.png``; plus ``frames.csv``,
 ``predict_info.json`` and optionally ``preview.mp4``. Formats and scales: docs/predict.md.
+
+Every input is checked before anything is written; a problem raises ``PredictError`` (a
+``UserError``: one line, exit status 2).
 """
 
 from __future__ import annotations
 
 import csv
 import io
-import json
 import logging
-import sys
+import math
+import shutil
 from pathlib import Path
 
 import cv2
-import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import MissingMandatoryValue
-
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-import m4depthu.config_resolvers  # noqa: F401 - resolvers used by conf/hydra
+from m4depthu import result_files
+from m4depthu.data.decode import DecodeError, check_complete_file, decode_image_file
+from m4depthu.errors import UserError
 from m4depthu.inference import writers
 from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
 from m4depthu.inference.precision import precision_dtype
-from m4depthu.inference.predictor import Predictor
-from m4depthu.model.checkpoint import CheckpointError
+from m4depthu.inference.predictor import DEFAULT_MIN_TRANSLATION, Predictor
+from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 
 log = logging.getLogger("predict")
 
 
-class PredictError(ValueError):
+#: What predict.py writes into its output folder (``overwrite=true`` deletes these, nothing else).
+OUTPUT_FOLDERS: tuple[str, ...] = ("depth", "uncertainty", "rel_uncertainty", "preview")
+OUTPUT_FILES: tuple[str, ...] = ("frames.csv", "predict_info.json", "preview.mp4")
+#: What Hydra writes into its run folder before the task starts.
+HYDRA_FILES: tuple[str, ...] = (".hydra", "predict.log")
+
+
+class PredictError(UserError, ValueError):
     """A problem with predict.py's inputs, reported without a traceback."""
 
 
@@ -53,14 +62,20 @@ def list_images(folder: str | Path, extensions: list[str]) -> list[Path]:
     duplicates = sorted({s for s in stems if stems.count(s) > 1})
     if duplicates:
         raise PredictError(f"input={folder}: several images share the name stem {duplicates[:3]} (outputs would collide)")
+    for image in images:  # a truncated file is found before any output is written
+        try:
+            check_complete_file(image)
+        except DecodeError as error:
+            raise PredictError(str(error)) from error
     return images
 
 
 def read_rgb(path: Path) -> np.ndarray:
     """(H, W, 3) uint8 RGB (8-bit) or uint16 RGB (16-bit files) of an image file."""
-    image = cv2.imread(str(path), cv2.IMREAD_ANYDEPTH | cv2.IMREAD_COLOR)
-    if image is None or image.size == 0:
-        raise PredictError(f"cannot read image {path} (corrupt or not an image)")
+    try:
+        image = decode_image_file(path, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_COLOR)
+    except (DecodeError, FileNotFoundError) as error:
+        raise PredictError(str(error)) from error
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
@@ -69,18 +84,73 @@ def _intrinsics(value) -> list[float]:
         k = [float(v) for v in value]
     except (TypeError, ValueError) as error:
         raise PredictError(f"intrinsics={value}: expected [fx, fy, cx, cy] in pixels of the input images") from error
-    if len(k) != 4 or k[0] <= 0 or k[1] <= 0:
-        raise PredictError(f"intrinsics={value}: expected 4 numbers [fx, fy, cx, cy] with fx, fy > 0")
+    if len(k) != 4 or not all(math.isfinite(v) for v in k) or k[0] <= 0 or k[1] <= 0:
+        raise PredictError(f"intrinsics={value}: expected 4 finite numbers [fx, fy, cx, cy] with fx, fy > 0")
     return k
 
 
 def _range(value, key: str) -> tuple[float, float] | None:
     if value is None:
         return None
-    low, high = (float(v) for v in value)
-    if not 0 < low < high:
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError) as error:
+        raise PredictError(f"{key}={value}: expected [low, high] with 0 < low < high") from error
+    if not (math.isfinite(high) and 0 < low < high):
         raise PredictError(f"{key}={list(value)}: expected [low, high] with 0 < low < high")
     return low, high
+
+
+def prepare_output_dir(folder: Path, overwrite: bool) -> None:
+    """Refuse to mix two runs' results in one folder; with ``overwrite`` delete the old results first.
+
+    Only predict.py's own outputs (``OUTPUT_FOLDERS``, ``OUTPUT_FILES``) are deleted; anything else
+    in the folder is left alone. Hydra's bookkeeping (``.hydra/``, ``predict.log``) does not count.
+    """
+    if not folder.exists():
+        return
+    if not folder.is_dir():
+        raise PredictError(f"output_dir={folder} is a file, not a folder")
+    entries = sorted(p.name for p in folder.iterdir() if p.name not in HYDRA_FILES)
+    if not entries:
+        return
+    ours = [name for name in entries if name in OUTPUT_FOLDERS or name in OUTPUT_FILES]
+    if not overwrite:
+        raise PredictError(
+            f"output_dir={folder} is not empty (holds {entries[:5]}{' ...' if len(entries) > 5 else ''}): results of two "
+            "runs would mix; choose a new output_dir, or overwrite=true to delete predict.py's previous outputs there first"
+        )
+    for name in ours:
+        path = folder / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+
+
+def _input_size(value) -> list[int] | None:
+    if value is None:
+        return None
+    try:
+        size = [int(v) for v in value]
+    except (TypeError, ValueError) as error:
+        raise PredictError(f"input_size={value}: expected [H, W] in pixels") from error
+    if len(size) != 2 or min(size) <= 0:
+        raise PredictError(f"input_size={value}: expected [H, W], two positive integers")
+    return size
+
+
+def _load_predictor(cfg: DictConfig) -> Predictor:
+    """The Predictor of ``cfg``: checkpoint errors name ``ckpt_path``, option errors their key."""
+    try:
+        stored_size = read_checkpoint(cfg.ckpt_path)["m4depthu"].get("input_size")
+        net = load_network(cfg.ckpt_path, map_location=cfg.device)
+    except CheckpointError as error:
+        raise PredictError(f"ckpt_path={cfg.ckpt_path}: {error}") from error
+    size = _input_size(cfg.input_size) or stored_size
+    try:
+        return Predictor(net, size, cfg.device, cfg.output_interpolation, cfg.get("precision", "float32"),
+                         float(cfg.get("min_translation", DEFAULT_MIN_TRANSLATION)))
+    except ValueError as error:
+        key = next((k for k in ("input_size", "output_interpolation", "min_translation", "precision") if k in str(error)), None)
+        raise PredictError(f"{key}: {error}" if key and not str(error).startswith(key) else str(error)) from error
 
 
 def run(cfg: DictConfig) -> Path:
@@ -104,21 +174,17 @@ def run(cfg: DictConfig) -> Path:
         precision_dtype(str(cfg.get("precision", "float32")))
     except ValueError as error:
         raise PredictError(str(error)) from error
-    try:
-        predictor = Predictor.from_checkpoint(
-            cfg.ckpt_path, device=cfg.device, input_size=cfg.input_size, output_interpolation=cfg.output_interpolation,
-            precision=cfg.get("precision", "float32"),
-        )
-    except (CheckpointError, ValueError) as error:
-        raise PredictError(f"ckpt_path={cfg.ckpt_path}: {error}") from error
+    predictor = _load_predictor(cfg)
     motions = relative_motions(poses)
     out = Path(cfg.output_dir)
+    prepare_output_dir(out, bool(cfg.get("overwrite", False)))
     info = {
         "checkpoint": str(cfg.ckpt_path),
         "uncertainty_mode": predictor.uncertainty_mode,
         "network_input_size": list(predictor.input_size),
         "output_interpolation": predictor.output_interpolation,
         "precision": predictor.precision,
+        "min_translation_m": predictor.min_translation,
         "intrinsics": intrinsics,
         "png_scales": {
             "depth": writers.DEPTH_PNG_SCALE,
@@ -127,7 +193,7 @@ def run(cfg: DictConfig) -> Path:
         },
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
-    writers.atomic_write(out / "predict_info.json", lambda p: p.write_text(json.dumps(info, indent=2)))
+    result_files.write_json(out / "predict_info.json", info)
     log.info("%d images, network %s at %dx%d, writing to %s", len(images), predictor.uncertainty_mode, *predictor.input_size, out)
 
     rows = []
@@ -154,6 +220,7 @@ def run(cfg: DictConfig) -> Path:
                         "index": index,
                         "image": path.name,
                         "valid": int(result.valid),
+                        "status": result.status,
                         "depth_median_m": f"{np.median(valid):.4f}" if valid.size else "",
                     }
                 )
@@ -168,7 +235,7 @@ def run(cfg: DictConfig) -> Path:
     table = csv.DictWriter(buffer, fieldnames=list(rows[0]))
     table.writeheader()
     table.writerows(rows)
-    writers.atomic_write(out / "frames.csv", lambda p: p.write_text(buffer.getvalue()))
+    result_files.write_text(out / "frames.csv", buffer.getvalue())
     log.info("done: %s", out)
     return out
 
@@ -194,19 +261,3 @@ def _write_frame(cfg, out: Path, stem: str, image: np.ndarray, result, depth_ran
     if cfg.save_preview:
         writers.write_image(out / "preview" / f"{stem}.png", panel)
     return panel
-
-
-@hydra.main(version_base="1.3", config_path="conf", config_name="predict")
-def main(cfg: DictConfig) -> None:
-    try:
-        run(cfg)
-    except (PredictError, MissingMandatoryValue) as error:
-        if isinstance(error, MissingMandatoryValue):
-            error = PredictError(f"missing required argument {error.full_key}=... (see conf/predict.yaml or docs/predict.md)")
-        log.error("%s", error)
-        print(f"error: {error}", file=sys.stderr)
-        sys.exit(2)
-
-
-if __name__ == "__main__":
-    main()
