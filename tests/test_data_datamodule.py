@@ -140,31 +140,52 @@ def test_tartanair_source(tmp_path):
 
 
 def _compose(name, overrides=()):
-    with initialize_config_dir(config_dir=str(CONF / "data"), version_base="1.3"):
-        data = compose(config_name=name, overrides=list(overrides))
-    with initialize_config_dir(config_dir=str(CONF / "paths"), version_base="1.3"):
-        paths = compose(config_name="default")
-    from omegaconf import OmegaConf
-
-    return OmegaConf.merge({"paths": paths}, {"data": data}).data
+    """conf/data/<name>.yaml as train.py composes it (paths resolved), the ``data`` node."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("train", overrides=[f"data={name}", *overrides]).data
 
 
-CONFIGS = ["midair", "kitti", "synthetic"] + [f"tartanair_{e}" for e in ("gascola", "winter", "neighborhood", "oldtown")] + [
-    f"midair_{c}" for c in ("cloudy", "fall", "foggy", "spring", "winter", "sunny", "sunset")
-]
+DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
+EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
+SIZES = {"midair": (384, 384), "kitti": (256, 768), "synthetic": (128, 128), "tartanair": (384, 512)}
 
 
-@pytest.mark.parametrize("name", CONFIGS)
+@pytest.mark.parametrize("name", DATA_CONFIGS)
 def test_hydra_configs_instantiate(name):
     dm = instantiate(_compose(name))
     assert isinstance(dm, M4DepthDataModule)
-    expected = {"midair": (384, 384), "kitti": (256, 768), "synthetic": (128, 128)}.get(name)
-    if name.startswith("tartanair"):
-        expected = (384, 512)
-    if name.startswith("midair_"):
-        expected = (384, 384)
-    assert dm.image_size == expected
-    assert dm.kind == ("kitti" if name == "kitti" else "tartanair" if name.startswith("tartanair") else "midair")
+    family = name.split("_")[0]
+    assert dm.image_size == SIZES[family]
+    assert dm.kind == ("midair" if family == "synthetic" else family)
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_experiment_composes_and_builds_its_module(name):
+    from m4depthu.training.run import build_module
+
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("train", overrides=[f"experiment={name}", "model.net.levels=2"])
+    assert isinstance(instantiate(cfg.data), M4DepthDataModule)
+    module = build_module(cfg)
+    assert module.net.uncertainty_mode == module.loss.uncertainty_mode == cfg.loss.uncertainty_mode
+    assert cfg.task_name == name
+
+
+def test_derived_data_configs_differ_from_their_base_only_where_they_say():
+    from omegaconf import OmegaConf
+
+    def plain(name):
+        return OmegaConf.to_container(_compose(name), resolve=True)
+
+    midair = plain("midair")
+    for climate in [n for n in DATA_CONFIGS if n.startswith("midair_")]:
+        derived = plain(climate)
+        changed = {k for k in midair if midair[k] != derived[k]}
+        assert changed == {"train_split", "val_split", "val_trajectories", "test_split", "split_hint"}, climate
+        assert derived["test_split"].endswith(climate.replace("_", "-"))
+    winter = plain("tartanair_winter")
+    for scene in [n for n in DATA_CONFIGS if n.startswith("tartanair_") and n != "tartanair_winter"]:
+        assert {k for k in winter if winter[k] != plain(scene)[k]} == {"test_split"}, scene
 
 
 def test_robustness_config_says_how_to_generate(tmp_path, monkeypatch):

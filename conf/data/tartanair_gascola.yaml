@@ -1,24 +1,7 @@
 # TartanAir unstructured/test_data/gascola (zero-shot test only), 384x512.
-_target_: m4depthu.data.datamodule.M4DepthDataModule
-kind: tartanair
-root: ${paths.tartanair_root}
-train_split: null
-val_split: null
-val_kind: null
-val_root: null
-val_image_size: null
-val_seq_len: null
-val_trajectories: null
+# The settings of every TartanAir option are tartanair_winter's; only the test scene differs.
+defaults:
+  - tartanair_winter
+  - _self_
+
 test_split: tartanair/unstructured/test_data/gascola
-image_size: [384, 512]
-seq_len: 4
-db_seq_len: 8
-batch_size: 3
-num_workers: 4
-augment: true
-augmentations: null     # null = TartanAir default (flips + colour)
-seed: 42
-split_hint: null
-synthetic: null
-pin_memory: false
-persistent_workers: false

@@ -1,25 +1,8 @@
 # @package _global_
 # The paper's M4Depth+U_rho run on Mid-Air (training.md §1): python train.py experiment=paper_midair_urho
 defaults:
-  - override /data: midair
+  - paper_midair
   - override /loss: urho
-  - override /trainer: gpu
 
 task_name: paper_midair_urho
 tags: [paper, midair, urho]
-trainer:
-  max_steps: 250000         # the paper; the reference code runs 87 epochs = 252,474 steps
-  val_check_interval: 2902  # once per Mid-Air epoch (8,708 windows / batch 3), as the reference
-  log_every_n_steps: 100
-data:
-  image_size: [384, 384]
-  batch_size: 3
-  seq_len: 4
-  db_seq_len: 8
-  augment: true
-  num_workers: 8
-model:
-  optimizer:
-    lr: 1.0e-4
-    eps: 1.0e-7
-  picture_every_n_steps: 1200  # the reference's TensorBoard update frequency
