@@ -18,6 +18,7 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullLocator
 
+from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu import result_files
 from m4depthu.visualization import to_rgb8
 
@@ -170,7 +171,7 @@ def plot_sample(
         show(axes[r, 2], e, "magma_r", depth_norm, f"{est.label}: depth", "depth [m]", "both")
         u = np.asarray(est.uncertainty, dtype=np.float64)
         _, u_hi = _robust_range(u, 0, 99, (0.0, 1.0))
-        unit = "Δz, relative [–]" if est.uncertainty_mode == "relative" else "σ_z [m]"
+        unit = UncertaintyMode.parse(est.uncertainty_mode).unit
         show(axes[r, 3], u, "viridis", Normalize(0.0, max(u_hi, 1e-12)), f"{est.label}: uncertainty", unit, "max")
         g = np.clip(gt, min_depth, max_depth)
         err = np.ma.masked_where(~valid, np.abs(e - g) / g)

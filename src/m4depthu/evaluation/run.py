@@ -22,6 +22,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.errors import UserError
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
@@ -36,7 +37,7 @@ from m4depthu.result_files import write_json, write_text as write_text_atomic
 from m4depthu.training.report import markdown_table, plain_metrics, print_table
 
 #: Table I labels of the two uncertainty strategies.
-METHOD_LABELS: dict[str, str] = {"relative": "M4Depth+U_rho", "probabilistic": "M4Depth+U_z"}
+METHOD_LABELS: dict[str, str] = {mode.value: mode.method_label for mode in UncertaintyMode}
 
 
 class EvaluationError(UserError, RuntimeError):

@@ -22,8 +22,8 @@ import torch
 
 from m4depthu.geometry.camera import pixel_offsets
 from m4depthu.geometry.rotation import quaternion_to_rotation_matrix
+from m4depthu.uncertainty_mode import UNCERTAINTY_MODES  # noqa: F401 - re-exported
 
-UNCERTAINTY_MODES = ("relative", "probabilistic")
 
 
 class VirtualCamera(NamedTuple):

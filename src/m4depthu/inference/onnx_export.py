@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.result_files import atomic_write
 from m4depthu.model.checkpoint import load_network
 from m4depthu.model.network import LevelState, M4DepthU
@@ -230,7 +231,7 @@ def compare_with_pytorch(net: M4DepthU, onnx_path: str | Path, frames: int = 5, 
     translation = torch.tensor([[0.05, -0.02, 0.5]])
     focal = torch.tensor([[width * 0.5, width * 0.5]])
     principal = torch.tensor([[width * 0.5, height * 0.5]])
-    key = "rel_uncertainty_depth" if net.uncertainty_mode == "relative" else "uncertainty_depth"
+    key = UncertaintyMode.parse(net.uncertainty_mode).evaluated_key
     state = None
     worst: dict[str, float] = {}
 

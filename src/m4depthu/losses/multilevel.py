@@ -7,6 +7,7 @@ import torch
 from torch import nn
 
 from m4depthu.losses.targets import downscale_map, masked_mean
+from m4depthu.uncertainty_mode import UncertaintyMode
 
 
 def level_weight(index: int) -> float:
@@ -39,9 +40,9 @@ class MultiLevelLoss(nn.Module):
         uncertainty_mode: str | None = None,
     ) -> None:
         super().__init__()
-        if uncertainty_mode is not None and uncertainty_mode != self.uncertainty_mode:
+        if uncertainty_mode is not None and UncertaintyMode.parse(uncertainty_mode) != self.uncertainty_mode:
             raise ValueError(
-                f"{type(self).__name__} trains the {self.uncertainty_mode!r} uncertainty mode, "
+                f"{type(self).__name__} trains the {str(self.uncertainty_mode)!r} uncertainty mode, "
                 f"got uncertainty_mode={uncertainty_mode!r}"
             )
         if beta < 0 or uncertainty_weight < 0:

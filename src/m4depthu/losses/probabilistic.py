@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.losses.targets import downscale_map, masked_mean
 
@@ -16,7 +17,7 @@ class ProbabilisticDepthLoss(MultiLevelLoss):
     ``linear_clip`` is the clip of the linear depths (the reference uses 2 x 200 = 400 m).
     """
 
-    uncertainty_mode = "probabilistic"
+    uncertainty_mode = UncertaintyMode.PROBABILISTIC
 
     def __init__(self, *args, linear_clip: float = 400.0, **kwargs) -> None:
         super().__init__(*args, **kwargs)

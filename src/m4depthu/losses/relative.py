@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.losses.targets import downscale_map, ground_truth_parallax, masked_mean
 
@@ -13,7 +14,7 @@ class RelativeParallaxLoss(MultiLevelLoss):
     (stop-gradient) error of the parallax in level pixels and sigma the predicted parallax
     uncertainty, plus the log-depth L1 term."""
 
-    uncertainty_mode = "relative"
+    uncertainty_mode = UncertaintyMode.RELATIVE
 
     def frame_targets(self, batch: dict, t: int) -> dict:
         frame = super().frame_targets(batch, t)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from m4depthu.uncertainty_mode import UNCERTAINTY_MODES
 from m4depthu.model.checkpoint import save_network
 from m4depthu.model.network import M4DepthU
 from m4depthu.model.reference_weights import load_reference_weights
@@ -42,7 +43,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("checkpoint", help="TensorFlow checkpoint directory or prefix")
     parser.add_argument("output", help="m4depthu checkpoint to write (.ckpt)")
-    parser.add_argument("--uncertainty-mode", default="relative", choices=["relative", "probabilistic"])
+    parser.add_argument("--uncertainty-mode", default="relative", choices=list(UNCERTAINTY_MODES))
     parser.add_argument("--levels", type=int, default=6)
     parser.add_argument("--uncertainty-head-layers", type=int, default=0, help="internal value (reference CLI value - 1)")
     args = parser.parse_args(argv)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.geometry.parallax import (
     parallax_to_depth,
     previous_depth_to_parallax,
@@ -40,7 +41,7 @@ LEVEL_OUTPUT_KEYS = (
 
 def recurrent_depth_uncertainty(output: dict[str, torch.Tensor], mode: str) -> torch.Tensor:
     """The depth uncertainty carried to the next frame: Delta z (relative) or sigma_z (probabilistic)."""
-    return output["rel_uncertainty_depth"] if mode == "relative" else output["uncertainty_depth"]
+    return output[UncertaintyMode.parse(mode).evaluated_key]
 
 
 class DecoderLevel(nn.Module):

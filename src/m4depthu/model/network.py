@@ -17,8 +17,8 @@ import torch
 from torch import nn
 
 from m4depthu.geometry.camera import level_intrinsics
-from m4depthu.geometry.parallax import UNCERTAINTY_MODES
 from m4depthu.geometry.resize import resize_nearest
+from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.model.encoder import DEFAULT_ENCODER_CHANNELS, FeaturePyramidEncoder
 from m4depthu.model.feature_groups import feature_groups_for_level, normalize_feature_groups
 from m4depthu.model.level import DecoderLevel, recurrent_depth_uncertainty
@@ -42,8 +42,8 @@ class M4DepthUConfig:
     use_level_memory: bool = True
 
     def __post_init__(self) -> None:
-        if self.uncertainty_mode not in UNCERTAINTY_MODES:
-            raise ValueError(f"uncertainty_mode={self.uncertainty_mode!r}; expected one of {UNCERTAINTY_MODES}")
+        # A plain str (not the enum member): checkpoints must load with weights_only=True.
+        object.__setattr__(self, "uncertainty_mode", UncertaintyMode.parse(self.uncertainty_mode).value)
         if not 1 <= self.levels <= len(self.encoder_channels):
             raise ValueError(f"levels={self.levels} needs 1..{len(self.encoder_channels)} encoder channel entries")
         object.__setattr__(self, "encoder_channels", tuple(int(c) for c in self.encoder_channels))

@@ -18,6 +18,7 @@ from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.model.checkpoint import checkpoint_metadata
 from m4depthu.model.network import M4DepthU, StreamingState
 from m4depthu.training.pictures import log_pictures, training_pictures
+from m4depthu.uncertainty_mode import check_pairing
 
 
 class TrainingDiverged(RuntimeError):
@@ -67,11 +68,7 @@ class M4DepthULitModule(L.LightningModule):
         super().__init__()
         if max_consecutive_skipped_steps < 0:
             raise ValueError(f"max_consecutive_skipped_steps must be >= 0, got {max_consecutive_skipped_steps}")
-        if loss.uncertainty_mode != net.uncertainty_mode:
-            raise ValueError(
-                f"loss {type(loss).__name__} trains the {loss.uncertainty_mode!r} uncertainty mode but the network "
-                f"is built in {net.uncertainty_mode!r} mode (set model.net.uncertainty_mode)"
-            )
+        check_pairing(loss.uncertainty_mode, net.uncertainty_mode, f"loss {type(loss).__name__}")
         self.net = net
         self.loss = loss
         self.optimizer_factory = optimizer
