@@ -34,7 +34,7 @@ from m4depthu.metrics.depth import EIGEN_METRIC_NAMES
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 from m4depthu.model.network import M4DepthU, StreamingState
 from m4depthu.result_files import write_json, write_text as write_text_atomic
-from m4depthu.training.report import markdown_table, plain_metrics, print_table
+from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
 
 #: Table I labels of the two uncertainty strategies.
 METHOD_LABELS: dict[str, str] = {mode.value: mode.method_label for mode in UncertaintyMode}

@@ -17,7 +17,7 @@ from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.host_memory import keep_freed_memory
 from m4depthu.training.resume import resolve_ckpt_path
 from m4depthu.result_files import write_json, write_text as write_text_atomic
-from m4depthu.training.report import markdown_table, plain_metrics, print_table
+from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
 
 
 def offline_by_default() -> None:

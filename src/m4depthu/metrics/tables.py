@@ -1,4 +1,5 @@
-"""Metrics tables and result files written at the end of a run."""
+"""Tables of metric values (terminal and markdown, laid out like the paper's Table I), shared by
+training's test table and eval.py."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ from collections.abc import Mapping
 from rich.console import Console
 from rich.table import Table
 
-from m4depthu import result_files
 
 # The paper's Table I columns, then the other Eigen metrics.
 HEADLINE_METRICS = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
@@ -70,6 +70,3 @@ def markdown_table(rows: Mapping[str, Mapping[str, float]]) -> str:
 def print_table(rows: Mapping[str, Mapping[str, float]], title: str) -> None:
     Console(width=200).print(metrics_table(rows, title))
 
-
-write_text_atomic = result_files.write_text
-write_json = result_files.write_json
