@@ -24,8 +24,8 @@ from collections import defaultdict
 import torch
 
 import bench_common as bc
-import m4depthu.model.fused_conv as fused_conv_module
 import m4depthu.model.level as level_module
+from m4depthu.model.fast_paths import fast_paths  # noqa: E402
 from m4depthu.model import M4DepthU
 
 
@@ -185,35 +185,14 @@ def profile(net: M4DepthU, height: int, width: int, device: str, frames: int) ->
     return {"seconds_per_frame_with_timers": wall, "parts_seconds": parts}
 
 
-def stacked_sncv(features: torch.Tensor, groups: int, search_range: int = 3) -> torch.Tensor:
-    """The SNCV as first written (before the optimisation): a (B, 49, C, H, W) stack of shifted
-    copies, multiplied and group-averaged at once. Kept here only as the A/B baseline."""
-    import torch.nn.functional as F
-
-    batch, channels, height, width = features.shape
-    size = 2 * search_range + 1
-    padded = F.pad(features, (search_range,) * 4)
-    shifted = torch.stack([padded[:, :, dy : dy + height, dx : dx + width] for dy in range(size) for dx in range(size)], dim=1)
-    product = (shifted * features.unsqueeze(1)).reshape(batch, size * size, groups, channels // groups, height, width)
-    return F.leaky_relu(product.mean(dim=3).reshape(batch, size * size * groups, height, width), 0.1)
-
-
 @contextlib.contextmanager
 def variant(name: str):
     """Switch the network to one of the A/B variants, each adding one optimisation:
     "before" (stacked SNCV, NCHW refiner, separate LeakyReLU), "sncv" (new SNCV),
     "channels_last" (+ channels-last refiner on CPU), "current" (+ conv/LeakyReLU fused on CPU)."""
-    saved = (level_module.spatial_neighbourhood_cost_volume, level_module.REFINER_CHANNELS_LAST_ON_CPU, fused_conv_module.FUSE_ON_CPU)
-    if name == "before":
-        level_module.spatial_neighbourhood_cost_volume = stacked_sncv
-    if name in ("before", "sncv"):
-        level_module.REFINER_CHANNELS_LAST_ON_CPU = False
-    if name in ("before", "sncv", "channels_last"):
-        fused_conv_module.FUSE_ON_CPU = False
-    try:
+    with fast_paths(sncv_shifted_products=name != "before", refiner_channels_last_on_cpu=name not in ("before", "sncv"),
+                    fuse_on_cpu=name not in ("before", "sncv", "channels_last")):
         yield
-    finally:
-        level_module.spatial_neighbourhood_cost_volume, level_module.REFINER_CHANNELS_LAST_ON_CPU, fused_conv_module.FUSE_ON_CPU = saved
 
 
 def ab(net: M4DepthU, height: int, width: int, device: str, frames: int, names=("before", "sncv", "channels_last", "current")) -> dict:

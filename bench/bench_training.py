@@ -21,10 +21,8 @@ import time
 import torch
 
 import bench_common as bc
-import m4depthu.model.cost_volumes as cost_volumes_module
-import m4depthu.model.dinl as dinl_module
-import m4depthu.model.encoder as encoder_module
 from bench_inference import motion, test_frame
+from m4depthu.model.fast_paths import fast_paths  # noqa: E402
 from m4depthu.losses import RelativeParallaxLoss
 from m4depthu.model import M4DepthU
 
@@ -133,16 +131,10 @@ AB_VARIANTS = {
 
 @contextlib.contextmanager
 def training_variant(name: str):
-    flags = AB_VARIANTS[name]
-    saved = (cost_volumes_module.SNCV_CUSTOM_BACKWARD, cost_volumes_module.PSCV_CUSTOM_BACKWARD,
-             encoder_module.TRAIN_CHANNELS_LAST_ON_CPU, dinl_module.CUSTOM_BACKWARD)
-    (cost_volumes_module.SNCV_CUSTOM_BACKWARD, cost_volumes_module.PSCV_CUSTOM_BACKWARD,
-     encoder_module.TRAIN_CHANNELS_LAST_ON_CPU, dinl_module.CUSTOM_BACKWARD) = flags
-    try:
+    sncv, pscv, channels_last, dinl = AB_VARIANTS[name]
+    with fast_paths(sncv_custom_backward=sncv, pscv_custom_backward=pscv, train_channels_last_on_cpu=channels_last,
+                    dinl_custom_backward=dinl):
         yield
-    finally:
-        (cost_volumes_module.SNCV_CUSTOM_BACKWARD, cost_volumes_module.PSCV_CUSTOM_BACKWARD,
-         encoder_module.TRAIN_CHANNELS_LAST_ON_CPU, dinl_module.CUSTOM_BACKWARD) = saved
 
 
 def ab(batch_size: int, frames: int, height: int, width: int, iterations: int, names=tuple(AB_VARIANTS)) -> dict:

@@ -31,6 +31,7 @@ import m4depthu.model.level as level_module  # noqa: E402
 from m4depthu.losses import ProbabilisticDepthLoss, RelativeParallaxLoss  # noqa: E402
 from m4depthu.model import M4DepthU  # noqa: E402
 from m4depthu.model import cost_volumes  # noqa: E402
+from m4depthu.model.fast_paths import fast_paths  # noqa: E402
 from m4depthu.model.reference_weights import load_reference_weights  # noqa: E402
 
 KEYS = ("depth", "para", "uncertainty_para", "rel_uncertainty_depth", "uncertainty_depth")
@@ -56,15 +57,13 @@ def float16_cost_volumes():
         product = (shifted * half.unsqueeze(1)).reshape(b, size * size, groups, c // groups, h, w)
         return F.leaky_relu(product.mean(3).reshape(b, size * size * groups, h, w).float(), 0.1)
 
-    original_custom = cost_volumes.PSCV_CUSTOM_BACKWARD
     cost_volumes._group_mean_products = group_mean_half
-    cost_volumes.PSCV_CUSTOM_BACKWARD = False  # its backward would bypass group_mean_half
     level_module.spatial_neighbourhood_cost_volume = sncv_half
     try:
-        yield
+        with fast_paths(pscv_custom_backward=False):  # its backward would bypass group_mean_half
+            yield
     finally:
         cost_volumes._group_mean_products = original_group
-        cost_volumes.PSCV_CUSTOM_BACKWARD = original_custom
         level_module.spatial_neighbourhood_cost_volume = original_sncv
 
 

@@ -4,7 +4,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-import m4depthu.model.cost_volumes as cost_volumes
+from m4depthu.model.fast_paths import fast_paths
 from m4depthu.geometry.parallax import virtual_camera
 from m4depthu.model import M4DepthU
 from m4depthu.model.cost_volumes import (
@@ -85,11 +85,8 @@ def test_pscv_uses_the_hand_written_backward_when_training():
     camera = virtual_camera(8, 8, rotation, translation, focal, principal)
     outputs = {}
     for custom in (True, False):
-        cost_volumes.PSCV_CUSTOM_BACKWARD = custom
-        try:
+        with fast_paths(pscv_custom_backward=custom):
             out = parallax_sweeping_cost_volume(features, previous, prior, camera, principal, net.groups[0])
-        finally:
-            cost_volumes.PSCV_CUSTOM_BACKWARD = True
         names = set()
         stack = [out.grad_fn]
         while stack:
@@ -112,13 +109,10 @@ def test_dinl_backward_matches_autograd():
     upstream = torch.randn(2, 5, 6, 7, dtype=torch.float64)
     got = {}
     for custom in (True, False):
-        dinl.CUSTOM_BACKWARD = custom
-        try:
+        with fast_paths(dinl_custom_backward=custom):
             out = dinl.domain_invariant_normalize(x)
             assert ("_DomainInvariantNormalizeBackward" in type(out.grad_fn).__name__) == custom
             got[custom] = (out.detach(), torch.autograd.grad(out, x, upstream)[0])
-        finally:
-            dinl.CUSTOM_BACKWARD = True
     torch.testing.assert_close(got[True][0], got[False][0], rtol=1e-12, atol=1e-12)
     torch.testing.assert_close(got[True][1], got[False][1], rtol=1e-10, atol=1e-12)
     assert torch.autograd.gradcheck(lambda t: dinl.domain_invariant_normalize(t), (x[:1, :3, :3, :4],))
@@ -127,11 +121,8 @@ def test_dinl_backward_matches_autograd():
     flat[0, 0, 0, 0], flat[0, 0, 1, 1] = 1.0, -1.0
     flat.requires_grad_()
     custom_grad = torch.autograd.grad(dinl.domain_invariant_normalize(flat).sum(), flat)[0]
-    dinl.CUSTOM_BACKWARD = False
-    try:
+    with fast_paths(dinl_custom_backward=False):
         plain_grad = torch.autograd.grad(dinl.domain_invariant_normalize(flat).sum(), flat)[0]
-    finally:
-        dinl.CUSTOM_BACKWARD = True
     torch.testing.assert_close(custom_grad, plain_grad, rtol=1e-10, atol=1e-12)
 
 

@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 
 import m4depthu.model.fused_conv as fused_conv
+from m4depthu.model.fast_paths import fast_paths
 from m4depthu.inference import Predictor
 from m4depthu.inference.precision import cpu_has_native_bf16, precision_dtype, refiner_precision, set_refiner_precision
 from m4depthu.model import M4DepthU
@@ -73,12 +74,8 @@ def test_fused_path_is_not_taken_where_it_cannot_be():
             assert not can_fuse(conv, x)
             conv_leaky_relu(conv, x)
         assert counter.get_total_flops() == 2 * 4 * 4 * 9 * 64  # FLOPs of the plain conv, counted
-        saved = fused_conv.FUSE_ON_CPU
-        fused_conv.FUSE_ON_CPU = False
-        try:
+        with fast_paths(fuse_on_cpu=False):
             assert not can_fuse(conv, x)
-        finally:
-            fused_conv.FUSE_ON_CPU = saved
     # training: the unfused path, and gradients flow
     y = conv_leaky_relu(conv, x.requires_grad_())
     y.sum().backward()
@@ -90,12 +87,8 @@ def test_network_outputs_do_not_depend_on_the_fusion():
     torch.manual_seed(0)
     net = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)).eval()
     fused = _stream(net)
-    saved = fused_conv.FUSE_ON_CPU
-    fused_conv.FUSE_ON_CPU = False
-    try:
+    with fast_paths(fuse_on_cpu=False):
         plain = _stream(net)
-    finally:
-        fused_conv.FUSE_ON_CPU = saved
     for a, b in zip(fused, plain):
         assert torch.allclose(a, b, rtol=1e-4, atol=1e-5)
 
@@ -192,20 +185,16 @@ def test_predictor_precision():
 
 
 def test_channels_last_encoder_training_equals_nchw():
-    import m4depthu.model.encoder as encoder_module
 
     torch.manual_seed(0)
     encoder = FeaturePyramidEncoder((8, 16, 16))
     image = torch.rand(2, 3, 32, 32)
     results = {}
     for channels_last in (True, False):
-        encoder_module.TRAIN_CHANNELS_LAST_ON_CPU = channels_last
-        try:
+        with fast_paths(train_channels_last_on_cpu=channels_last):
             encoder.zero_grad()
             features = encoder(image)
             sum((f * torch.linspace(-1, 1, f.numel()).view_as(f)).sum() for f in features).backward()
-        finally:
-            encoder_module.TRAIN_CHANNELS_LAST_ON_CPU = True
         assert all(f.is_contiguous() for f in features)  # handed on in NCHW either way
         results[channels_last] = ([f.detach() for f in features], [p.grad.clone() for p in encoder.parameters()])
     for a, b in zip(results[True][0], results[False][0]):
@@ -231,3 +220,32 @@ def test_refiner_under_autocast_leaves_the_casts_to_autocast():
         expected = refiner.parallax_head[0](h)
     assert parallax.dtype == memory.dtype == uncertainty.dtype == torch.bfloat16
     torch.testing.assert_close(parallax, expected[:, :1], rtol=0, atol=0)
+
+
+def test_fast_paths_switch_restores_and_rejects_unknown_names():
+    from m4depthu.model.fast_paths import ALL_OFF, FAST_PATHS
+
+    with fast_paths(**ALL_OFF):
+        assert not any(vars(FAST_PATHS).values())
+        with fast_paths(fuse_on_cpu=True):
+            assert FAST_PATHS.fuse_on_cpu and not FAST_PATHS.sncv_custom_backward
+        assert not FAST_PATHS.fuse_on_cpu
+    assert all(vars(FAST_PATHS).values())
+    with pytest.raises(TypeError, match=r"unknown fast paths \['fuse'\]"):
+        with fast_paths(fuse=False):
+            pass
+
+
+def test_the_plain_sncv_formulation_gives_the_same_values_and_gradients():
+    from m4depthu.model.cost_volumes import spatial_neighbourhood_cost_volume
+
+    torch.manual_seed(3)
+    features = torch.randn(2, 8, 7, 9, dtype=torch.float64, requires_grad=True)
+    upstream = torch.randn(2, 49 * 4, 7, 9, dtype=torch.float64)
+    got = {}
+    for fast in (True, False):
+        with fast_paths(sncv_shifted_products=fast):
+            out = spatial_neighbourhood_cost_volume(features, 4)
+            got[fast] = (out.detach(), torch.autograd.grad(out, features, upstream)[0])
+    torch.testing.assert_close(got[True][0], got[False][0], rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(got[True][1], got[False][1], rtol=1e-10, atol=1e-12)

@@ -15,14 +15,13 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from m4depthu.model.fast_paths import FAST_PATHS
 from m4depthu.geometry.parallax import VirtualCamera
 from m4depthu.geometry.warp import bilinear_sample
 
 #: Use the hand-written backwards of the SNCV and of the PSCV correlation when a gradient is
 #: recorded (benchmarks A/B them; bench/fidelity_vs_reference.py switches them off to emulate
 #: the reference's float16 products).
-SNCV_CUSTOM_BACKWARD = True
-PSCV_CUSTOM_BACKWARD = True
 
 
 def _group_mean_products(a: torch.Tensor, b: torch.Tensor, groups: int) -> torch.Tensor:
@@ -94,7 +93,7 @@ def parallax_sweeping_cost_volume(
     # One sampling call for all candidates: stack them along the output height.
     sampled = bilinear_sample(previous, rows.reshape(batch, n_candidates * height, width), cols.reshape(batch, n_candidates * height, width))
     sampled = sampled.reshape(batch, channels, n_candidates, height, width)
-    if PSCV_CUSTOM_BACKWARD and torch.is_grad_enabled() and (current.requires_grad or sampled.requires_grad) and not torch.jit.is_tracing():
+    if FAST_PATHS.pscv_custom_backward and torch.is_grad_enabled() and (current.requires_grad or sampled.requires_grad) and not torch.jit.is_tracing():
         cost = _GroupCorrelation.apply(current, sampled, groups)
     else:
         cost = _group_mean_products(current.unsqueeze(2), sampled, groups)  # (B, G, M, H, W)
@@ -190,10 +189,24 @@ def spatial_neighbourhood_cost_volume(features: torch.Tensor, groups: int, searc
         (B, (2r+1)^2 * groups, H, W); channel ``((dy + r)(2r+1) + (dx + r)) * groups + g`` is the
         mean over group g of ``f(i, j) f(i+dy, j+dx)`` (0 outside the image), then LeakyReLU(0.1).
     """
+    if not FAST_PATHS.sncv_shifted_products:
+        return stacked_sncv(features, groups, search_range)
     batch, _, height, width = features.shape
     size = 2 * search_range + 1
-    if SNCV_CUSTOM_BACKWARD and torch.is_grad_enabled() and features.requires_grad and not torch.jit.is_tracing():
+    if FAST_PATHS.sncv_custom_backward and torch.is_grad_enabled() and features.requires_grad and not torch.jit.is_tracing():
         cost_volume = _SNCVFunction.apply(features, groups, search_range)
     else:
         cost_volume = F.leaky_relu(_sncv_pre_activation(features, groups, search_range), 0.1)
     return cost_volume.reshape(batch, size * size * groups, height, width)
+
+
+def stacked_sncv(features: torch.Tensor, groups: int, search_range: int = 3) -> torch.Tensor:
+    """The SNCV in its plain formulation: a (B, (2r+1)^2, C, H, W) stack of shifted copies,
+    multiplied and group-averaged at once (slower and larger than the shifted-product sums; the
+    A/B baseline of docs/performance.md, ``fast_paths(sncv_shifted_products=False)``)."""
+    batch, channels, height, width = features.shape
+    size = 2 * search_range + 1
+    padded = F.pad(features, (search_range,) * 4)
+    shifted = torch.stack([padded[:, :, dy : dy + height, dx : dx + width] for dy in range(size) for dx in range(size)], dim=1)
+    product = (shifted * features.unsqueeze(1)).reshape(batch, size * size, groups, channels // groups, height, width)
+    return F.leaky_relu(product.mean(dim=3).reshape(batch, size * size * groups, height, width), 0.1)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from m4depthu.model.fast_paths import FAST_PATHS
+
 #: Use the hand-written backward when a gradient is recorded (benchmarks A/B it).
-CUSTOM_BACKWARD = True
 
 
 def domain_invariant_normalize(x: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
@@ -20,7 +21,7 @@ def domain_invariant_normalize(x: torch.Tensor, eps: float = 1e-12) -> torch.Ten
         by the variance, not the standard deviation, as the reference does), then
         ``y / sqrt(max(sum_c y^2, eps))`` at every pixel.
     """
-    if CUSTOM_BACKWARD and torch.is_grad_enabled() and x.requires_grad and not torch.jit.is_tracing():
+    if FAST_PATHS.dinl_custom_backward and torch.is_grad_enabled() and x.requires_grad and not torch.jit.is_tracing():
         return _DomainInvariantNormalize.apply(x, eps)
     mean = x.mean(dim=(2, 3), keepdim=True)
     variance = ((x - mean) ** 2).mean(dim=(2, 3), keepdim=True)

@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from m4depthu.model.fast_paths import FAST_PATHS
 from m4depthu.geometry.padding import pad_tf_same
 from m4depthu.model.dinl import DomainInvariantNorm
 from m4depthu.model.fused_conv import conv_leaky_relu
@@ -17,7 +18,6 @@ DEFAULT_ENCODER_CHANNELS = (16, 32, 64, 96, 128, 192)
 # When training on CPU, run the encoder in channels-last (NHWC) layout: oneDNN's backward of its
 # few-channel convolutions is 2-3x faster there (docs/performance.md); inference is as fast in
 # either layout. The features are handed on in NCHW; the values are equal up to float rounding.
-TRAIN_CHANNELS_LAST_ON_CPU = True
 
 
 class FeaturePyramidEncoder(nn.Module):
@@ -37,7 +37,7 @@ class FeaturePyramidEncoder(nn.Module):
     def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
         """(B, 3, H, W) RGB -> list of features, finest (level 1) first."""
         features = []
-        channels_last = TRAIN_CHANNELS_LAST_ON_CPU and image.device.type == "cpu" and torch.is_grad_enabled()
+        channels_last = FAST_PATHS.train_channels_last_on_cpu and image.device.type == "cpu" and torch.is_grad_enabled()
         x = image.contiguous(memory_format=torch.channels_last) if channels_last else image
         for index, (conv_a, conv_b) in enumerate(zip(self.conv_s1, self.conv_s2)):
             if index == 0 and self.dinl is not None:

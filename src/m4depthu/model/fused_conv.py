@@ -18,8 +18,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from m4depthu.model.fast_paths import FAST_PATHS
+
 #: Global switch (benchmarks A/B it; tests compare both paths).
-FUSE_ON_CPU = True
 
 _FUSABLE_DTYPES = (torch.float32, torch.bfloat16)
 
@@ -54,7 +55,7 @@ _AVAILABLE = _fused_kernel_available()
 def can_fuse(conv: nn.Conv2d, x: torch.Tensor) -> bool:
     """Whether :func:`conv_leaky_relu` takes the fused oneDNN kernel for this call."""
     return (
-        FUSE_ON_CPU
+        FAST_PATHS.fuse_on_cpu
         and _AVAILABLE
         and x.device.type == "cpu"
         and x.dtype in _FUSABLE_DTYPES

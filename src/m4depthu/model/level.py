@@ -6,6 +6,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from m4depthu.model.fast_paths import FAST_PATHS
 from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.geometry.parallax import (
     parallax_to_depth,
@@ -24,7 +25,6 @@ FIRST_FRAME_DEPTH = 1000.0  # metres: the constant estimate of a trajectory's fi
 LOG_CLIP = 7.0
 # Run the refiner convolutions in channels-last (NHWC) layout on CPU: oneDNN's float32 convs are
 # faster there (docs/performance.md); the values are those of the NCHW path up to float rounding.
-REFINER_CHANNELS_LAST_ON_CPU = True
 
 # Keys of a level's output dict; every value is (B, 1, h, w) except "other" (B, 4, h, w).
 LEVEL_OUTPUT_KEYS = (
@@ -173,7 +173,7 @@ class DecoderLevel(nn.Module):
             uncertainty_scale = 1.0 if self.mode == "relative" else scale
             inputs.append(torch.log(temporal[:, 1:] * uncertainty_scale))
         refiner_input = torch.cat(inputs, dim=1)
-        if REFINER_CHANNELS_LAST_ON_CPU and refiner_input.device.type == "cpu":
+        if FAST_PATHS.refiner_channels_last_on_cpu and refiner_input.device.type == "cpu":
             refiner_input = refiner_input.contiguous(memory_format=torch.channels_last)
         raw_para, memory, raw_uncertainty = self.refiner(refiner_input)
         para = torch.exp(torch.clamp(raw_para, -LOG_CLIP, LOG_CLIP)) / scale
