@@ -27,6 +27,7 @@ import bench_common as bc
 import m4depthu.model.level as level_module
 from m4depthu.model.fast_paths import fast_paths  # noqa: E402
 from m4depthu.model import M4DepthU
+from m4depthu.model.stream import FRAME_KEYS, DepthStream
 
 
 def motion(height: int, width: int, device: str):
@@ -51,13 +52,13 @@ def build(device: str) -> M4DepthU:
 
 
 class Streamer:
-    """Feeds a sequence of synthetic frames through ``net.step`` keeping the state."""
+    """Feeds a sequence of synthetic frames through a ``DepthStream`` (``net.step``, state kept)."""
 
     def __init__(self, net: M4DepthU, height: int, width: int, device: str, amp: bool = False, pool: int = 4) -> None:
         self.net, self.device, self.amp = net, device, amp
         self.motion = motion(height, width, device)
         self.frames = [test_frame(t, height, width, device) for t in range(pool)]
-        self.state = None
+        self.stream = DepthStream(net)
         self.t = 0
 
     def autocast(self):
@@ -69,7 +70,7 @@ class Streamer:
     def __call__(self, _=None):
         image = self.frames[self.t % len(self.frames)]
         with torch.inference_mode(), self.autocast():
-            out, self.state = self.net.step(image, *self.motion, self.state is None, self.state)
+            out, _ = self.stream.step(dict(zip(FRAME_KEYS, (image, *self.motion))))
         self.t += 1
         return out
 

@@ -22,6 +22,7 @@ import torch
 import bench_common as bc
 from m4depthu.data.datamodule import M4DepthDataModule
 from m4depthu.model.checkpoint import load_network, read_checkpoint
+from m4depthu.model.stream import DepthStream, frame_at
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -36,13 +37,13 @@ def per_position(checkpoint: Path, split: str, reset_every: int, bucket: int) ->
                              test_split=root / "splits" / split, image_size=size)
     data.setup("test")
     sums: dict[int, list[list[float]]] = {}
-    state, position = None, 0
+    stream, position = DepthStream(net), 0
     for batch in data.test_dataloader():
-        new_traj = bool(batch["new_traj"][0, 0]) or state is None
-        position = 0 if new_traj else position + 1
-        reset = new_traj or (reset_every > 0 and position % reset_every == 0)
-        out, state = net.step(batch["image"][:, 0], batch["rotation"][:, 0], batch["translation"][:, 0],
-                              batch["focal"], batch["principal"], reset, state)
+        frame = frame_at(batch, 0)
+        position = 0 if stream.starts_trajectory(frame) else position + 1
+        if reset_every > 0 and position % reset_every == 0:
+            stream.reset()
+        out, reset = stream.step(frame)
         gt = batch["depth"][:, 0]
         valid = (gt > 1e-3) & (gt < 80)
         if reset or not valid.any():  # a (re)started stream has no estimate yet (the protocol skips it)

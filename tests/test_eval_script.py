@@ -69,7 +69,8 @@ def single(env):
 
 
 def _independent(cfg, ckpt: Path):
-    """Stream the same frames through net.step + EvaluationProtocol directly."""
+    """Stream the same frames through net.step + EvaluationProtocol directly (deliberately not
+    through DepthStream, the code under test: an independent statement of the reset rule)."""
     net = load_network(ckpt)
     protocol = EvaluationProtocol.from_dataset_name(cfg.data.kind)
     dm = instantiate(cfg.data)

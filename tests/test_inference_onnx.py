@@ -80,3 +80,22 @@ def test_cli_reports_bad_arguments(exported, tmp_path, capsys):
     assert main(["--ckpt", str(checkpoint), "--out", str(tmp_path / "m.onnx"), "--height", "60", "--width", "64"]) == 1
     assert "multiples of 2^levels = 16" in capsys.readouterr().err
     assert not (tmp_path / "m.onnx").exists()
+
+
+def test_onnx_streamer_follows_the_stream_contract(exported):
+    """step_frame: the same frames give the same outputs as DepthStream, new_traj resets both."""
+    from m4depthu.model.stream import DepthStream
+
+    net, path = exported
+    streamer, stream = OnnxStreamer(path), DepthStream(net)
+    rng = np.random.default_rng(1)
+    camera = {"focal": torch.tensor([[32.0, 32.0]]), "principal": torch.tensor([[32.0, 32.0]])}
+    for t, new in enumerate([False, False, False, True, False]):  # the first frame starts one without being told
+        frame = {"image": torch.from_numpy(rng.random((1, 3, HEIGHT, WIDTH), dtype=np.float32)),
+                 "rotation": torch.tensor([[1.0, 0, 0, 0]]), "translation": torch.tensor([[0.0, 0.0, 0.5]]),
+                 "new_traj": torch.tensor([new]), **camera}
+        ort, ort_new = streamer.step_frame(frame)
+        with torch.no_grad():
+            ref, ref_new = stream.step(frame)
+        assert ort_new == ref_new == (t in (0, 3))
+        np.testing.assert_allclose(ort["depth"], ref["depth"].numpy(), rtol=1e-3, atol=1e-3)

@@ -8,6 +8,7 @@ import torch
 from torch.utils.data import DataLoader
 from train_helpers import compose_train
 
+from m4depthu.model.stream import DepthStream
 from m4depthu.data.windows import TrainingWindowDataset
 from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.training.run import build_module
@@ -20,14 +21,12 @@ def evaluate(module, datamodule, generator):
     windows = TrainingWindowDataset(datamodule.train_dataset.source, seq_len=4, db_seq_len=4, augment=False,
                                     evaluation=True)
     net = module.net.eval()
+    stream = DepthStream(net)
     for batch in DataLoader(windows, batch_size=1):
-        state = None
-        for t in range(batch["image"].shape[1]):
-            new_traj = bool(batch["new_traj"][0, t]) or state is None
-            out, state = net.step(batch["image"][:, t], batch["rotation"][:, t], batch["translation"][:, t],
-                                  batch["focal"], batch["principal"], new_traj, state)
+        stream.reset()  # each window is its own stream
+        for t, out, new_traj in stream.frames(batch):
             gt = batch["depth"][:, t]
-            learned.update(out["depth"], net.prediction_uncertainty(out), gt, new_traj)
+            learned.update(out["depth"], stream.evaluated_uncertainty(out), gt, new_traj)
             random.update(out["depth"], torch.rand(gt.shape, generator=generator), gt, new_traj)
     net.train()
     return learned.compute(), random.compute()

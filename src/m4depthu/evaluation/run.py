@@ -32,7 +32,8 @@ from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.inference.precision import set_refiner_precision
 from m4depthu.metrics.depth import EIGEN_METRIC_NAMES
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
-from m4depthu.model.network import M4DepthU, StreamingState
+from m4depthu.model.network import M4DepthU
+from m4depthu.model.stream import DepthStream, frame_at
 from m4depthu.result_files import write_json, write_text as write_text_atomic
 from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
 
@@ -46,7 +47,7 @@ class EvaluationError(UserError, RuntimeError):
 
 @dataclass
 class EvaluatedModel:
-    """One checkpoint being evaluated: its network, protocol and streaming state."""
+    """One checkpoint being evaluated: its network, protocol and stream (temporal state)."""
 
     label: str
     ckpt_path: Path
@@ -54,8 +55,11 @@ class EvaluatedModel:
     protocol: EvaluationProtocol
     run_config: dict[str, Any] | None
     precision: str = "float32"
-    state: StreamingState | None = None
     frame_rows: list[dict[str, Any]] = field(default_factory=list)
+    stream: DepthStream = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.stream = DepthStream(self.net)
 
 
 @dataclass
@@ -226,18 +230,15 @@ def stream(
             for batch in _frames(loader, num_frames):
                 if batch["image"].shape[:2] != (1, 1):
                     raise ValueError(f"the test stream must yield B = 1, T = 1 batches, got image {tuple(batch['image'].shape)}")
-                image = batch["image"][:, 0].to(device, non_blocking=True)
+                frame = frame_at(batch, 0, device)
                 gt_metrics = batch["depth"][:, 0].to(metrics_device or device, non_blocking=True)
-                rotation, translation = batch["rotation"][:, 0].to(device), batch["translation"][:, 0].to(device)
-                focal, principal = batch["focal"].to(device), batch["principal"].to(device)
                 sample_id = str(batch["sample_id"][0])
                 key = trajectory_key(sample_id)
                 frame_rows = []
                 outputs_per_model = []
                 for model in models:
-                    new_traj = bool(batch["new_traj"][0, 0]) or model.state is None
-                    outputs, model.state = model.net.step(image, rotation, translation, focal, principal, new_traj, model.state)
-                    depth, uncertainty = outputs["depth"], model.net.prediction_uncertainty(outputs)
+                    outputs, new_traj = model.stream.step(frame)
+                    depth, uncertainty = outputs["depth"], model.stream.evaluated_uncertainty(outputs)
                     if metrics_device is not None:
                         depth, uncertainty = depth.to(metrics_device), uncertainty.to(metrics_device)
                     (row,) = model.protocol.update(depth, uncertainty, gt_metrics, new_traj, traj_key=key, return_frame_metrics=True)

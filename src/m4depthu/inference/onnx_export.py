@@ -27,12 +27,15 @@ import copy
 import json
 import sys
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
+from m4depthu.model.stream import FRAME_KEYS, says_new_trajectory
 from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.result_files import atomic_write
 from m4depthu.model.checkpoint import load_network
@@ -172,7 +175,11 @@ def export_onnx(net: M4DepthU, path: str | Path, height: int, width: int, opset:
 
 
 class OnnxStreamer:
-    """Minimal onnxruntime driver of an exported step that keeps the state (CPU by default)."""
+    """Minimal onnxruntime driver of an exported step that keeps the state (CPU by default).
+
+    ``step_frame(frame)`` follows ``m4depthu.model.stream``'s contract (the frame's ``new_traj`` or
+    a missing state starts a trajectory), as ``DepthStream.step`` does for the PyTorch network.
+    """
 
     def __init__(self, path: str | Path, providers: list[str] | None = None) -> None:
         import onnxruntime
@@ -199,6 +206,14 @@ class OnnxStreamer:
         results = self.session.run(None, feed)
         self._state = results[len(OUTPUT_NAMES) :]
         return dict(zip(OUTPUT_NAMES, results[: len(OUTPUT_NAMES)]))
+
+    def step_frame(self, frame: Mapping[str, Any]) -> tuple[dict[str, np.ndarray], bool]:
+        """One frame as a mapping (tensors or arrays, batch 1): ``(outputs, new_traj)``."""
+        if says_new_trajectory(frame):
+            self.reset()
+        new_traj = self._state is None
+        as_numpy = lambda x: x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)  # noqa: E731
+        return self.step(*(as_numpy(frame[k]) for k in FRAME_KEYS)), new_traj
 
 
 def _test_frame(t: int, height: int, width: int) -> torch.Tensor:

@@ -28,7 +28,8 @@ from m4depthu.inference.poses import (
 )
 from m4depthu.inference.precision import set_refiner_precision
 from m4depthu.model.checkpoint import load_network, read_checkpoint
-from m4depthu.model.network import M4DepthU, StreamingState
+from m4depthu.model.network import M4DepthU
+from m4depthu.model.stream import DepthStream
 
 #: Metres the camera must move between estimated frames (below: no parallax, depth unobservable).
 DEFAULT_MIN_TRANSLATION: float = 1e-3
@@ -158,6 +159,7 @@ class Predictor:
         self.precision = precision
         self.input_size: tuple[int, int] = (size[0], size[1])
         self.output_interpolation = output_interpolation
+        self._stream = DepthStream(self.net)
         self.reset()
 
     @classmethod
@@ -186,7 +188,7 @@ class Predictor:
 
     def reset(self) -> None:
         """Forget the trajectory: the next frame starts a new one (and is not valid)."""
-        self._state: StreamingState | None = None
+        self._stream.reset()
         self._previous_pose: np.ndarray | None = None  # pose of the last estimated frame
         self._carried: np.ndarray | None = None  # motion (4, 4) of skipped frames, relative inputs
         self._frame_index = 0
@@ -222,13 +224,13 @@ class Predictor:
             raise ValueError("give either pose (world-from-camera 4x4) or rotation + translation, not both")
         if pose is not None:
             pose = check_poses(np.asarray(pose, dtype=np.float64)[None], "pose")[0]
-            if self._state is not None and self._previous_pose is None:
+            if self._stream.state is not None and self._previous_pose is None:
                 raise ValueError("this trajectory was fed relative motions so far: keep doing so, or reset() first")
             self._pending_pose = pose
-            if self._state is None:
+            if self._stream.state is None:
                 return np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
             return relative_motion(self._previous_pose, pose)
-        if self._state is None:
+        if self._stream.state is None:
             return np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)  # ignored on a trajectory's first frame
         if rotation is None or translation is None:
             raise ValueError("frames after the first need the motion: pose=..., or rotation=... and translation=...")
@@ -270,7 +272,7 @@ class Predictor:
         """
         if new_trajectory:
             self.reset()
-        first = self._state is None
+        first = self._stream.state is None
         tensor = image_to_tensor(image)
         original = tensor.shape[-2:]
         tensor, focal, principal = self._prepare(tensor, intrinsics)
@@ -287,7 +289,9 @@ class Predictor:
             empty = np.zeros(size, dtype=np.float32)
             return Prediction(empty, empty.copy(), empty.copy(), valid=False, frame_index=index, outputs={},
                               status="no_translation")
-        outputs, state = self.net.step(tensor, rotation_t, translation_t, focal, principal, first, self._state)
+        frame = {"image": tensor, "rotation": rotation_t, "translation": translation_t, "focal": focal,
+                 "principal": principal, "new_traj": first}
+        outputs, _, state = self._stream.try_step(frame)  # kept below only if its outputs are finite
         maps = [self._to_image_size(outputs[k], size) for k in ("depth", "uncertainty_depth", "rel_uncertainty_depth")]
         if not all(np.isfinite(m).all() for m in maps):
             if first:
@@ -295,7 +299,7 @@ class Predictor:
             elif self._pending_step is not None:
                 self._carried = self._pending_step  # the next frame is estimated against the last good one
             return Prediction(*maps, valid=False, frame_index=index, outputs=outputs, status="non_finite_output")
-        self._state = state
+        self._stream.commit(state)
         self._carried = None
         self._previous_pose = self._pending_pose  # None after relative motions
         return Prediction(*maps, valid=not first, frame_index=index, outputs=outputs,

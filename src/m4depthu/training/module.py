@@ -16,7 +16,8 @@ import torch
 from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.model.checkpoint import checkpoint_metadata
-from m4depthu.model.network import M4DepthU, StreamingState
+from m4depthu.model.network import M4DepthU
+from m4depthu.model.stream import DepthStream
 from m4depthu.training.pictures import log_pictures, training_pictures
 from m4depthu.uncertainty_mode import check_pairing
 
@@ -81,7 +82,7 @@ class M4DepthULitModule(L.LightningModule):
         self.max_consecutive_skipped_steps = int(max_consecutive_skipped_steps)
         self.register_buffer("skipped_steps", torch.zeros((), dtype=torch.long))
         self.register_buffer("consecutive_skipped_steps", torch.zeros((), dtype=torch.long))
-        self._stream_state: StreamingState | None = None
+        self._depth_stream = DepthStream(self.net)
 
     # ----------------------------------------------------------------------------------- training
     def forward(self, batch: dict[str, torch.Tensor]) -> list[list[dict[str, torch.Tensor]]]:
@@ -145,13 +146,8 @@ class M4DepthULitModule(L.LightningModule):
         """
         if batch["image"].shape[0] != 1:
             raise ValueError("evaluation streams one sequence at a time (batch size 1)")
-        for t in range(batch["image"].shape[1]):
-            new_traj = bool(batch["new_traj"][0, t]) or self._stream_state is None
-            outputs, self._stream_state = self.net.step(
-                batch["image"][:, t], batch["rotation"][:, t], batch["translation"][:, t],
-                batch["focal"], batch["principal"], new_traj, self._stream_state,
-            )
-            protocol.update(outputs["depth"], self.net.prediction_uncertainty(outputs), batch["depth"][:, t], new_traj)
+        for t, outputs, new_traj in self._depth_stream.frames(batch):
+            protocol.update(outputs["depth"], self._depth_stream.evaluated_uncertainty(outputs), batch["depth"][:, t], new_traj)
 
     @staticmethod
     def _first_frame(dataloaders: Any) -> int:
@@ -160,7 +156,7 @@ class M4DepthULitModule(L.LightningModule):
         return int(getattr(getattr(loader, "sampler", None), "first_frame", 0))
 
     def on_validation_epoch_start(self) -> None:
-        self._stream_state = None
+        self._depth_stream.reset()
         self.val_protocol.reset()
         self.val_protocol.frame_index = self._first_frame(self.trainer.val_dataloaders)
 
@@ -171,7 +167,7 @@ class M4DepthULitModule(L.LightningModule):
         self._log_protocol("val", self.val_protocol)
 
     def on_test_epoch_start(self) -> None:
-        self._stream_state = None
+        self._depth_stream.reset()
         self.test_protocol.reset()
         self.test_protocol.frame_index = self._first_frame(self.trainer.test_dataloaders)
 
@@ -191,7 +187,7 @@ class M4DepthULitModule(L.LightningModule):
             values[f"{stage}/AbsRel_plus_AuSE"] = values[f"{stage}/AbsRel"] + values[f"{stage}/AuSE_AbsRel"]
         self.log_dict(values, sync_dist=False)  # torchmetrics already reduced the states across ranks
         protocol.reset()
-        self._stream_state = None
+        self._depth_stream.reset()
 
     # ------------------------------------------------------------------------------- checkpoints
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
