@@ -27,57 +27,25 @@ import copy
 import json
 import sys
 import warnings
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 
-from m4depthu.model.stream import FRAME_KEYS, says_new_trajectory
-from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.result_files import atomic_write
 from m4depthu.model.checkpoint import load_network
 from m4depthu.model.network import LevelState, M4DepthU
-
-OPSET = 17
-MOTION_INPUT_NAMES: tuple[str, ...] = ("image", "rotation", "translation", "focal", "principal", "new_traj")
-OUTPUT_NAMES: tuple[str, ...] = (
-    "depth",
-    "para",
-    "rel_uncertainty_depth",
-    "rel_uncertainty_para",
-    "uncertainty_depth",
-    "uncertainty_para",
-    "accuracy_depth",
+from m4depthu.inference.onnx_compare import compare_with_pytorch, relative_difference  # noqa: F401 - public names
+from m4depthu.inference.onnx_interface import (  # noqa: F401 - public names of the export
+    MOTION_INPUT_NAMES,
+    OPSET,
+    OUTPUT_NAMES,
+    STATE_FIELDS,
+    initial_state,
+    state_names,
+    state_shapes,
 )
-STATE_FIELDS: tuple[str, ...] = ("features", "depth", "uncertainty")
-
-
-def state_names(levels: int, prefix: str = "") -> list[str]:
-    """``[prefix + "features_1", prefix + "depth_1", prefix + "uncertainty_1", ..., ..._L]``."""
-    return [f"{prefix}{name}_{level}" for level in range(1, levels + 1) for name in STATE_FIELDS]
-
-
-def state_shapes(net: M4DepthU, height: int, width: int) -> list[tuple[int, ...]]:
-    """Shapes of the state tensors, in ``state_names`` order (batch 1)."""
-    shapes = []
-    for level, channels in enumerate(net.config.encoder_channels[: net.config.levels], start=1):
-        h, w = height // 2**level, width // 2**level
-        shapes += [(1, channels, h, w), (1, 1, h, w), (1, 1, h, w)]
-    return shapes
-
-
-def initial_state(net: M4DepthU, height: int, width: int) -> list[np.ndarray]:
-    """State to feed with ``new_traj = True`` (ignored by the graph; finite so no NaN is computed):
-    features 0, depth 1000 m, uncertainty 1."""
-    return _initial_values(state_names(net.config.levels), state_shapes(net, height, width))
-
-
-def _initial_values(names: list[str], shapes: list) -> list[np.ndarray]:
-    values = {"features": 0.0, "depth": 1000.0, "uncertainty": 1.0}
-    return [np.full(shape, values[name.rsplit("_", 1)[0]], np.float32) for name, shape in zip(names, shapes)]
+from m4depthu.inference.onnx_streamer import OnnxStreamer  # noqa: F401 - public name
 
 
 class StreamingStep(nn.Module):
@@ -172,104 +140,6 @@ def export_onnx(net: M4DepthU, path: str | Path, height: int, width: int, opset:
         onnx.save(model, str(tmp))
 
     return atomic_write(path, write)
-
-
-class OnnxStreamer:
-    """Minimal onnxruntime driver of an exported step that keeps the state (CPU by default).
-
-    ``step_frame(frame)`` follows ``m4depthu.model.stream``'s contract (the frame's ``new_traj`` or
-    a missing state starts a trajectory), as ``DepthStream.step`` does for the PyTorch network.
-    """
-
-    def __init__(self, path: str | Path, providers: list[str] | None = None) -> None:
-        import onnxruntime
-
-        self.session = onnxruntime.InferenceSession(str(path), providers=providers or ["CPUExecutionProvider"])
-        meta = self.session.get_modelmeta().custom_metadata_map
-        self.levels = int(meta["levels"])
-        self.height, self.width = int(meta["height"]), int(meta["width"])
-        self._shapes = {i.name: i.shape for i in self.session.get_inputs()}
-        self.reset()
-
-    def reset(self) -> None:
-        self._state: list[np.ndarray] | None = None
-
-    def step(self, image, rotation, translation, focal, principal) -> dict[str, np.ndarray]:
-        """One frame (numpy float32, batch 1, as the graph inputs); starts a trajectory after
-        ``reset()``. Returns the ``OUTPUT_NAMES`` maps (1, 1, H, W)."""
-        first = self._state is None
-        names = state_names(self.levels)
-        state = self._state or _initial_values(names, [self._shapes[n] for n in names])
-        feed = dict(zip(MOTION_INPUT_NAMES, (image, rotation, translation, focal, principal, np.array([first]))))
-        feed.update(zip(names, state))
-        feed = {k: np.asarray(v, dtype=bool if k == "new_traj" else np.float32) for k, v in feed.items()}
-        results = self.session.run(None, feed)
-        self._state = results[len(OUTPUT_NAMES) :]
-        return dict(zip(OUTPUT_NAMES, results[: len(OUTPUT_NAMES)]))
-
-    def step_frame(self, frame: Mapping[str, Any]) -> tuple[dict[str, np.ndarray], bool]:
-        """One frame as a mapping (tensors or arrays, batch 1): ``(outputs, new_traj)``."""
-        if says_new_trajectory(frame):
-            self.reset()
-        new_traj = self._state is None
-        as_numpy = lambda x: x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)  # noqa: E731
-        return self.step(*(as_numpy(frame[k]) for k in FRAME_KEYS)), new_traj
-
-
-def _test_frame(t: int, height: int, width: int) -> torch.Tensor:
-    """A smooth, moving, colourful synthetic frame (1, 3, H, W) in [0.15, 0.85]."""
-    y, x = torch.meshgrid(torch.arange(height, dtype=torch.float32), torch.arange(width, dtype=torch.float32), indexing="ij")
-    channels = [0.5 + 0.35 * torch.sin(0.11 * (x + 3 * t) * (1 + 0.2 * c) + 0.07 * y) * torch.cos(0.05 * y - 0.3 * c) for c in range(3)]
-    return torch.stack(channels).unsqueeze(0)
-
-
-def relative_difference(value: np.ndarray, reference: np.ndarray, floor: float) -> float:
-    """max |value - reference| / max(|reference|, floor) over all entries."""
-    return float(np.max(np.abs(value - reference) / np.maximum(np.abs(reference), floor)))
-
-
-def compare_with_pytorch(net: M4DepthU, onnx_path: str | Path, frames: int = 5, depth_floor: float = 0.1) -> dict[str, float]:
-    """Run PyTorch ``net.step`` and onnxruntime side by side on ``frames`` synthetic frames (camera
-    moving 0.5 m forward a frame with a slight rotation).
-
-    Returns the max over frames of ``relative_difference`` on depth with ``depth_floor`` metres
-    (``depth_*``; pixels nearer than the floor are compared in absolute terms, as depth = f / parallax
-    amplifies relative errors without bound there) and with no floor (``depth_*_raw``), and on the
-    evaluated uncertainty (``uncertainty_*``, floor 1e-3); ``*_per_step``: ORT is fed PyTorch's
-    state every frame (the error of one step); ``*_free``: each side carries its own state (errors
-    accumulate through the recurrence).
-    """
-    streamer = OnnxStreamer(onnx_path)
-    height, width = streamer.height, streamer.width
-    rotation = torch.tensor([[0.9998, 0.01, 0.015, 0.005]])
-    rotation = rotation / rotation.norm()
-    translation = torch.tensor([[0.05, -0.02, 0.5]])
-    focal = torch.tensor([[width * 0.5, width * 0.5]])
-    principal = torch.tensor([[width * 0.5, height * 0.5]])
-    key = UncertaintyMode.parse(net.uncertainty_mode).evaluated_key
-    state = None
-    worst: dict[str, float] = {}
-
-    def record(name: str, ort: dict[str, np.ndarray], torch_out: dict[str, torch.Tensor]) -> None:
-        depth = torch_out["depth"].numpy()
-        for metric, value in (
-            (f"depth_{name}", relative_difference(ort["depth"], depth, depth_floor)),
-            (f"depth_{name}_raw", relative_difference(ort["depth"], depth, 1e-30)),
-            (f"uncertainty_{name}", relative_difference(ort[key], torch_out[key].numpy(), 1e-3)),
-        ):
-            worst[metric] = max(worst.get(metric, 0.0), value)
-
-    for t in range(frames):
-        image = _test_frame(t, height, width)
-        inputs = [x.numpy() for x in (image, rotation, translation, focal, principal)]
-        previous = None if state is None else [x.numpy() for level in state for x in level]
-        with torch.no_grad():
-            reference, state = net.step(image, rotation, translation, focal, principal, t == 0, state)
-        record("free", streamer.step(*inputs), reference)
-        feed = dict(zip(MOTION_INPUT_NAMES, inputs + [np.array([t == 0])]))
-        feed.update(zip(state_names(streamer.levels), previous or initial_state(net, height, width)))
-        record("per_step", dict(zip(OUTPUT_NAMES, streamer.session.run(list(OUTPUT_NAMES), feed))), reference)
-    return worst
 
 
 def main(argv: list[str] | None = None) -> int:

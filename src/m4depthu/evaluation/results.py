@@ -1,0 +1,138 @@
+"""eval.py's result files, one writer per file (each written atomically): metrics.json,
+metrics.md, per_trajectory.csv, per_frame.csv, sparsification_curves.csv, the sparsification plots
+and the sample pictures (docs/evaluation.md lists them)."""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from m4depthu.evaluation.plots import CURVE_METRICS, plot_curves, plot_sample
+from m4depthu.metrics.depth import EIGEN_METRIC_NAMES
+from m4depthu.result_files import write_json, write_text as write_text_atomic
+from m4depthu.metrics.tables import markdown_table, plain_metrics
+
+from m4depthu.evaluation.models import CapturedSample, EvaluatedModel, _training_split
+
+
+def _csv_text(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    buffer = io.StringIO()
+    pd.DataFrame(rows, columns=columns).to_csv(buffer, index=False, float_format="%.8g")
+    return buffer.getvalue()
+
+
+def per_trajectory_rows(models: list[EvaluatedModel]) -> list[dict[str, Any]]:
+    """One row per (method, trajectory CSV) with its Eigen metrics and ``num_images``."""
+    rows = []
+    for model in models:
+        for key, metrics in model.protocol.compute_per_trajectory().items():
+            rows.append({"method": model.label, "trajectory": key, **plain_metrics(metrics)})
+    return rows
+
+
+def write_metrics_json(output_dir: Path, models: list[EvaluatedModel], results: Mapping[str, Mapping[str, float]],
+                       meta: dict[str, Any]) -> Path:
+    """metrics.json: the run's facts (``meta``) and, per method, checkpoint, mode, precision,
+    training split and metrics."""
+    summary = dict(meta)
+    summary["methods"] = {
+        m.label: {
+            "checkpoint": str(m.ckpt_path),
+            "uncertainty_mode": m.net.uncertainty_mode,
+            "precision": m.precision,
+            "trained_on": _training_split(m.run_config),
+            "metrics": dict(results[m.label]),
+        }
+        for m in models
+    }
+    return write_json(output_dir / "metrics.json", summary)
+
+
+def write_metrics_md(output_dir: Path, results: Mapping[str, Mapping[str, float]], title: str) -> Path:
+    """metrics.md: the Table-I layout."""
+    return write_text_atomic(output_dir / "metrics.md", f"## {title}\n\n" + markdown_table(results))
+
+
+def write_per_trajectory_csv(output_dir: Path, models: list[EvaluatedModel]) -> Path:
+    columns = ["method", "trajectory", *EIGEN_METRIC_NAMES, "num_images"]
+    return write_text_atomic(output_dir / "per_trajectory.csv", _csv_text(per_trajectory_rows(models), columns))
+
+
+def write_per_frame_csv(output_dir: Path, models: list[EvaluatedModel]) -> Path:
+    rows = [{"method": m.label, **r} for m in models for r in m.frame_rows]
+    columns = ["method", "frame", "sample_id", "trajectory", *EIGEN_METRIC_NAMES, "ause"]
+    return write_text_atomic(output_dir / "per_frame.csv", _csv_text(rows, columns))
+
+
+def sparsification_curves(models: list[EvaluatedModel]) -> dict[str, dict[str, dict]]:
+    """``{method: {metric: {"fraction", "uncertainty", "oracle"}}}`` of every model's protocol."""
+    return {m.label: m.protocol.sparsification_curves() for m in models}
+
+
+def write_sparsification_csv(output_dir: Path, curves: Mapping[str, Mapping[str, Mapping]]) -> Path:
+    rows = []
+    for label, per_metric in curves.items():
+        for metric, c in per_metric.items():
+            frac, unc, ora = (c[k].double().cpu().numpy() for k in ("fraction", "uncertainty", "oracle"))
+            rows += [
+                {"method": label, "metric": metric, "fraction": f, "uncertainty": u, "oracle": o, "error": u - o}
+                for f, u, o in zip(frac, unc, ora)
+            ]
+    columns = ["method", "metric", "fraction", "uncertainty", "oracle", "error"]
+    return write_text_atomic(output_dir / "sparsification_curves.csv", _csv_text(rows, columns))
+
+
+def write_sparsification_plots(output_dir: Path, curves: Mapping[str, Mapping[str, Mapping]],
+                               results: Mapping[str, Mapping[str, float]], title: str) -> list[Path]:
+    """sparsification_<metric>.png for each metric with an AuSE (>= 999 pixels)."""
+    written = []
+    for metric, (_, _, ause_key) in CURVE_METRICS.items():
+        usable = {label: c[metric] for label, c in curves.items() if not math.isnan(results[label].get(ause_key, math.nan))}
+        if not usable:
+            print(f"note: no sparsification plot for {metric} (fewer than 999 AuSE pixels)")
+            continue
+        path = output_dir / f"sparsification_{metric}.png"
+        plot_curves(usable, {label: results[label][ause_key] for label in usable}, metric, path, title)
+        written.append(path)
+    return written
+
+
+def write_samples(output_dir: Path, samples: list[CapturedSample], title: str) -> list[Path]:
+    """samples/sample_<k>_frame<index>.png: image, ground truth and every method's maps."""
+    written = []
+    for k, sample in enumerate(samples):
+        path = output_dir / "samples" / f"sample_{k:02d}_frame{sample.frame_index:06d}.png"
+        plot_sample(sample.image, sample.depth_gt, sample.estimates, path, f"{title} — frame {sample.frame_index}: {sample.sample_id}")
+        written.append(path)
+    return written
+
+
+def write_results(
+    output_dir: Path,
+    models: list[EvaluatedModel],
+    results: Mapping[str, Mapping[str, float]],
+    meta: dict[str, Any],
+    samples: list[CapturedSample],
+    per_frame: bool,
+    plots: bool,
+    title: str,
+) -> list[Path]:
+    """Write every result file (each atomically); returns the paths written."""
+    written = [
+        write_metrics_json(output_dir, models, results, meta),
+        write_metrics_md(output_dir, results, title),
+        write_per_trajectory_csv(output_dir, models),
+    ]
+    if per_frame:
+        written.append(write_per_frame_csv(output_dir, models))
+    curves = sparsification_curves(models)
+    written.append(write_sparsification_csv(output_dir, curves))
+    if plots:
+        written += write_sparsification_plots(output_dir, curves, results, title)
+        written += write_samples(output_dir, samples, title)
+    return written
