@@ -21,10 +21,10 @@ import torch
 import torch.nn.functional as F
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT))  # the reference/ goldens and inputs
 
-from golden_data import golden, to_nhwc  # noqa: E402
-from reference_setup import golden_inputs, golden_weights  # noqa: E402
+from reference.golden import golden, to_nhwc  # noqa: E402
+from reference.inputs import golden_inputs, golden_weights  # noqa: E402
 from test_loss_golden import GRADIENTS  # noqa: E402 - the gradients the goldens hold
 
 import m4depthu.model.level as level_module  # noqa: E402

@@ -1,4 +1,15 @@
-import sys
-from pathlib import Path
+"""Shared fixtures. Helpers live in tests/helpers.py (``from tests.helpers import ...``), the
+reference goldens in reference/ (``from reference.golden import ...``); pytest puts the repository
+root on the import path (pyproject: ``pythonpath``)."""
 
-sys.path.insert(0, str(Path(__file__).parent))
+from __future__ import annotations
+
+import pytest
+
+from tests.helpers import tiny_net as _tiny_net
+
+
+@pytest.fixture
+def tiny_net():
+    """``tiny_net(levels=4, mode="relative", seed=0)``: a small random M4DepthU in eval mode (64x64-friendly)."""
+    return _tiny_net

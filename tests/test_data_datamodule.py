@@ -11,6 +11,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
+from tests.helpers import CONF
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
 from m4depthu.data.datamodule import M4DepthDataModule
@@ -20,7 +21,6 @@ from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.tartanair import TartanAirSource
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 @pytest.fixture(scope="module")

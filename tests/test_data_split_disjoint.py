@@ -9,14 +9,13 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from omegaconf import open_dict
 
+from tests.helpers import CONF, REPO
 from m4depthu.data.csv_split import SplitError, trajectory_name
 from m4depthu.data.datamodule import M4DepthDataModule, check_disjoint_splits
 from m4depthu.data.fake import write_fake_midair
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.windows import StreamingDataset
 
-REPO = Path(__file__).resolve().parents[1]
-CONF = REPO / "conf"
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
 
 

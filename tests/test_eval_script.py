@@ -21,12 +21,12 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from matplotlib.image import imread
 
+from tests.helpers import REPO
 from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.evaluation.run import EvaluationError, evaluate, method_labels, sample_targets, trajectory_key
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import load_network, save_network
 
-REPO = Path(__file__).resolve().parents[1]
 ROWS = 3  # rows kept per trajectory CSV (AuSE frames: i % 4 == 0 and not new_traj -> 4, 8)
 SIZE = 64
 

@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 
 import m4depthu.model.fused_conv as fused_conv
+from tests import helpers
 from m4depthu.model.fast_paths import fast_paths
 from m4depthu.inference import Predictor
 from m4depthu.inference.precision import cpu_has_native_bf16, precision_dtype, refiner_precision, set_refiner_precision
@@ -84,8 +85,7 @@ def test_fused_path_is_not_taken_where_it_cannot_be():
 
 @needs_fused_kernel
 def test_network_outputs_do_not_depend_on_the_fusion():
-    torch.manual_seed(0)
-    net = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)).eval()
+    net = helpers.tiny_net()
     fused = _stream(net)
     with fast_paths(fuse_on_cpu=False):
         plain = _stream(net)
@@ -135,8 +135,7 @@ def test_bf16_support_is_read_from_cpuinfo_and_a_missing_unit_warns(tmp_path, mo
 
 
 def test_bf16_refiners_only_and_close_to_float32():
-    torch.manual_seed(0)
-    exact = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)).eval()
+    exact = helpers.tiny_net()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a CPU without bf16 units only warns
         reduced = set_refiner_precision(copy.deepcopy(exact), "bf16")

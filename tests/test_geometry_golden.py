@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from golden_data import golden, nchw, to_nhwc
+from reference.golden import golden, nchw, to_nhwc
 
 from m4depthu import geometry as G
 from m4depthu.model.cost_volumes import parallax_sweeping_cost_volume, spatial_neighbourhood_cost_volume

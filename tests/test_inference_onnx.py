@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from m4depthu.model import M4DepthU
+from tests import helpers
 from m4depthu.model.checkpoint import save_network
 
 onnx = pytest.importorskip("onnx")
@@ -23,8 +23,7 @@ HEIGHT, WIDTH = 64, 64
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    torch.manual_seed(0)
-    net = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)).eval()
+    net = helpers.tiny_net()
     folder = tmp_path_factory.mktemp("onnx")
     save_network(net, folder / "net.ckpt")
     assert main(["--ckpt", str(folder / "net.ckpt"), "--out", str(folder / "step.onnx"), "--height", str(HEIGHT), "--width", str(WIDTH)]) == 0

@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -10,12 +9,12 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from tests.helpers import REPO as ROOT
 from m4depthu.inference import writers
 from m4depthu.inference.poses import make_pose, quaternion_to_matrix, save_kitti, save_tum
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import save_network
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_predict_module():

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests import helpers
 from m4depthu.geometry import resize_bilinear, resize_nearest, rotation_matrix_to_quaternion
 from m4depthu.inference import Predictor
 from m4depthu.inference.poses import make_pose, quaternion_to_matrix
@@ -19,8 +20,7 @@ SIZE = (64, 64)
 @functools.lru_cache(maxsize=None)
 def tiny_net(mode: str = "relative") -> M4DepthU:
     """A small random network (built once: initialisation takes ~1 s; Predictor does not modify it)."""
-    torch.manual_seed(0)
-    return M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16), uncertainty_mode=mode).eval()
+    return helpers.tiny_net(4, mode)
 
 
 def frames(count: int, height: int, width: int) -> list[np.ndarray]:

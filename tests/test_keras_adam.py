@@ -6,7 +6,7 @@ import math
 
 import pytest
 import torch
-from train_helpers import compose_train
+from tests.helpers import compose_train
 
 from m4depthu.training.keras_adam import KerasAdam
 from m4depthu.training.run import build_module

@@ -6,7 +6,7 @@ import hydra
 import lightning as L
 import torch
 from torch.utils.data import DataLoader
-from train_helpers import compose_train
+from tests.helpers import compose_train
 
 from m4depthu.model.stream import DepthStream
 from m4depthu.data.windows import TrainingWindowDataset

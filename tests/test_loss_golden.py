@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import torch
-from golden_data import golden
-from reference_setup import golden_inputs, golden_weights
+from reference.golden import golden
+from reference.inputs import golden_inputs, golden_weights
 
 from m4depthu.losses import ProbabilisticDepthLoss, RelativeParallaxLoss, level_weight
 from m4depthu.model import M4DepthU

@@ -1,14 +1,14 @@
 """Metrics vs. the TensorFlow reference's golden values (golden/README.md, evaluation.md §1-3)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from reference.golden import GOLDEN_DIR
 from m4depthu.metrics import EigenDepthMetrics, SparsificationAuSE
 
-GOLDEN = Path(__file__).parent / "golden" / "geometry_golden.npz"
+GOLDEN = GOLDEN_DIR / "geometry_golden.npz"
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from reference_setup import golden_weights
+from reference.inputs import golden_weights
 
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import CheckpointError, load_network, save_network

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import torch
-from golden_data import golden, to_nhwc
-from reference_setup import golden_inputs, golden_weights
+from reference.golden import golden, to_nhwc
+from reference.inputs import golden_inputs, golden_weights
 
 from m4depthu.model import M4DepthU
 from m4depthu.model.reference_weights import load_reference_weights

@@ -8,11 +8,11 @@ import sys
 from pathlib import Path
 
 
+from tests.helpers import REPO
 from m4depthu.errors import remove_if_only_bookkeeping
 from m4depthu.model.checkpoint import save_network
 from m4depthu.model.network import M4DepthU
 
-REPO = Path(__file__).resolve().parents[1]
 
 
 def run_script(script: str, *args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:

@@ -6,7 +6,7 @@ import lightning as L
 import pytest
 import torch
 from lightning.pytorch.callbacks import Callback
-from train_helpers import compose_train
+from tests.helpers import compose_train
 
 from m4depthu.model.checkpoint import load_network
 from m4depthu.training.run import build_module, resolve_ckpt_path, train

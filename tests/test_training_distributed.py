@@ -10,7 +10,7 @@ import lightning as L
 import pandas as pd
 import pytest
 from omegaconf import OmegaConf
-from train_helpers import REPO, TINY, compose_train
+from tests.helpers import REPO, TINY, compose_train
 
 from m4depthu.model.checkpoint import load_network
 from m4depthu.training.run import build_module, train

@@ -8,8 +8,8 @@ import cv2
 import torch
 from hydra import compose, initialize_config_dir
 from lightning.pytorch.loggers import CSVLogger
-from reference_setup import golden_inputs
-from train_helpers import CONF, compose_train
+from reference.inputs import golden_inputs
+from tests.helpers import CONF, compose_train
 
 from m4depthu.model import M4DepthU
 from m4depthu.training.pictures import log_pictures, training_pictures

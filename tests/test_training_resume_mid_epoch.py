@@ -12,7 +12,7 @@ import lightning as L
 import pytest
 import torch
 from lightning.pytorch.callbacks import Callback, ModelCheckpoint
-from train_helpers import compose_train
+from tests.helpers import compose_train
 
 from m4depthu.data.resumable_loader import ResumableDataLoader
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO

@@ -1,4 +1,4 @@
-"""Composing the real configs with tiny overrides for training tests."""
+"""Shared test helpers: repository paths, composing the real configs with tiny overrides, a tiny network."""
 
 from __future__ import annotations
 
@@ -32,3 +32,14 @@ def compose_train(tmp_path: Path, *overrides: str, name: str = "train") -> DictC
         cfg.paths.log_dir = str(tmp_path / "logs")
         cfg.paths.cache_dir = str(REPO / "data_cache")
     return cfg
+
+
+def tiny_net(levels: int = 4, mode: str = "relative", seed: int = 0):
+    """A small random M4DepthU in eval mode: 4 levels take 64x64 inputs (encoder channels 8, 8, 8, 16...)."""
+    import torch
+
+    from m4depthu.model import M4DepthU
+
+    torch.manual_seed(seed)
+    channels = (8, 8, 8, 16, 16, 16)[:levels]
+    return M4DepthU(levels=levels, encoder_channels=channels, uncertainty_mode=mode).eval()

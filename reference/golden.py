@@ -1,4 +1,4 @@
-"""Access to the reference outputs in tests/golden (channels-last arrays from the TF reference)."""
+"""Access to the reference outputs in reference/golden (channels-last arrays from the TF reference)."""
 
 from __future__ import annotations
 

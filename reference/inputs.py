@@ -1,4 +1,4 @@
-"""The deterministic weights and inputs that produced the model goldens (golden/README.md)."""
+"""The deterministic weights and inputs that produced the model goldens (the spec's golden/README.md)."""
 
 from __future__ import annotations
 
