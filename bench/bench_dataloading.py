@@ -12,6 +12,7 @@ import argparse
 import os
 import platform
 import time
+import sys
 from pathlib import Path
 
 from torch.utils.data import DataLoader
@@ -25,7 +26,8 @@ def prepare(root: Path, resolution: int, fake: bool) -> Path:
     """Mid-Air-format data under ``root``; returns the split folder of the training CSVs."""
     if not (root / "splits" / "train_data").is_dir():
         if fake:
-            from m4depthu.data.fake import write_fake_midair
+            sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/fake_datasets.py
+            from tests.fake_datasets import write_fake_midair
 
             write_fake_midair(root, size=resolution, trajectories=4, rows=24)
         else:

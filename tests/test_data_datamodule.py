@@ -16,7 +16,7 @@ from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
 from m4depthu.data.datamodule import M4DepthDataModule
 from m4depthu.data.decode import MIDAIR_MAX_DEPTH, DecodeError
-from m4depthu.data.fake import write_fake_kitti, write_fake_midair, write_fake_tartanair
+from tests.fake_datasets import write_fake_kitti, write_fake_midair, write_fake_tartanair
 from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.tartanair import TartanAirSource

@@ -12,7 +12,7 @@ from omegaconf import open_dict
 from tests.helpers import CONF, REPO
 from m4depthu.data.csv_split import SplitError, trajectory_name
 from m4depthu.data.datamodule import M4DepthDataModule, check_disjoint_splits
-from m4depthu.data.fake import write_fake_midair
+from tests.fake_datasets import write_fake_midair
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.windows import StreamingDataset
 

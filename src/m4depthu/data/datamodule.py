@@ -29,7 +29,7 @@ from torch.utils.data import DataLoader
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
 from m4depthu.data.csv_split import SplitError, list_split_files, select_trajectories, trajectory_name
-from m4depthu.data.evaluation_sampler import StreamShardSampler
+from m4depthu.data.stream_shard_sampler import StreamShardSampler
 from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair import MidAirSource
 from m4depthu.data.tartanair import TartanAirSource

@@ -1,6 +1,6 @@
 import pytest
 
-from m4depthu.data.evaluation_sampler import StreamShardSampler, contiguous_shards
+from m4depthu.data.stream_shard_sampler import StreamShardSampler, contiguous_shards
 
 
 @pytest.mark.parametrize("sizes,replicas", [([5, 3, 7, 2], 2), ([1] * 9, 4), ([10], 3), ([4, 4, 4], 1)])
