@@ -43,27 +43,27 @@ def camera_to_world(attitude: np.ndarray) -> np.ndarray:
     return quat_to_matrix(np.asarray(attitude, dtype=np.float64)) @ CAM_TO_BODY
 
 
-def march_terrain(scene: Scene, o: np.ndarray, d: np.ndarray, max_iter: int = 400,
+def march_terrain(scene: Scene, origin: np.ndarray, rays: np.ndarray, max_iter: int = 400,
                   bisections: int = 14) -> np.ndarray:
-    """Z-depth (n,) of the first terrain intersection of rays ``o + t d`` (``inf`` if none < MAX_DEPTH_M).
+    """Z-depth (n,) of the first terrain intersection of rays ``origin + t rays`` (``inf`` if none < MAX_DEPTH_M).
 
     Sphere-tracing-like: the step is the vertical clearance divided by the fastest the clearance can
     shrink for slopes <= _MAX_SLOPE (times _RELAX), but at least _MINREL * t; the first sign change
     is refined by bisection, so the returned depth lies on the terrain to float32 precision.
     """
-    ter = scene.terrain
-    n = len(d)
+    terrain = scene.terrain
+    n = len(rays)
     # float32 is plenty here (positions < ~2 km -> < 0.2 mm rounding) and twice as fast.
-    o = o.astype(np.float32)
-    d = d.astype(np.float32)
-    a0 = -o[2]
-    da = -d[:, 2]
-    hmax = np.float32(ter.h_max + 0.01)
+    start = origin.astype(np.float32)
+    direction = rays.astype(np.float32)
+    altitude0 = -start[2]  # altitude of the camera (NED: z down)
+    climb = -direction[:, 2]  # altitude gained per unit of t along each ray
+    hmax = np.float32(terrain.h_max + 0.01)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_enter = np.where(a0 > hmax, np.where(da < 0, (a0 - hmax) / -da, np.inf), 0.0)
-        t_leave = np.where(da > 0, (hmax - a0) / da, np.inf)
+        t_enter = np.where(altitude0 > hmax, np.where(climb < 0, (altitude0 - hmax) / -climb, np.inf), 0.0)
+        t_leave = np.where(climb > 0, (hmax - altitude0) / climb, np.inf)
     t_leave = np.minimum(t_leave, MAX_DEPTH_M)
-    rate = np.abs(da) + _MAX_SLOPE * np.hypot(d[:, 0], d[:, 1])
+    rate = np.abs(climb) + _MAX_SLOPE * np.hypot(direction[:, 0], direction[:, 1])
     out = np.full(n, np.inf)
     idx = np.nonzero(t_enter < t_leave)[0]
     t = t_enter[idx]
@@ -72,14 +72,14 @@ def march_terrain(scene: Scene, o: np.ndarray, d: np.ndarray, max_iter: int = 40
     for _ in range(max_iter):
         if len(idx) == 0:
             break
-        dd = d[idx]
-        f = (a0 + t * da[idx]) - ter.height(o[0] + t * dd[:, 0], o[1] + t * dd[:, 1])
-        hit = f <= 0
+        dirs = direction[idx]
+        clearance = (altitude0 + t * climb[idx]) - terrain.height(start[0] + t * dirs[:, 0], start[1] + t * dirs[:, 1])
+        hit = clearance <= 0
         if hit.any():
             lo_list.append(t_prev[hit])
             hi_list.append(t[hit])
             id_list.append(idx[hit])
-        step = np.maximum(np.float32(_RELAX) * f / rate[idx], np.maximum(np.float32(_MINREL) * t, np.float32(0.01)))
+        step = np.maximum(np.float32(_RELAX) * clearance / rate[idx], np.maximum(np.float32(_MINREL) * t, np.float32(0.01)))
         t_prev = t
         t = t + step
         alive = (~hit) & (t_prev < t_leave[idx])
@@ -89,11 +89,11 @@ def march_terrain(scene: Scene, o: np.ndarray, d: np.ndarray, max_iter: int = 40
     lo = np.concatenate(lo_list)
     hi = np.concatenate(hi_list)
     ids = np.concatenate(id_list)
-    dd = d[ids]
+    dirs = direction[ids]
     for _ in range(bisections):
         mid = np.float32(0.5) * (lo + hi)
-        f = (a0 + mid * da[ids]) - ter.height(o[0] + mid * dd[:, 0], o[1] + mid * dd[:, 1])
-        below = f <= 0
+        clearance = (altitude0 + mid * climb[ids]) - terrain.height(start[0] + mid * dirs[:, 0], start[1] + mid * dirs[:, 1])
+        below = clearance <= 0
         hi = np.where(below, mid, hi)
         lo = np.where(below, lo, mid)
     out[ids] = hi
@@ -102,18 +102,121 @@ def march_terrain(scene: Scene, o: np.ndarray, d: np.ndarray, max_iter: int = 40
 
 def _object_boxes(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """Per object (trees then buildings): (K, 8, 3) NED bounding-box corners and (K,) kind (0 tree, 1 bld)."""
-    ob = scene.objects
-    def corners(ne, r, a_lo, a_hi):
-        sx = np.array([-1, 1, -1, 1, -1, 1, -1, 1])[None, :]
-        sy = np.array([-1, -1, 1, 1, -1, -1, 1, 1])[None, :]
-        sz = np.array([0, 0, 0, 0, 1, 1, 1, 1])[None, :]
-        n_ = ne[:, :1] + sx * r[:, None]
-        e_ = ne[:, 1:] + sy * r[:, None]
-        dn = -(a_lo[:, None] + sz * (a_hi - a_lo)[:, None])
-        return np.stack([n_, e_, dn], -1)
-    ct = corners(ob.tree_ne, ob.crown_r, ob.ground - 1.0, ob.top)
-    cb = corners(ob.bld_ne, np.linalg.norm(ob.half, axis=1), ob.bottom, ob.roof)
-    return np.concatenate([ct, cb]), np.r_[np.zeros(len(ct), int), np.ones(len(cb), int)]
+    objects = scene.objects
+
+    def corners(north_east, radius, altitude_low, altitude_high):
+        sign_north = np.array([-1, 1, -1, 1, -1, 1, -1, 1])[None, :]
+        sign_east = np.array([-1, -1, 1, 1, -1, -1, 1, 1])[None, :]
+        upper = np.array([0, 0, 0, 0, 1, 1, 1, 1])[None, :]
+        north = north_east[:, :1] + sign_north * radius[:, None]
+        east = north_east[:, 1:] + sign_east * radius[:, None]
+        down = -(altitude_low[:, None] + upper * (altitude_high - altitude_low)[:, None])
+        return np.stack([north, east, down], -1)
+
+    trees = corners(objects.tree_ne, objects.crown_r, objects.ground - 1.0, objects.top)
+    buildings = corners(objects.bld_ne, np.linalg.norm(objects.half, axis=1), objects.bottom, objects.roof)
+    return np.concatenate([trees, buildings]), np.r_[np.zeros(len(trees), int), np.ones(len(buildings), int)]
+
+
+class _Surfaces:
+    """What each ray hit so far: z-depth (inf = nothing), material, normal, tint, wall coordinate."""
+
+    def __init__(self, depth: np.ndarray) -> None:
+        n_pix = len(depth)
+        self.depth = depth
+        self.material = np.zeros(n_pix, dtype=np.int8)
+        self.normal = np.zeros((n_pix, 3))
+        self.tint = np.zeros((n_pix, 3))
+        self.wall_u = np.zeros(n_pix)
+
+    def keep_closer(self, pixels, depth, normal, material, tint, wall_u) -> None:
+        """Overwrite the pixels where the new hit is nearer than what they hold."""
+        closer = depth < self.depth[pixels]
+        if not closer.any():
+            return
+        p = pixels[closer]
+        self.depth[p] = depth[closer]
+        self.normal[p] = normal[closer]
+        self.material[p] = material[closer]
+        self.tint[p] = tint[closer]
+        self.wall_u[p] = wall_u[closer]
+
+
+def _projected_boxes(boxes: np.ndarray, origin: np.ndarray, cam_to_world: np.ndarray, focal: float):
+    """Pixel extents of the object boxes clipped by the near plane.
+
+    Returns:
+        ``(u, v, z_min, in_view)``: (K, 20) pixel coordinates of the corners in front of the near
+        plane and of the 12 edges' crossings of it (NaN for the others), (K,) nearest z (0 if the
+        box straddles the near plane) and whether the box is in front and within MAX_DEPTH_M.
+    """
+    corners = (boxes - origin) @ cam_to_world  # (K, 8, 3) camera coordinates
+    z = corners[..., 2]
+    in_view = (z > _NEAR).any(axis=1) & ((np.linalg.norm(boxes - origin, axis=-1).min(axis=1)) < MAX_DEPTH_M)
+    a, b = corners[:, _EDGES[:, 0]], corners[:, _EDGES[:, 1]]
+    za, zb = a[..., 2], b[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        edge_fraction = (_NEAR - za) / (zb - za)
+    crossings = a + edge_fraction[..., None] * (b - a)
+    crossings[~((za - _NEAR) * (zb - _NEAR) < 0)] = np.nan
+    points = np.concatenate([np.where((z > _NEAR)[..., None], corners, np.nan), crossings], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = focal * points[..., 0] / points[..., 2] + focal
+        v = focal * points[..., 1] / points[..., 2] + focal
+    z_min = np.where((z <= _NEAR).any(axis=1), 0.0, z.min(axis=1))
+    return u, v, z_min, in_view
+
+
+def _hit_tree(objects, i: int, origin: np.ndarray, rays: np.ndarray):
+    """Depth, normal, material, tint and wall coordinate of rays against tree ``i`` (trunk + crown)."""
+    centre = objects.tree_ne[i]
+    trunk_depth, trunk_normal = hit_vertical_cylinder(origin, rays, centre, objects.trunk_r[i], objects.ground[i] - 1.0,
+                                                      objects.crown_base[i])
+    crown_depth, crown_normal = hit_vertical_cone(origin, rays, centre, objects.crown_r[i], objects.crown_base[i], objects.top[i])
+    crown = crown_depth < trunk_depth
+    depth = np.where(crown, crown_depth, trunk_depth)
+    normal = np.where(crown[:, None], crown_normal, trunk_normal)
+    material = np.where(crown, MAT_FOLIAGE, MAT_TRUNK)
+    tint = np.where(crown[:, None], objects.tree_tint[i], np.array([0.30, 0.20, 0.12]))
+    return depth, normal, material, tint, np.zeros(len(rays))
+
+
+def _hit_building(scene: Scene, i: int, origin: np.ndarray, rays: np.ndarray):
+    """Depth, normal, material, tint and wall coordinate of rays against building ``i``."""
+    objects = scene.objects
+    depth, normal, wall_u = hit_box(origin, rays, objects.bld_ne[i], objects.half[i], objects.yaw[i], objects.bottom[i],
+                                    objects.roof[i])
+    roof = normal[:, 2] < -0.5
+    material = np.where(roof, MAT_ROOF, MAT_WALL)
+    tint = np.where(roof[:, None], np.asarray(scene.climate.roof), objects.bld_tint[i])
+    return depth, normal, material, tint, wall_u
+
+
+def _intersect_objects(scene: Scene, origin: np.ndarray, rays: np.ndarray, cam_to_world: np.ndarray, focal: float,
+                       resolution: int, surfaces: _Surfaces) -> None:
+    """Trees and buildings, each tested only on the pixels inside its projected bounding box,
+    front to back so that pixels already covered by something nearer are skipped."""
+    boxes, kind = _object_boxes(scene)
+    if not len(boxes):
+        return
+    u, v, z_min, in_view = _projected_boxes(boxes, origin, cam_to_world, focal)
+    n_trees = len(scene.objects.tree_ne)
+    for k in np.nonzero(in_view)[0][np.argsort(z_min[in_view], kind="stable")]:
+        u0 = max(int(np.floor(np.nanmin(u[k]))), 0)
+        u1 = min(int(np.ceil(np.nanmax(u[k]))) + 1, resolution)
+        v0 = max(int(np.floor(np.nanmin(v[k]))), 0)
+        v1 = min(int(np.ceil(np.nanmax(v[k]))) + 1, resolution)
+        if u0 >= u1 or v0 >= v1:
+            continue
+        pixels = (np.arange(v0, v1)[:, None] * resolution + np.arange(u0, u1)[None, :]).ravel()
+        pixels = pixels[surfaces.depth[pixels] > z_min[k]]
+        if len(pixels) == 0:
+            continue
+        if kind[k] == 0:
+            hit = _hit_tree(scene.objects, k, origin, rays[pixels])
+        else:
+            hit = _hit_building(scene, k - n_trees, origin, rays[pixels])
+        surfaces.keep_closer(pixels, *hit)
 
 
 def render(scene: Scene, position: np.ndarray, attitude: np.ndarray,
@@ -129,82 +232,18 @@ def render(scene: Scene, position: np.ndarray, attitude: np.ndarray,
         rgb: (W, W, 3) uint8 (RGB order).
         depth: (W, W) float32 z-depth in metres; sky (and anything beyond MAX_DEPTH_M) = SKY_DEPTH_M.
     """
-    o = np.asarray(position, dtype=np.float64)
-    r_wc = camera_to_world(attitude)
-    cam = camera_rays(resolution)
-    d = cam @ r_wc.T
-    n_pix = len(d)
-    f = resolution / 2.0
+    origin = np.asarray(position, dtype=np.float64)
+    cam_to_world = camera_to_world(attitude)
+    rays = camera_rays(resolution) @ cam_to_world.T
+    focal = resolution / 2.0
 
-    t = march_terrain(scene, o, d)
-    mat = np.zeros(n_pix, dtype=np.int8)
-    normal = np.zeros((n_pix, 3))
-    tint = np.zeros((n_pix, 3))
-    wall_u = np.zeros(n_pix)
+    surfaces = _Surfaces(march_terrain(scene, origin, rays))
+    _intersect_objects(scene, origin, rays, cam_to_world, focal, resolution, surfaces)
 
-    # Objects: intersect only the pixels inside each object's projected bounding box.
-    ob = scene.objects
-    boxes, kind = _object_boxes(scene)
-    if len(boxes):
-        xc = (boxes - o) @ r_wc  # (K, 8, 3) camera coordinates
-        z = xc[..., 2]
-        near = (z > _NEAR).any(axis=1) & ((np.linalg.norm(boxes - o, axis=-1).min(axis=1)) < MAX_DEPTH_M)
-        # Clip the boxes by the near plane: corners in front + crossings of the 12 edges.
-        a, b = xc[:, _EDGES[:, 0]], xc[:, _EDGES[:, 1]]
-        za, zb = a[..., 2], b[..., 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_ = (_NEAR - za) / (zb - za)
-        cross = a + s_[..., None] * (b - a)
-        cross[~((za - _NEAR) * (zb - _NEAR) < 0)] = np.nan
-        pts = np.concatenate([np.where((z > _NEAR)[..., None], xc, np.nan), cross], axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = f * pts[..., 0] / pts[..., 2] + f
-            v = f * pts[..., 1] / pts[..., 2] + f
-        zmin = np.where((z <= _NEAR).any(axis=1), 0.0, z.min(axis=1))
-        # Front to back, so that pixels already covered by something nearer are skipped.
-        for k in np.nonzero(near)[0][np.argsort(zmin[near], kind="stable")]:
-            u0 = max(int(np.floor(np.nanmin(u[k]))), 0)
-            u1 = min(int(np.ceil(np.nanmax(u[k]))) + 1, resolution)
-            v0 = max(int(np.floor(np.nanmin(v[k]))), 0)
-            v1 = min(int(np.ceil(np.nanmax(v[k]))) + 1, resolution)
-            if u0 >= u1 or v0 >= v1:
-                continue
-            pix = (np.arange(v0, v1)[:, None] * resolution + np.arange(u0, u1)[None, :]).ravel()
-            pix = pix[t[pix] > zmin[k]]
-            if len(pix) == 0:
-                continue
-            dp = d[pix]
-            if kind[k] == 0:
-                i = k
-                c = ob.tree_ne[i]
-                tt, nt = hit_vertical_cylinder(o, dp, c, ob.trunk_r[i], ob.ground[i] - 1.0, ob.crown_base[i])
-                tc, nc = hit_vertical_cone(o, dp, c, ob.crown_r[i], ob.crown_base[i], ob.top[i])
-                crown = tc < tt
-                th = np.where(crown, tc, tt)
-                nh = np.where(crown[:, None], nc, nt)
-                mh = np.where(crown, MAT_FOLIAGE, MAT_TRUNK)
-                col = np.where(crown[:, None], ob.tree_tint[i], np.array([0.30, 0.20, 0.12]))
-                uh = np.zeros(len(pix))
-            else:
-                i = k - len(ob.tree_ne)
-                th, nh, uh = hit_box(o, dp, ob.bld_ne[i], ob.half[i], ob.yaw[i], ob.bottom[i], ob.roof[i])
-                roof = nh[:, 2] < -0.5
-                mh = np.where(roof, MAT_ROOF, MAT_WALL)
-                col = np.where(roof[:, None], np.asarray(scene.climate.roof), ob.bld_tint[i])
-            closer = th < t[pix]
-            if not closer.any():
-                continue
-            p = pix[closer]
-            t[p] = th[closer]
-            normal[p] = nh[closer]
-            mat[p] = mh[closer]
-            tint[p] = col[closer]
-            wall_u[p] = uh[closer]
-
-    rgb = _shade(scene, o, d, t, mat, normal, tint, wall_u, f)
-    depth = np.where(np.isfinite(t), t, SKY_DEPTH_M).astype(np.float32)
-    img = np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8)
-    return img.reshape(resolution, resolution, 3), depth.reshape(resolution, resolution)
+    rgb = _shade(scene, origin, rays, surfaces, focal)
+    depth = np.where(np.isfinite(surfaces.depth), surfaces.depth, SKY_DEPTH_M).astype(np.float32)
+    image = np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    return image.reshape(resolution, resolution, 3), depth.reshape(resolution, resolution)
 
 
 def _smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
@@ -212,90 +251,98 @@ def _smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
     return s * s * (3 - 2 * s)
 
 
-def _shade(scene: Scene, o, d, t, mat, normal, tint, wall_u, focal) -> np.ndarray:
+def _sky_colour(scene: Scene, directions: np.ndarray) -> np.ndarray:
+    """(n, 3) sky: a vertical gradient plus clouds painted at infinity (a function of the direction)."""
+    climate = scene.climate
+    up = -directions[:, 2]
+    gradient = _smoothstep(-0.05, 0.6, up)[:, None]
+    colour = (1 - gradient) * np.asarray(climate.sky_horizon) + gradient * np.asarray(climate.sky_zenith)
+    if climate.cloud_cover > 0:
+        scale = 12.0 / np.maximum(up + 0.08, 0.03)
+        clouds = sample_periodic(scene.clouds, directions[:, 1] * scale, directions[:, 0] * scale)
+        clouds = clouds + 0.25 * sample_periodic(scene.patches, directions[:, 1] * scale * 0.7, directions[:, 0] * scale * 0.7)
+        threshold = 1.2 - 2.4 * climate.cloud_cover
+        cover = _smoothstep(threshold, threshold + 1.0, clouds) * _smoothstep(-0.02, 0.15, up)
+        colour = colour * (1 - cover[:, None]) + cover[:, None] * np.asarray(climate.cloud) * (0.85 + 0.15 * gradient)
+    return colour
+
+
+def _texture_detail(scene: Scene, north, east, altitude, footprint) -> np.ndarray:
+    """High-frequency detail, each octave faded out before it aliases (full weight for texels of at
+    least two pixel footprints, zero at one footprint)."""
+    tex_u = north + 0.61 * altitude
+    tex_v = east - 0.37 * altitude
+    detail = np.zeros(len(north))
+    for k, texel in enumerate(_DETAIL_TEXEL_M):
+        weight = np.clip(texel / footprint - 1.0, 0.0, 1.0)
+        if not weight.any():
+            continue
+        detail += weight * sample_periodic(scene.detail, tex_u / texel + 37.0 * k, tex_v / texel + 11.0 * k)
+    return detail * 0.6
+
+
+def _terrain_colour(scene: Scene, north, east, altitude, up_component, detail) -> np.ndarray:
+    """Grass (dry patches), rock on slopes, snow above the climate's snow line."""
+    climate, terrain = scene.climate, scene.terrain
+    slope = 1.0 - up_component
+    relative_altitude = (altitude - terrain.h_min) / max(terrain.h_max - terrain.h_min, 1e-3)
+    patch = sample_periodic(scene.patches, east / 6.0, north / 6.0)
+    dry = _smoothstep(0.2, 1.3, patch)[:, None]
+    colour = (1 - dry) * np.asarray(climate.grass) + dry * np.asarray(climate.grass_dry)
+    rock = _smoothstep(0.18, 0.35, slope + 0.05 * detail)[:, None]
+    colour = (1 - rock) * colour + rock * np.asarray(climate.rock)
+    snow = (_smoothstep(climate.snow_line, climate.snow_line + 0.1, relative_altitude + 0.05 * patch)
+            * (1 - _smoothstep(0.35, 0.5, slope)))[:, None]
+    return (1 - snow) * colour + snow * np.asarray(climate.snow)
+
+
+def _shade(scene: Scene, origin, rays, surfaces: _Surfaces, focal) -> np.ndarray:
     """(n, 3) colours in [0, 1] of every ray (terrain / objects shaded, fogged; sky elsewhere)."""
-    cl = scene.climate
-    ter = scene.terrain
-    n_pix = len(d)
-    ray_len = np.linalg.norm(d, axis=1)
-    dirn = d / ray_len[:, None]
-    rgb = np.zeros((n_pix, 3))
+    climate = scene.climate
+    depth_all = surfaces.depth
+    ray_length = np.linalg.norm(rays, axis=1)
+    directions = rays / ray_length[:, None]
+    rgb = np.zeros((len(rays), 3))
 
-    # Sky: vertical gradient + clouds painted at infinity (function of the direction only).
-    sky = ~np.isfinite(t)
+    sky = ~np.isfinite(depth_all)
     if sky.any():
-        ds = dirn[sky]
-        up = -ds[:, 2]
-        g = _smoothstep(-0.05, 0.6, up)[:, None]
-        col = (1 - g) * np.asarray(cl.sky_horizon) + g * np.asarray(cl.sky_zenith)
-        if cl.cloud_cover > 0:
-            s = 12.0 / np.maximum(up + 0.08, 0.03)
-            cn = sample_periodic(scene.clouds, ds[:, 1] * s, ds[:, 0] * s)
-            cn = cn + 0.25 * sample_periodic(scene.patches, ds[:, 1] * s * 0.7, ds[:, 0] * s * 0.7)
-            thr = 1.2 - 2.4 * cl.cloud_cover
-            cover = _smoothstep(thr, thr + 1.0, cn) * _smoothstep(-0.02, 0.15, up)
-            col = col * (1 - cover[:, None]) + cover[:, None] * np.asarray(cl.cloud) * (0.85 + 0.15 * g)
-        rgb[sky] = col
-
+        rgb[sky] = _sky_colour(scene, directions[sky])
     hit = ~sky
     if not hit.any():
         return rgb
-    th = t[hit]
-    p = o + th[:, None] * d[hit]
-    north, east, alt = p[:, 0], p[:, 1], -p[:, 2]
-    m = mat[hit]
-    nrm = normal[hit]
-    is_ter = m == MAT_TERRAIN
-    if is_ter.any():
-        nt = ter.normal(north[is_ter], east[is_ter])
-        nrm[is_ter] = nt * np.array([1.0, 1.0, -1.0])  # (north, east, up) -> NED
-    dist = th * ray_len[hit]
 
-    # High-frequency detail, each octave faded out before it aliases (full weight for texels of at
-    # least two pixel footprints, zero at one footprint).
-    footprint = dist / focal / np.maximum(np.abs((nrm * dirn[hit]).sum(1)), 0.3)
-    tu = north + 0.61 * alt
-    tv = east - 0.37 * alt
-    detail = np.zeros(len(th))
-    for k, texel in enumerate(_DETAIL_TEXEL_M):
-        w = np.clip(texel / footprint - 1.0, 0.0, 1.0)
-        if not w.any():
-            continue
-        detail += w * sample_periodic(scene.detail, tu / texel + 37.0 * k, tv / texel + 11.0 * k)
-    detail *= 0.6
+    depth = depth_all[hit]
+    point = origin + depth[:, None] * rays[hit]
+    north, east, altitude = point[:, 0], point[:, 1], -point[:, 2]
+    material = surfaces.material[hit]
+    normal = surfaces.normal[hit]
+    terrain = material == MAT_TERRAIN
+    if terrain.any():
+        normal[terrain] = scene.terrain.normal(north[terrain], east[terrain]) * np.array([1.0, 1.0, -1.0])  # NEU -> NED
+    distance = depth * ray_length[hit]
+    footprint = distance / focal / np.maximum(np.abs((normal * directions[hit]).sum(1)), 0.3)
+    detail = _texture_detail(scene, north, east, altitude, footprint)
 
-    base = tint[hit].copy()
-    if is_ter.any():
-        nt = -nrm[is_ter, 2]  # up component
-        slope = 1.0 - nt
-        rel = (alt[is_ter] - ter.h_min) / max(ter.h_max - ter.h_min, 1e-3)
-        patch = sample_periodic(scene.patches, east[is_ter] / 6.0, north[is_ter] / 6.0)
-        dry = _smoothstep(0.2, 1.3, patch)[:, None]
-        col = (1 - dry) * np.asarray(cl.grass) + dry * np.asarray(cl.grass_dry)
-        w_rock = _smoothstep(0.18, 0.35, slope + 0.05 * detail[is_ter])[:, None]
-        col = (1 - w_rock) * col + w_rock * np.asarray(cl.rock)
-        w_snow = (_smoothstep(cl.snow_line, cl.snow_line + 0.1, rel + 0.05 * patch)
-                  * (1 - _smoothstep(0.35, 0.5, slope)))[:, None]
-        col = (1 - w_snow) * col + w_snow * np.asarray(cl.snow)
-        base[is_ter] = col
-    is_wall = m == MAT_WALL
-    if is_wall.any():
-        wu = wall_u[hit][is_wall]
-        wa = alt[is_wall]
-        win = (np.abs((wu / 2.5) % 1.0 - 0.5) < 0.18) & (np.abs((wa / 3.0) % 1.0 - 0.55) < 0.2)
-        base[is_wall] = np.where(win[:, None], np.array([0.15, 0.18, 0.25]), base[is_wall])
-    is_fol = m == MAT_FOLIAGE
-    if is_fol.any():
-        detail[is_fol] *= 1.6
+    base = surfaces.tint[hit].copy()
+    if terrain.any():
+        base[terrain] = _terrain_colour(scene, north[terrain], east[terrain], altitude[terrain], -normal[terrain, 2],
+                                        detail[terrain])
+    wall = material == MAT_WALL
+    if wall.any():
+        wall_u, wall_altitude = surfaces.wall_u[hit][wall], altitude[wall]
+        window = (np.abs((wall_u / 2.5) % 1.0 - 0.5) < 0.18) & (np.abs((wall_altitude / 3.0) % 1.0 - 0.55) < 0.2)
+        base[wall] = np.where(window[:, None], np.array([0.15, 0.18, 0.25]), base[wall])
+    foliage = material == MAT_FOLIAGE
+    if foliage.any():
+        detail[foliage] *= 1.6
 
-    sun = np.asarray(cl.sun_dir_neu, dtype=np.float64)
+    sun = np.asarray(climate.sun_dir_neu, dtype=np.float64)
     sun = sun / np.linalg.norm(sun)
     sun_ned = np.array([sun[0], sun[1], -sun[2]])
-    lambert = np.clip(nrm @ sun_ned, 0.0, 1.0)
-    light = cl.ambient + cl.sun * lambert
-    col = base * light[:, None] * np.clip(1.0 + 0.9 * detail, 0.25, 2.2)[:, None]
+    lambert = np.clip(normal @ sun_ned, 0.0, 1.0)
+    light = climate.ambient + climate.sun * lambert
+    colour = base * light[:, None] * np.clip(1.0 + 0.9 * detail, 0.25, 2.2)[:, None]
 
-    fog = np.exp(-dist / cl.fog_m)[:, None]
-    col = fog * col + (1 - fog) * np.asarray(cl.sky_horizon)
-    rgb[hit] = col
+    fog = np.exp(-distance / climate.fog_m)[:, None]
+    rgb[hit] = fog * colour + (1 - fog) * np.asarray(climate.sky_horizon)
     return np.clip(rgb, 0.0, 1.0)
