@@ -38,6 +38,7 @@ def test_sncv_backward_matches_autograd(shape, groups, search_range):
     # shape 3 x 12 with r = 3: offsets with |dy| = 3 have no valid window (all-zero maps)
 
 
+@pytest.mark.slow
 def test_sncv_gradcheck():
     torch.manual_seed(2)
     features = torch.randn(1, 2, 4, 5, dtype=torch.float64, requires_grad=True)

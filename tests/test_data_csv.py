@@ -33,6 +33,7 @@ TARTANAIR = COMMON_COLUMNS + ("depth",)
         ("tartanair", TARTANAIR, 89, 51_732),
     ],
 )
+@pytest.mark.slow
 def test_shipped_splits_have_the_documented_counts(split, columns, files, rows):
     trajectories = read_split(split, columns)
     assert len(trajectories) == files

@@ -171,6 +171,7 @@ def test_every_experiment_composes_and_builds_its_module(name):
     assert cfg.task_name == name
 
 
+@pytest.mark.slow
 def test_derived_data_configs_differ_from_their_base_only_where_they_say():
     from omegaconf import OmegaConf
 
@@ -204,6 +205,7 @@ def test_paths_come_from_environment(monkeypatch, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.manual
 def test_synthetic_config_default_path(tmp_path, monkeypatch):
     """The shipped synthetic config end to end (generation at 128², a few minutes on 2 cores)."""
     pytest.importorskip("m4depthu.data.synthetic")

@@ -92,6 +92,7 @@ def _is_png(path: Path) -> bool:
     return path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and imread(path).ndim == 3
 
 
+@pytest.mark.slow
 def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env, single):
     cfg, results, out = single
     for name in ("metrics.json", "metrics.md", "per_trajectory.csv", "per_frame.csv", "sparsification_curves.csv", "config.yaml"):
@@ -134,6 +135,7 @@ def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env,
         assert int(p.stem.split("frame")[1]) % ROWS != 0
 
 
+@pytest.mark.slow
 def test_comparison_mode_reports_both_rows(env, single):
     _, single_results, _ = single
     out = env["tmp"] / "compare"
@@ -168,6 +170,7 @@ def test_checkpoint_errors_are_clear(env, tmp_path):
     assert not list(tmp_path.glob("metrics*"))
 
 
+@pytest.mark.slow
 def test_missing_dataset_exits_with_the_data_module_message(env, tmp_path):
     """Through the real script: exit status 2, the message, no traceback."""
     missing = tmp_path / "no_tartanair"
@@ -193,6 +196,7 @@ def test_helpers():
     assert method_labels(["relative", "relative"], [Path("a.ckpt"), Path("b.ckpt")]) == ["M4Depth+U_rho (a)", "M4Depth+U_rho (b)"]
 
 
+@pytest.mark.slow
 def test_deploy_precision_compared_on_the_same_frames(env, single):
     """compare_ckpt_path=<same file> compare_precision=bf16: the exact row is unchanged, the bf16
     row is close to it but not identical, metrics.json says which precision each row used."""

@@ -18,6 +18,8 @@ from m4depthu.inference.onnx_export import (  # noqa: E402
     state_names,
 )
 
+pytestmark = pytest.mark.slow  # the export fixture alone takes ~10 s
+
 HEIGHT, WIDTH = 64, 64
 
 

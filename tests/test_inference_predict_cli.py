@@ -56,6 +56,7 @@ def config(scene, out, **overrides):
         return compose("predict", overrides=[f"{k}={v}" for k, v in values.items()])
 
 
+@pytest.mark.slow
 def test_predict_script_end_to_end(scene, tmp_path):
     out = tmp_path / "out"
     command = [
@@ -142,6 +143,7 @@ def test_predict_errors_name_what_is_wrong(scene, tmp_path):
     assert (tmp_path / "b" / "depth" / "frame_01.npy").exists()  # frames before the bad one are complete
 
 
+@pytest.mark.slow
 def test_script_exit_code_and_message(scene, tmp_path):
     command = [sys.executable, str(ROOT / "predict.py"), f"input={scene / 'images'}", f"poses={scene / 'traj.txt'}",
                "pose_format=kitti", "intrinsics=[60,60,40,24]", f"ckpt_path={scene / 'net.ckpt'}", f"hydra.run.dir={tmp_path}"]

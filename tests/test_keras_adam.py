@@ -102,6 +102,7 @@ def test_bad_hyperparameters_are_refused():
     (("experiment=paper_midair_uz",), KerasAdam),
     (("model/optimizer=adam",), torch.optim.Adam),
 ])
+@pytest.mark.slow
 def test_configs_choose_the_optimizer(tmp_path, overrides, expected):
     cfg = compose_train(tmp_path, *overrides)
     module = build_module(cfg)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import hydra
 import lightning as L
 import torch
@@ -32,6 +33,7 @@ def evaluate(module, datamodule, generator):
     return learned.compute(), random.compute()
 
 
+@pytest.mark.slow
 def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
     """Fitting the training flights (no augmentation, evaluated on the same windows): the whole
     pipeline (data, geometry, network, loss, optimiser) must drive the error down. Generalisation

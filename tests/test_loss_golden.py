@@ -37,6 +37,7 @@ def run(request):
     return mode, losses, grads
 
 
+@pytest.mark.slow
 def test_loss_values(run):
     mode, losses, _ = run
     ref = golden(f"model_golden_{mode}")

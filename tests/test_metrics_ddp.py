@@ -48,6 +48,7 @@ def _worker(rank: int, world: int, init_file: str, out_dir: str) -> None:
         dist.destroy_process_group()
 
 
+@pytest.mark.slow
 def test_two_process_gloo_equals_single_process():
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:

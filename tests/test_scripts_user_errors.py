@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import pytest
 import subprocess
 import sys
 from pathlib import Path
@@ -28,6 +29,7 @@ def assert_user_error(result: subprocess.CompletedProcess, script: str, *needles
         assert needle in errors[0], errors[0]
 
 
+@pytest.mark.slow
 def test_train_with_a_missing_dataset_creates_nothing(tmp_path):
     run_dir = tmp_path / "run"
     result = run_script("train.py", "data=midair", f"paths.midair_root={tmp_path / 'no_midair'}",
@@ -37,6 +39,7 @@ def test_train_with_a_missing_dataset_creates_nothing(tmp_path):
     assert not (tmp_path / "logs").exists()
 
 
+@pytest.mark.slow
 def test_train_refuses_to_resume_a_network_only_checkpoint(tmp_path):
     exported = tmp_path / "net.ckpt"
     save_network(M4DepthU(levels=2), exported)

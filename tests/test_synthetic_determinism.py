@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 import h5py
 import numpy as np
 
@@ -36,6 +37,7 @@ def test_same_seed_same_bytes_different_seed_different(tmp_path: Path) -> None:
     assert not np.allclose(_gt(a), _gt(c))
 
 
+@pytest.mark.slow
 def test_parallel_workers_give_the_same_bytes(tmp_path: Path) -> None:
     a = generate_synthetic_midair(tmp_path / "seq", seed=9, **SMALL)
     b = generate_synthetic_midair(tmp_path / "par", seed=9, **{**SMALL, "workers": 2})

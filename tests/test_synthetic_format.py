@@ -25,6 +25,7 @@ def dataset(tmp_path_factory) -> Path:
     return generate_synthetic_midair(tmp_path_factory.mktemp("synmidair"), seed=3, **TINY)
 
 
+@pytest.mark.slow
 def test_layout_and_hdf5_match_the_split_generator_rule(dataset: Path) -> None:
     expected = {"sunny": ("Kite_training", [0, 1]), "fall": ("PLE_training", [4000, 4001])}
     split_of = set()

@@ -12,6 +12,7 @@ from m4depthu.model.checkpoint import load_network
 from m4depthu.training.run import build_module, resolve_ckpt_path, train
 
 
+@pytest.mark.slow
 def test_fast_dev_run_with_both_losses(tmp_path):
     for loss in ("urho", "uz"):
         cfg = compose_train(tmp_path / loss, f"loss={loss}", "+trainer.fast_dev_run=1", "test=false")
@@ -48,6 +49,7 @@ def _fit(cfg, max_steps, ckpt_path=None, callbacks=()):
     return trainer, module
 
 
+@pytest.mark.slow
 def test_seeded_runs_are_reproducible_and_resume_continues_exactly(tmp_path):
     record_a, record_b = RecordLosses(), RecordLosses()
     trainer_a, module_a = _fit(compose_train(tmp_path / "a"), 4, callbacks=[record_a])
@@ -159,6 +161,7 @@ class InjectNonFinite(Callback):
             self.after = {k: v.clone() for k, v in module.net.state_dict().items()}
 
 
+@pytest.mark.slow
 def test_non_finite_batch_skips_the_step_but_counts_it(tmp_path):
     inject = InjectNonFinite()
     trainer, module = _fit(compose_train(tmp_path), 3, callbacks=[inject])
@@ -176,6 +179,7 @@ class AllNonFinite(Callback):
         batch["image"][:, 1, 0, 0, 0] = float("nan")
 
 
+@pytest.mark.slow
 def test_a_diverged_run_still_ends_and_keeps_writing_last_ckpt(tmp_path):
     # Every step non-finite (as with model.optimizer.lr=1.0): before, global_step never moved and
     # the run never ended. Now it ends at max_steps, and last.ckpt follows the steps.
@@ -187,6 +191,7 @@ def test_a_diverged_run_still_ends_and_keeps_writing_last_ckpt(tmp_path):
     assert module.optimizers().optimizer.state_dict()["state"] == {}  # no update ever applied
 
 
+@pytest.mark.slow
 def test_too_many_consecutive_non_finite_steps_stop_with_a_clear_error(tmp_path):
     from m4depthu.training.module import TrainingDiverged
 

@@ -16,6 +16,7 @@ from m4depthu.model.checkpoint import load_network
 from m4depthu.training.run import build_module, train
 
 
+@pytest.mark.slow
 def test_ddp_two_cpu_processes_train_and_reduce_validation_metrics(tmp_path):
     cfg = compose_train(
         tmp_path, "trainer=ddp_cpu", "trainer.max_steps=2", "trainer.val_check_interval=2", "test=false",
@@ -40,6 +41,7 @@ def test_ddp_two_cpu_processes_train_and_reduce_validation_metrics(tmp_path):
         assert result[f"val/{name}"] == pytest.approx(ddp_val[f"val/{name}"], rel=1e-4), name
 
 
+@pytest.mark.slow
 def test_multirun_sweep_of_beta_in_a_subprocess(tmp_path):
     overrides = [o for o in TINY if not o.startswith("~")] + ["~callbacks.progress_bar"]
     command = [

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import json
 
 import cv2
@@ -40,6 +41,7 @@ def test_slurm_launcher_config_composes():
     assert cfg.hydra.launcher.gpus_per_node == 1 and cfg.loss.beta == 0.02
 
 
+@pytest.mark.slow
 def test_the_test_table_shows_the_untrained_network_and_random_orderings(tmp_path):
     """train() with test_baselines: the kept checkpoint, the seed's untrained network, and under each
     the AuSE of a random ordering of its own predictions (test_baselines.json, test_metrics.md)."""

@@ -51,6 +51,7 @@ def one_thread():
     torch.set_num_threads(threads)
 
 
+@pytest.mark.slow
 def test_a_run_killed_mid_epoch_resumes_bit_identically(tmp_path, one_thread):
     cfg = compose_train(tmp_path, "data.batch_size=1")
     trainer_a, module_a, losses_a = _fit(cfg, 7, tmp_path / "a")
