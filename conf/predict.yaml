@@ -9,7 +9,7 @@ camera_axes: opencv   # camera axes of the pose file: opencv (x right, y down, z
 intrinsics: ???       # [fx, fy, cx, cy] in pixels of the input images (pixel centres at +0.5)
 ckpt_path: ???        # m4depthu checkpoint (training checkpoint or save_network / converted TF weights)
 input_size: null      # [H, W] fed to the network (multiples of 2^levels); null = checkpoint's, else 384x384
-device: cpu           # cpu | cuda | cuda:0 ...
+device: auto          # auto (cuda if available, else cpu) | cpu | cuda | cuda:1 ... (as eval.py)
 precision: float32    # float32 (exact) | bf16 (refiners in bfloat16: ~2x faster on AMX CPUs) | fp16 (CUDA); docs/performance.md
 output_interpolation: nearest  # network size -> image size: nearest | bilinear
 output_dir: ${hydra:runtime.output_dir}

@@ -20,6 +20,7 @@ TINY = [
     "trainer.enable_model_summary=false",
     "trainer.log_every_n_steps=1",
     "~callbacks.progress_bar",
+    "~callbacks.model_summary",
     "model.picture_every_n_steps=0",
 ]
 

@@ -260,3 +260,17 @@ def test_frames_without_translation_are_marked_in_frames_csv(scene, tmp_path):
     rows = [line.split(",") for line in (out / "frames.csv").read_text().splitlines()[1:]]
     assert [(r[2], r[3]) for r in rows] == [("0", "first_frame")] + [("0", "no_translation")] * 3
     assert not np.load(out / "depth" / "frame_02.npy").any()  # 0 = invalid
+
+
+def test_device_defaults_to_auto_and_bad_devices_are_named(scene, tmp_path):
+    import json
+
+    predict = load_predict_module()
+    out = predict.run(config(scene, tmp_path / "auto", save_png="false", save_preview="false"))
+    info = json.loads((out / "predict_info.json").read_text())
+    assert info["config"]["device"] == "auto" and info["device"] == ("cuda" if torch.cuda.is_available() else "cpu")
+    with pytest.raises(predict.PredictError, match=r"device='gpu0' is not a device"):
+        predict.run(config(scene, tmp_path / "bad", device="gpu0"))
+    if not torch.cuda.is_available():
+        with pytest.raises(predict.PredictError, match="CUDA is not available"):
+            predict.run(config(scene, tmp_path / "cuda", device="cuda"))

@@ -15,7 +15,7 @@ from m4depthu.training.run import build_module, resolve_ckpt_path, train
 @pytest.mark.slow
 def test_fast_dev_run_with_both_losses(tmp_path):
     for loss in ("urho", "uz"):
-        cfg = compose_train(tmp_path / loss, f"loss={loss}", "+trainer.fast_dev_run=1", "test=false")
+        cfg = compose_train(tmp_path / loss, f"loss={loss}", "trainer.fast_dev_run=1", "test=false")
         train(cfg)
 
 

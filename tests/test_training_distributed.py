@@ -45,7 +45,7 @@ def test_ddp_two_cpu_processes_train_and_reduce_validation_metrics(tmp_path):
 def test_multirun_sweep_of_beta_in_a_subprocess(tmp_path):
     overrides = [o for o in TINY if not o.startswith("~")] + ["~callbacks.progress_bar"]
     command = [
-        sys.executable, "train.py", "-m", "loss.beta=0.01,0.02", "+trainer.fast_dev_run=1", "test=false",
+        sys.executable, "train.py", "-m", "loss.beta=0.01,0.02", "trainer.fast_dev_run=1", "test=false",
         f"paths.log_dir={tmp_path}", f"paths.cache_dir={REPO / 'data_cache'}", *overrides,
     ]
     done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)

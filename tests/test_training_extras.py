@@ -45,8 +45,8 @@ def test_slurm_launcher_config_composes():
 def test_the_test_table_shows_the_untrained_network_and_random_orderings(tmp_path):
     """train() with test_baselines: the kept checkpoint, the seed's untrained network, and under each
     the AuSE of a random ordering of its own predictions (test_baselines.json, test_metrics.md)."""
-    cfg = compose_train(tmp_path, "trainer.max_steps=2", "trainer.val_check_interval=2", "+trainer.limit_val_batches=12",
-                        "+trainer.limit_test_batches=16", "test_baselines=true")
+    cfg = compose_train(tmp_path, "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=12",
+                        "trainer.limit_test_batches=16", "test_baselines=true")
     metrics = train(cfg)
     table = json.loads((tmp_path / "test_baselines.json").read_text())
     trained_label, untrained_label = list(table)
@@ -57,3 +57,19 @@ def test_the_test_table_shows_the_untrained_network_and_random_orderings(tmp_pat
     assert table[untrained_label]["AbsRel"] != metrics["AbsRel"]  # other weights, same frames
     markdown = (tmp_path / "test_metrics.md").read_text()
     assert markdown.count("random uncertainty") == 2 and "untrained network (seed 42)" in markdown
+
+
+def test_training_output_has_no_advertisement_and_no_zero_flops(tmp_path, capsys, caplog):
+    import logging
+
+    from m4depthu.training.run import train
+
+    cfg = compose_train(tmp_path, "trainer.fast_dev_run=1", "test=false", "trainer.enable_model_summary=true",
+                        "+callbacks.model_summary._target_=m4depthu.training.model_summary.ModelSummary")
+    with caplog.at_level(logging.INFO):
+        train(cfg)
+    out = capsys.readouterr()
+    text = out.out + out.err + caplog.text
+    assert "Trainable params" in text and "M4DepthU" in text  # the summary is there
+    assert "Total FLOPs" not in text  # Lightning's 0 (nothing counted) is not printed
+    assert "litlogger" not in text and "LeafSpec" not in text

@@ -13,3 +13,6 @@ model_checkpoint:
 progress_bar:
   _target_: lightning.pytorch.callbacks.RichProgressBar
   leave: true
+model_summary:  # Lightning's rich summary without its FLOPs count of 0 (no example input)
+  _target_: m4depthu.training.model_summary.ModelSummary
+  max_depth: 1

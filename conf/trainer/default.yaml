@@ -12,3 +12,8 @@ num_sanity_val_steps: 0
 deterministic: false
 enable_progress_bar: true
 enable_model_summary: true
+# Present so that command-line overrides need no "+" (lightning-hydra-template convention):
+fast_dev_run: false            # true or N: N training, validation and test batches, no checkpoints
+limit_train_batches: 1.0       # fraction or number of batches per epoch
+limit_val_batches: 1.0         # validation streams whole trajectories: N = the first N frames
+limit_test_batches: 1.0

@@ -13,6 +13,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from m4depthu.uncertainty_mode import UncertaintyMode
+from m4depthu import devices
 from m4depthu.errors import UserError
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
@@ -63,15 +64,10 @@ class CapturedSample:
 # ------------------------------------------------------------------------------------ helpers
 def resolve_device(name: str) -> torch.device:
     """``"auto"`` → cuda if available else cpu; otherwise a torch device string (checked)."""
-    if name in (None, "", "auto"):
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     try:
-        device = torch.device(name)
-    except RuntimeError as error:
-        raise EvaluationError(f"device={name!r} is not a device (use auto, cpu, cuda or cuda:N)") from error
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise EvaluationError(f"device={name!r} but CUDA is not available on this machine (use device=cpu or auto)")
-    return device
+        return devices.resolve_device(name)
+    except devices.DeviceError as error:
+        raise EvaluationError(str(error)) from error
 
 
 def trajectory_key(sample_id: str) -> str:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from m4depthu.devices import resolve_device
 from m4depthu.geometry.resize import resize_bilinear, resize_nearest
 from m4depthu.inference.poses import (
     QUATERNION_NORM_TOLERANCE,
@@ -116,7 +117,7 @@ class Predictor:
     Args:
         net: the network; it is moved to ``device`` and set to eval mode (in place).
         input_size: (H, W) fed to the network, multiples of 2^levels; None = ``DEFAULT_INPUT_SIZE``.
-        device: where the network runs.
+        device: where the network runs: "auto" (cuda if available, else cpu), "cpu", "cuda", "cuda:N".
         output_interpolation: "nearest" (default) or "bilinear", from the network size back to the
             image size.
         precision: "float32" (exact, default), "bf16" (refiners in bfloat16: ~2x faster on CPUs
@@ -154,7 +155,7 @@ class Predictor:
         multiple = 2**net.config.levels
         if len(size) != 2 or min(size) <= 0 or size[0] % multiple or size[1] % multiple:
             raise ValueError(f"input_size={list(size)} must be (H, W), both multiples of 2^levels = {multiple}")
-        self.device = torch.device(device)
+        self.device = resolve_device(device)
         self.net = set_refiner_precision(net.to(self.device).eval(), precision)
         self.precision = precision
         self.input_size: tuple[int, int] = (size[0], size[1])

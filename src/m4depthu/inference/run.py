@@ -28,6 +28,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from m4depthu import result_files
 from m4depthu.data.decode import DecodeError, check_complete_file, decode_image_file
+from m4depthu.devices import DeviceError, resolve_device
 from m4depthu.errors import UserError
 from m4depthu.inference import writers
 from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
@@ -140,13 +141,17 @@ def _input_size(value) -> list[int] | None:
 def _load_predictor(cfg: DictConfig) -> Predictor:
     """The Predictor of ``cfg``: checkpoint errors name ``ckpt_path``, option errors their key."""
     try:
+        device = resolve_device(cfg.get("device", "auto"))
+    except DeviceError as error:
+        raise PredictError(str(error)) from error
+    try:
         stored_size = read_checkpoint(cfg.ckpt_path)["m4depthu"].get("input_size")
-        net = load_network(cfg.ckpt_path, map_location=cfg.device)
+        net = load_network(cfg.ckpt_path, map_location=device)
     except CheckpointError as error:
         raise PredictError(f"ckpt_path={cfg.ckpt_path}: {error}") from error
     size = _input_size(cfg.input_size) or stored_size
     try:
-        return Predictor(net, size, cfg.device, cfg.output_interpolation, cfg.get("precision", "float32"),
+        return Predictor(net, size, device, cfg.output_interpolation, cfg.get("precision", "float32"),
                          float(cfg.get("min_translation", DEFAULT_MIN_TRANSLATION)))
     except ValueError as error:
         key = next((k for k in ("input_size", "output_interpolation", "min_translation", "precision") if k in str(error)), None)
@@ -184,6 +189,7 @@ def run(cfg: DictConfig) -> Path:
         "network_input_size": list(predictor.input_size),
         "output_interpolation": predictor.output_interpolation,
         "precision": predictor.precision,
+        "device": str(predictor.device),
         "min_translation_m": predictor.min_translation,
         "intrinsics": intrinsics,
         "png_scales": {

@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.host_memory import keep_freed_memory
+from m4depthu.training.quiet import quiet_lightning
 from m4depthu.training.resume import resolve_ckpt_path
 from m4depthu.result_files import write_json, write_text as write_text_atomic
 from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
@@ -56,6 +57,7 @@ def best_label(path: str) -> str:
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit, then (``cfg.test``) evaluate the best checkpoint; returns the test metrics."""
     offline_by_default()
+    quiet_lightning()
     if cfg.get("keep_freed_memory", True):
         keep_freed_memory()
     L.seed_everything(cfg.seed, workers=True)
