@@ -10,13 +10,15 @@ from omegaconf import DictConfig
 
 from m4depthu.errors import UserError, exit_with_user_error, hydra_run_dir
 from m4depthu.training.module import TrainingDiverged
-from m4depthu.training.run import train
+from m4depthu.training.run import fit_and_test
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
-def main(cfg: DictConfig) -> None:
+def main(cfg: DictConfig) -> float | None:
+    """Returns the best value of the monitored validation metric (callbacks.model_checkpoint.monitor,
+    lower is better): what Hydra's sweepers (Optuna, Nevergrad, Ax) minimise."""
     try:
-        train(cfg)
+        return fit_and_test(cfg).best_score
     except UserError as error:
         exit_with_user_error("train.py", error, hydra_run_dir())
     except TrainingDiverged as error:

@@ -14,7 +14,7 @@ from tests.helpers import CONF, compose_train
 
 from m4depthu.model import M4DepthU
 from m4depthu.training.pictures import log_pictures, training_pictures
-from m4depthu.training.run import train
+from m4depthu.training.run import fit_and_test
 
 
 def test_training_pictures_are_written_for_a_csv_logger(tmp_path):
@@ -47,7 +47,16 @@ def test_the_test_table_shows_the_untrained_network_and_random_orderings(tmp_pat
     the AuSE of a random ordering of its own predictions (test_baselines.json, test_metrics.md)."""
     cfg = compose_train(tmp_path, "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=12",
                         "trainer.limit_test_batches=16", "test_baselines=true")
-    metrics = train(cfg)
+    result = fit_and_test(cfg)
+    metrics = result.test_metrics
+    # The value train.py hands to a sweeper: the best monitored validation score, that of the kept checkpoint.
+    import torch
+
+    kept = torch.load(result.best_checkpoint, weights_only=True)
+    monitor = cfg.callbacks.model_checkpoint.monitor
+    assert monitor == "val/AbsRel_plus_AuSE"
+    state = next(v for k, v in kept["callbacks"].items() if k.startswith("ModelCheckpoint"))
+    assert result.best_score == pytest.approx(float(state["best_model_score"]))
     table = json.loads((tmp_path / "test_baselines.json").read_text())
     trained_label, untrained_label = list(table)
     assert "best checkpoint: step 2" in trained_label and untrained_label == "untrained network (seed 42)"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 import os
 import re
 from pathlib import Path
@@ -54,8 +55,25 @@ def best_label(path: str) -> str:
     return f"best checkpoint: step {int(match.group(1))}" if match else "final weights"
 
 
+@dataclass(frozen=True)
+class TrainingResult:
+    """What a run produced: the test metrics (empty without ``cfg.test``), the best value of the
+    monitored validation metric (``callbacks.model_checkpoint.monitor``; None if never validated)
+    and the checkpoint that holds it."""
+
+    test_metrics: dict[str, float]
+    best_score: float | None
+    best_checkpoint: str | None
+
+
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit, then (``cfg.test``) evaluate the best checkpoint; returns the test metrics."""
+    return fit_and_test(cfg).test_metrics
+
+
+def fit_and_test(cfg: DictConfig) -> TrainingResult:
+    """What ``python train.py`` does (see :func:`train`); the result carries the monitored
+    validation metric, which train.py returns to Hydra so that a sweeper can optimise it."""
     offline_by_default()
     quiet_lightning()
     if cfg.get("keep_freed_memory", True):
@@ -100,4 +118,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
         if best_path := (trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""):
             print(f"best checkpoint: {best_path}")
         print(f"logs and config: {output_dir}")
-    return metrics
+    callback = trainer.checkpoint_callback
+    score = getattr(callback, "best_model_score", None) if callback else None
+    best_score = float(score) if score is not None else None
+    return TrainingResult(metrics, best_score, (callback.best_model_path or None) if callback else None)
