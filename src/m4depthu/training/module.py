@@ -105,13 +105,17 @@ class M4DepthULitModule(L.LightningModule):
         finite = self.trainer.strategy.reduce_boolean_decision(finite, all=True)
         if finite:
             self.consecutive_skipped_steps.zero_()
+            optimizer.step()
         else:
-            # No gradient reaches the optimizer (it skips parameters without one), but the step
-            # is counted: global_step, the schedule and max_steps advance as for a real step.
+            # Nothing reaches the optimizer, but the step is counted: global_step, the schedule and
+            # max_steps advance as for a real step. Lightning counts manual steps in these two hooks
+            # of its LightningOptimizer (2.x); calling optimizer.step() instead would run a
+            # mixed-precision GradScaler step without gradients, which asserts.
             optimizer.zero_grad(set_to_none=True)
             self.skipped_steps += 1
             self.consecutive_skipped_steps += 1
-        optimizer.step()
+            optimizer._on_before_step()
+            optimizer._on_after_step()
         if self.scheduler_factory is not None:
             self.lr_schedulers().step()
         batch_size = batch["image"].shape[0]
