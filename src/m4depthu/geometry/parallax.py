@@ -22,7 +22,7 @@ import torch
 
 from m4depthu.geometry.camera import pixel_offsets
 from m4depthu.geometry.rotation import quaternion_to_rotation_matrix
-from m4depthu.uncertainty_mode import UNCERTAINTY_MODES  # noqa: F401 - re-exported
+from m4depthu.uncertainty_mode import UNCERTAINTY_MODES, UncertaintyMode  # noqa: F401 - UNCERTAINTY_MODES re-exported
 
 
 
@@ -95,7 +95,7 @@ def parallax_to_depth(
     translation: torch.Tensor,
     focal: torch.Tensor,
     principal: torch.Tensor,
-    mode: str = "relative",
+    mode: str = UncertaintyMode.RELATIVE,
     camera: VirtualCamera | None = None,
 ) -> DepthEstimate:
     """Convert a parallax map and its uncertainty into depth and depth uncertainty.
@@ -113,11 +113,11 @@ def parallax_to_depth(
     rho = torch.clamp(parallax, min=1e-5)
     depth = torch.clamp((cam.s / rho - cam.tz) / cam.z_v, min=1e-5)
     depth_sg = depth.detach()
-    if mode == "relative":
+    if mode == UncertaintyMode.RELATIVE:
         c = -cam.tz / cam.z_v
         rel = uncertainty * (1.0 - c / depth_sg)
         return DepthEstimate(depth, rel, rel * depth, 1.0 / (1.0 + rel))
-    if mode == "probabilistic":
+    if mode == UncertaintyMode.PROBABILISTIC:
         a = cam.s / cam.z_v
         sigma_z = torch.abs(torch.clamp(a, min=1e-6)) * uncertainty
         return DepthEstimate(depth, sigma_z / depth_sg, sigma_z, 1.0 / (1.0 + sigma_z / depth))
@@ -134,7 +134,7 @@ class ParallaxEstimate(NamedTuple):
 
     def recurrent_uncertainty(self, mode: str) -> torch.Tensor:
         """The uncertainty channel fed forward in time: Delta rho (relative) or sigma_zeta."""
-        return self.rel_uncertainty_parallax if mode == "relative" else self.uncertainty_parallax
+        return self.rel_uncertainty_parallax if mode == UncertaintyMode.RELATIVE else self.uncertainty_parallax
 
 
 def previous_depth_to_parallax(
@@ -143,7 +143,7 @@ def previous_depth_to_parallax(
     translation: torch.Tensor,
     focal: torch.Tensor,
     principal: torch.Tensor,
-    mode: str = "relative",
+    mode: str = UncertaintyMode.RELATIVE,
 ) -> ParallaxEstimate:
     """Parallax of the previous frame's depth estimate, on the previous frame's pixel grid.
 
@@ -164,12 +164,12 @@ def previous_depth_to_parallax(
     tx, ty, tz = (translation[:, k].view(-1, 1, 1, 1).detach() for k in range(3))
     numerator = torch.sqrt((fx * tx - tz * u) ** 2 + (fy * ty - tz * v) ** 2)
     rho = torch.clamp(numerator / torch.abs(previous_depth - tz), math.exp(-7.0), math.exp(7.0))
-    if mode == "relative":
+    if mode == UncertaintyMode.RELATIVE:
         denominator = torch.abs(previous_depth * (1.0 + previous_uncertainty) - tz) * rho
         ratio = torch.where(denominator == 0, torch.zeros_like(numerator), numerator / denominator)
         rel = torch.clamp(torch.abs(1.0 / torch.clamp(ratio, min=1e-6) - 1.0), min=1e-6)
         return ParallaxEstimate(rho, rel, rel * rho, 1.0 / (1.0 + rel))
-    if mode == "probabilistic":
+    if mode == UncertaintyMode.PROBABILISTIC:
         sigma_zeta = previous_uncertainty / torch.clamp(numerator, min=1e-6)
         rel = sigma_zeta * rho
         return ParallaxEstimate(rho, rel, sigma_zeta, 1.0 / (1.0 + rel))

@@ -67,7 +67,7 @@ class DecoderLevel(nn.Module):
         super().__init__()
         self.level = level
         self.groups = groups
-        self.mode = uncertainty_mode
+        self.mode = UncertaintyMode.parse(uncertainty_mode)
         self.use_sncv = use_sncv
         self.use_time_recurrence = use_time_recurrence
         self.use_level_memory = use_level_memory
@@ -103,7 +103,7 @@ class DecoderLevel(nn.Module):
         }
 
     def _outputs(self, para, uncertainty_para, other, camera, motion) -> dict[str, torch.Tensor]:
-        if self.mode == "relative":
+        if self.mode == UncertaintyMode.RELATIVE:
             rel_uncertainty_para = uncertainty_para / para.detach()
             conversion_input = rel_uncertainty_para
         else:
@@ -170,7 +170,7 @@ class DecoderLevel(nn.Module):
             temporal = torch.cat([prior.parallax, prior.recurrent_uncertainty(self.mode)], dim=1)
             temporal = reproject(temporal, priors["depth"], *motion)
             inputs.append(torch.log(temporal[:, :1] * scale))
-            uncertainty_scale = 1.0 if self.mode == "relative" else scale
+            uncertainty_scale = 1.0 if self.mode == UncertaintyMode.RELATIVE else scale
             inputs.append(torch.log(temporal[:, 1:] * uncertainty_scale))
         refiner_input = torch.cat(inputs, dim=1)
         if FAST_PATHS.refiner_channels_last_on_cpu and refiner_input.device.type == "cpu":
