@@ -25,9 +25,15 @@ TINY = [
 ]
 
 
-def compose_train(tmp_path: Path, *overrides: str, name: str = "train") -> DictConfig:
+def compose_config(name: str, overrides: list[str] | tuple[str, ...] = (), **kwargs) -> DictConfig:
+    """conf/<name>.yaml (train, eval, predict) composed with ``overrides``, as the script would."""
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose(name, overrides=[*TINY, *overrides])
+        return compose(name, overrides=list(overrides), **kwargs)
+
+
+def compose_train(tmp_path: Path, *overrides: str, name: str = "train") -> DictConfig:
+    """``compose_config(name)`` with the TINY overrides and every output under ``tmp_path``."""
+    cfg = compose_config(name, [*TINY, *overrides])
     with open_dict(cfg):
         cfg.paths.output_dir = str(tmp_path)
         cfg.paths.log_dir = str(tmp_path / "logs")

@@ -8,10 +8,9 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
-from tests.helpers import CONF
+from tests.helpers import CONF, compose_config
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
 from m4depthu.data.datamodule import M4DepthDataModule
@@ -141,8 +140,7 @@ def test_tartanair_source(tmp_path):
 
 def _compose(name, overrides=()):
     """conf/data/<name>.yaml as train.py composes it (paths resolved), the ``data`` node."""
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose("train", overrides=[f"data={name}", *overrides]).data
+    return compose_config("train", [f"data={name}", *overrides]).data
 
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
@@ -163,8 +161,7 @@ def test_hydra_configs_instantiate(name):
 def test_every_experiment_composes_and_builds_its_module(name):
     from m4depthu.training.run import build_module
 
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("train", overrides=[f"experiment={name}", "model.net.levels=2"])
+    cfg = compose_config("train", [f"experiment={name}", "model.net.levels=2"])
     assert isinstance(instantiate(cfg.data), M4DepthDataModule)
     module = build_module(cfg)
     assert module.net.uncertainty_mode == module.loss.uncertainty_mode == cfg.loss.uncertainty_mode

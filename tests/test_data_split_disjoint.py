@@ -5,11 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from omegaconf import open_dict
 
-from tests.helpers import CONF, REPO
+from tests.helpers import CONF, REPO, compose_config
 from m4depthu.data.csv_split import SplitError, trajectory_name
 from m4depthu.data.datamodule import M4DepthDataModule, check_disjoint_splits
 from tests.fake_datasets import write_fake_midair
@@ -20,8 +19,7 @@ DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
 
 
 def data_config(name: str):
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("train", overrides=[f"data={name}"])
+    cfg = compose_config("train", [f"data={name}"])
     with open_dict(cfg):
         cfg.paths.output_dir = "unused"
         cfg.paths.cache_dir = str(REPO / "data_cache")
@@ -127,11 +125,10 @@ def test_an_unknown_held_out_name_is_named(fake_midair):
 
 def test_the_paper_command_runs_the_paper_schedule():
     """`python train.py loss=urho data=midair` is the paper's training, not the minutes-long default."""
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        paper = compose("train", overrides=["loss=urho", "data=midair"])
-        default = compose("train")
-        shortened = compose("train", overrides=["data=midair", "trainer.max_steps=10"])
-        baseline = compose("train", overrides=["loss=uz", "data=midair"])
+    paper = compose_config("train", ["loss=urho", "data=midair"])
+    default = compose_config("train")
+    shortened = compose_config("train", ["data=midair", "trainer.max_steps=10"])
+    baseline = compose_config("train", ["loss=uz", "data=midair"])
     for cfg in (paper, baseline):
         assert cfg.trainer.max_steps == 250000 and cfg.trainer.val_check_interval == 2902
         assert cfg.data.batch_size == 3 and list(cfg.data.image_size) == [384, 384] and cfg.data.seq_len == 4

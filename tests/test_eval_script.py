@@ -17,11 +17,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from matplotlib.image import imread
 
-from tests.helpers import REPO
+from tests.helpers import REPO, compose_config
 from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.evaluation.run import EvaluationError, evaluate, method_labels, sample_targets, trajectory_key
 from m4depthu.model import M4DepthU
@@ -32,8 +31,7 @@ SIZE = 64
 
 
 def _compose(overrides: list[str]):
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose("eval", overrides=overrides)
+    return compose_config("eval", overrides)
 
 
 @pytest.fixture(scope="module")

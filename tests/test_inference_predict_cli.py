@@ -7,9 +7,8 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 
-from tests.helpers import REPO as ROOT
+from tests.helpers import REPO as ROOT, compose_config
 from m4depthu.inference import writers
 from m4depthu.inference.poses import make_pose, quaternion_to_matrix, save_kitti, save_tum
 from m4depthu.model import M4DepthU
@@ -52,8 +51,7 @@ def config(scene, out, **overrides):
         "output_dir": str(out),
         **overrides,
     }
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return compose("predict", overrides=[f"{k}={v}" for k, v in values.items()])
+    return compose_config("predict", [f"{k}={v}" for k, v in values.items()])
 
 
 @pytest.mark.slow

@@ -7,10 +7,9 @@ import json
 
 import cv2
 import torch
-from hydra import compose, initialize_config_dir
 from lightning.pytorch.loggers import CSVLogger
 from reference.inputs import golden_inputs
-from tests.helpers import CONF, compose_train
+from tests.helpers import compose_config, compose_train
 
 from m4depthu.model import M4DepthU
 from m4depthu.training.pictures import log_pictures, training_pictures
@@ -35,8 +34,7 @@ def test_training_pictures_are_written_for_a_csv_logger(tmp_path):
 
 
 def test_slurm_launcher_config_composes():
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("train", overrides=["hydra/launcher=slurm", "loss.beta=0.02"], return_hydra_config=True)
+    cfg = compose_config("train", ["hydra/launcher=slurm", "loss.beta=0.02"], return_hydra_config=True)
     assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
     assert cfg.hydra.launcher.gpus_per_node == 1 and cfg.loss.beta == 0.02
 
