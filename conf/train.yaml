@@ -21,6 +21,7 @@ seed: 42
 ckpt_path: null
 # Linux/glibc: keep freed host memory in the process instead of returning it to the kernel after
 # every step (CPU training steps ~15 % faster with 2 threads, ~100 MB more RSS; docs/performance.md).
+# Applied only when training on the CPU (not measured on GPU runs, where host memory is not the cost).
 keep_freed_memory: true
 # After training, evaluate the best checkpoint (by the monitored validation metric) on data's test split.
 test: true

@@ -47,3 +47,14 @@ def test_freed_blocks_are_reused_without_page_faults():
 def test_other_platforms_are_left_alone(monkeypatch):
     monkeypatch.setattr(sys, "platform", "darwin")
     assert keep_freed_memory() is False
+
+
+def test_keep_freed_memory_only_for_cpu_training():
+    import torch
+
+    from m4depthu.training.run import _trains_on_cpu
+    from tests.helpers import compose_config
+
+    assert _trains_on_cpu(compose_config("train", ["trainer=cpu"]))
+    assert not _trains_on_cpu(compose_config("train", ["trainer=gpu"]))
+    assert _trains_on_cpu(compose_config("train")) == (not torch.cuda.is_available())

@@ -80,9 +80,13 @@ def test_seeded_runs_are_reproducible_and_resume_continues_exactly(tmp_path):
         torch.testing.assert_close(a, c, msg=name)
     state = module_c.optimizers().optimizer.state_dict()["state"]
     assert all(int(s["step"]) == 4 for s in state.values())
-    # The checkpoint rebuilds the trained network for eval/predict.
+    # The checkpoint rebuilds the trained network for eval/predict, at its training resolution.
     net = load_network(last)
     assert net.config == module_c.net.config
+    from m4depthu.inference import Predictor
+
+    assert saved["m4depthu"]["input_size"] == [64, 64]
+    assert Predictor.from_checkpoint(last).input_size == (64, 64)
 
 
 def _training_checkpoint(path, mode="relative", levels=6, loss_target="m4depthu.losses.RelativeParallaxLoss"):

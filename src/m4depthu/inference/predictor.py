@@ -176,7 +176,8 @@ class Predictor:
         """Load a checkpoint written by training or ``save_network`` (see ``Predictor``).
 
         ``input_size=None`` takes the checkpoint's ``m4depthu["input_size"]`` entry when it has one
-        (``save_network(net, path, extra={"input_size": [H, W]})``), else ``DEFAULT_INPUT_SIZE``.
+        (training checkpoints store their training resolution; ``save_network(net, path,
+        extra={"input_size": [H, W]})``), else ``DEFAULT_INPUT_SIZE``.
         """
         if input_size is None:
             input_size = read_checkpoint(path)["m4depthu"].get("input_size")

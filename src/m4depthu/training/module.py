@@ -198,4 +198,9 @@ class M4DepthULitModule(L.LightningModule):
         meta = checkpoint_metadata(self.net)
         if self.run_config is not None:
             meta["run_config"] = self.run_config
+        # The training resolution: the Predictor's and predict.py's default input size.
+        datamodule = getattr(self._trainer, "datamodule", None) if self._trainer is not None else None
+        size = getattr(datamodule, "image_size", None) or ((self.run_config or {}).get("data") or {}).get("image_size")
+        if size is not None:
+            meta["input_size"] = [int(v) for v in size]
         checkpoint["m4depthu"] = meta

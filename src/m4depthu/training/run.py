@@ -42,6 +42,16 @@ def build_module(cfg: DictConfig, run_config: dict | None = None):
     return module
 
 
+def _trains_on_cpu(cfg: DictConfig) -> bool:
+    """Whether the Trainer of ``cfg`` will run on the CPU (accelerator cpu, or auto without CUDA)."""
+    accelerator = str(cfg.trainer.get("accelerator", "auto"))
+    if accelerator == "auto":
+        import torch
+
+        return not torch.cuda.is_available()
+    return accelerator == "cpu"
+
+
 def build_trainer(cfg: DictConfig, callbacks: list[Any], loggers: list[Any]) -> L.Trainer:
     """The Trainer of ``cfg.trainer``, saving checkpoints atomically unless plugins are configured."""
     plugins = None if cfg.trainer.get("plugins") else [AtomicCheckpointIO()]
@@ -76,8 +86,8 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
     validation metric, which train.py returns to Hydra so that a sweeper can optimise it."""
     offline_by_default()
     quiet_lightning()
-    if cfg.get("keep_freed_memory", True):
-        keep_freed_memory()
+    if cfg.get("keep_freed_memory", True) and _trains_on_cpu(cfg):
+        keep_freed_memory()  # measured to help CPU training only (docs/performance.md)
     L.seed_everything(cfg.seed, workers=True)
     output_dir = Path(cfg.paths.output_dir)
     run_config = OmegaConf.to_container(cfg, resolve=True)
