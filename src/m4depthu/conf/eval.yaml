@@ -34,3 +34,8 @@ progress: true            # rich progress bar with ETA
 per_frame_metrics: true   # per_frame.csv: the Eigen metrics of every evaluated frame
 plots: true               # sparsification(-error) curves, PNG per metric
 num_samples: 4            # sample pictures spread over the set (new_traj frames skipped); 0 = none
+
+# The job log is eval.log whichever entry point runs it (train.py or m4depthu-eval).
+hydra:
+  job:
+    name: eval

@@ -27,7 +27,8 @@ video: false          # also write preview.mp4 (OpenCV mp4v) of the previews
 video_fps: 10
 
 hydra:
+  job:
+    name: predict  # the job log is predict.log whichever entry point runs it
+    chdir: false
   run:
     dir: outputs/predict/${now:%Y-%m-%d}/${now:%H-%M-%S}
-  job:
-    chdir: false

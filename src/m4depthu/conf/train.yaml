@@ -29,3 +29,8 @@ test: true
 # model's predictions (set per data set by schedule/<data>.yaml: on for the synthetic default).
 test_baselines: false
 tags: [dev]
+
+# The job log is train.log whichever entry point runs it (train.py or m4depthu-train).
+hydra:
+  job:
+    name: train
