@@ -53,7 +53,8 @@ def one_thread():
 
 @pytest.mark.slow
 def test_a_run_killed_mid_epoch_resumes_bit_identically(tmp_path, one_thread):
-    cfg = compose_train(tmp_path, "data.batch_size=1")
+    # With augmentation on: its random draws are a function of (seed, epoch, window) as well.
+    cfg = compose_train(tmp_path, "data.batch_size=1", "data.augment=true")
     trainer_a, module_a, losses_a = _fit(cfg, 7, tmp_path / "a")
     epoch_length = trainer_a.num_training_batches
     assert epoch_length > 7  # steps 3 and 6 are in the middle of epoch 0
