@@ -60,3 +60,23 @@ def test_run_folder_is_removed_only_if_it_holds_nothing_but_bookkeeping(tmp_path
     (used / "checkpoints").mkdir()
     assert not remove_if_only_bookkeeping(used) and used.exists()
     assert not remove_if_only_bookkeeping(tmp_path / "absent")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script, config", [("eval.py", "eval"), ("predict.py", "predict")])
+def test_help_lists_the_scripts_own_options_only(script, config, tmp_path):
+    import re
+
+    from omegaconf import OmegaConf
+
+    from tests.helpers import compose_config
+
+    result = run_script(script, "--help", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-2000:]
+    options = result.stdout.split("== Options ==")[1].split("== Config")[0]
+    for foreign in ("loss: urho", "experiment:", "model/optimizer", "schedule:"):
+        assert foreign not in result.stdout
+    # Every key the help names exists in the script's configuration (the text cannot drift away).
+    named = set(re.findall(r"(?<![\w.+<>])([a-z_]+)=", options))
+    keys = set(OmegaConf.to_container(compose_config(config, ["ckpt_path=x"] if config == "eval" else []), resolve=False))
+    assert named and named <= keys | {"data"}, named - keys

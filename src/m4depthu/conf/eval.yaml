@@ -35,7 +35,26 @@ per_frame_metrics: true   # per_frame.csv: the Eigen metrics of every evaluated 
 plots: true               # sparsification(-error) curves, PNG per metric
 num_samples: 4            # sample pictures spread over the set (new_traj frames skipped); 0 = none
 
-# The job log is eval.log whichever entry point runs it (train.py or m4depthu-eval).
+# The job log is eval.log whichever entry point runs it (eval.py or m4depthu-eval).
 hydra:
   job:
     name: eval
+  help:  # only eval.py's own options (the shared conf/ also holds train.py's groups)
+    app_name: eval.py
+    template: |-
+      eval.py (console script m4depthu-eval): evaluate checkpoints on a test split with the paper's
+      streaming protocol (Table I metrics, AuSE, sparsification plots, sample pictures). docs/evaluation.md
+
+      == Options ==
+      ckpt_path=<file>             the checkpoint to evaluate (required)
+      compare_ckpt_path=<file>     a second checkpoint on the same frames (e.g. U_rho vs U_z)
+      data=<set>                   the test set: midair (default), midair_<climate>, kitti,
+                                   tartanair_<scene>, synthetic (conf/data/)
+      paths.<set>_root=<folder>    dataset roots (also M4DEPTHU_MIDAIR_ROOT, ..._KITTI_ROOT, ..._TARTANAIR_ROOT)
+      device=auto|cpu|cuda|cuda:N  precision=float32|bf16|fp16  compare_precision=...
+      max_frames=N  num_samples=N  plots=true|false  per_frame_metrics=true|false
+      +protocol.<option>=...       EvaluationProtocol options, e.g. +protocol.random_ause=true
+
+      == Config (every key can be overridden: key=value) ==
+      $CONFIG
+      Hydra's own options: eval.py --hydra-help

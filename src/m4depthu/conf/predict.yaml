@@ -30,5 +30,24 @@ hydra:
   job:
     name: predict  # the job log is predict.log whichever entry point runs it
     chdir: false
+  help:  # only predict.py's own options (the shared conf/ also holds train.py's groups)
+    app_name: predict.py
+    template: |-
+      predict.py (console script m4depthu-predict): depth and uncertainty of your own image sequence
+      with known camera poses, frame by frame. docs/predict.md
+
+      == Options ==
+      input=<folder>               images, taken in file-name order as one trajectory (required)
+      poses=<file>                 one world-from-camera pose per image (required)
+      pose_format=tum|kitti|matrices  camera_axes=opencv|opengl|ned
+      intrinsics=[fx,fy,cx,cy]     pixels of the input images (required)
+      ckpt_path=<file>             m4depthu checkpoint (required)
+      output_dir=<folder>          overwrite=true to replace predict.py's previous outputs there
+      input_size=[H,W]  device=auto|cpu|cuda  precision=float32|bf16|fp16  min_translation=<m>
+      save_npy / save_png / save_preview / video=true|false
+
+      == Config (every key can be overridden: key=value) ==
+      $CONFIG
+      Hydra's own options: predict.py --hydra-help
   run:
     dir: outputs/predict/${now:%Y-%m-%d}/${now:%H-%M-%S}
