@@ -15,12 +15,16 @@ from pathlib import Path
 #: Exit status of a user error (as argparse uses for bad arguments).
 USER_ERROR_STATUS = 2
 
-#: What Hydra writes to a run folder before the task starts.
-_HYDRA_BOOKKEEPING = {".hydra"}
 
 
 class UserError(Exception):
     """Bad input: the message names the file, key or value at fault and what to do."""
+
+
+def is_hydra_bookkeeping(entry: Path) -> bool:
+    """What Hydra writes into a run folder before the task starts: ``.hydra/`` and the job log
+    (``<job>.log``, holding at most the error being reported)."""
+    return entry.name == ".hydra" or (entry.is_file() and entry.suffix == ".log")
 
 
 def remove_if_only_bookkeeping(folder: str | Path | None) -> bool:
@@ -30,11 +34,7 @@ def remove_if_only_bookkeeping(folder: str | Path | None) -> bool:
     folder = Path(folder)
     if not folder.is_dir():
         return False
-    for entry in folder.iterdir():
-        if entry.name in _HYDRA_BOOKKEEPING:
-            continue
-        if entry.is_file() and entry.suffix == ".log":
-            continue  # the job log, holding at most the error we are about to print
+    if not all(is_hydra_bookkeeping(entry) for entry in folder.iterdir()):
         return False
     shutil.rmtree(folder)
     return True

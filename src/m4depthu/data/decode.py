@@ -44,20 +44,21 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 
 
-def check_complete(data: bytes, path: Path) -> None:
+def check_complete(data: bytes, path: Path, size: int | None = None) -> None:
     """Raise ``DecodeError`` if a JPEG or PNG file was cut short.
 
     OpenCV decodes a truncated JPEG with grey rows and only prints a libjpeg warning; metrics and
     predictions computed from it would silently change. A complete JPEG ends with the end-of-image
     marker (FFD9, trailing zero padding allowed), a complete PNG with its IEND chunk. Other formats
-    are left to the decoder.
+    are left to the decoder. ``size``: the file's size when ``data`` is only its head and tail.
     """
+    size = len(data) if size is None else size
     if data.startswith(_JPEG_START):
         if not data.rstrip(b"\x00").endswith(_JPEG_END):
-            raise DecodeError(f"{path}: truncated or corrupt JPEG (no end-of-image marker; {len(data)} bytes): re-copy or re-encode it")
+            raise DecodeError(f"{path}: truncated or corrupt JPEG (no end-of-image marker; {size} bytes): re-copy or re-encode it")
     elif data.startswith(_PNG_SIGNATURE):
         if not data.endswith(_PNG_END):
-            raise DecodeError(f"{path}: truncated or corrupt PNG (no IEND chunk at the end; {len(data)} bytes): re-copy or re-encode it")
+            raise DecodeError(f"{path}: truncated or corrupt PNG (no IEND chunk at the end; {size} bytes): re-copy or re-encode it")
 
 
 def check_complete_file(path: Path, tail: int = 4096) -> None:
@@ -67,17 +68,9 @@ def check_complete_file(path: Path, tail: int = 4096) -> None:
     with open(path, "rb") as handle:
         head = handle.read(8)
         size = handle.seek(0, 2)
-        handle.seek(max(0, size - tail))
+        handle.seek(max(len(head), size - tail))
         end = handle.read()
-    if size <= tail + 8:
-        with open(path, "rb") as handle:
-            check_complete(handle.read(), path)
-        return
-    if head.startswith(_JPEG_START) or head.startswith(_PNG_SIGNATURE):
-        try:
-            check_complete(head + end, path)
-        except DecodeError as error:
-            raise DecodeError(str(error).replace(f"{len(head + end)} bytes", f"{size} bytes")) from None
+    check_complete(head + end, path, size)
 
 
 def decode_image_file(path: Path, flags: int) -> np.ndarray:

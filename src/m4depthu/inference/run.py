@@ -29,7 +29,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from m4depthu import result_files
 from m4depthu.data.decode import DecodeError, check_complete_file, decode_image_file
 from m4depthu.devices import DeviceError, resolve_device
-from m4depthu.errors import UserError
+from m4depthu.errors import UserError, is_hydra_bookkeeping
 from m4depthu.inference import writers
 from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
 from m4depthu.inference.precision import precision_dtype
@@ -42,8 +42,6 @@ log = logging.getLogger("predict")
 #: What predict.py writes into its output folder (``overwrite=true`` deletes these, nothing else).
 OUTPUT_FOLDERS: tuple[str, ...] = ("depth", "uncertainty", "rel_uncertainty", "preview")
 OUTPUT_FILES: tuple[str, ...] = ("frames.csv", "predict_info.json", "preview.mp4")
-#: What Hydra writes into its run folder before the task starts.
-HYDRA_FILES: tuple[str, ...] = (".hydra", "predict.log")
 
 
 class PredictError(UserError, ValueError):
@@ -106,13 +104,13 @@ def prepare_output_dir(folder: Path, overwrite: bool) -> None:
     """Refuse to mix two runs' results in one folder; with ``overwrite`` delete the old results first.
 
     Only predict.py's own outputs (``OUTPUT_FOLDERS``, ``OUTPUT_FILES``) are deleted; anything else
-    in the folder is left alone. Hydra's bookkeeping (``.hydra/``, ``predict.log``) does not count.
+    in the folder is left alone. Hydra's bookkeeping (``.hydra/``, the job log) does not count.
     """
     if not folder.exists():
         return
     if not folder.is_dir():
         raise PredictError(f"output_dir={folder} is a file, not a folder")
-    entries = sorted(p.name for p in folder.iterdir() if p.name not in HYDRA_FILES)
+    entries = sorted(p.name for p in folder.iterdir() if not is_hydra_bookkeeping(p))
     if not entries:
         return
     ours = [name for name in entries if name in OUTPUT_FOLDERS or name in OUTPUT_FILES]
@@ -153,9 +151,8 @@ def _load_predictor(cfg: DictConfig) -> Predictor:
     try:
         return Predictor(net, size, device, cfg.output_interpolation, cfg.get("precision", "float32"),
                          float(cfg.get("min_translation", DEFAULT_MIN_TRANSLATION)))
-    except ValueError as error:
-        key = next((k for k in ("input_size", "output_interpolation", "min_translation", "precision") if k in str(error)), None)
-        raise PredictError(f"{key}: {error}" if key and not str(error).startswith(key) else str(error)) from error
+    except ValueError as error:  # the Predictor's messages start with the option at fault
+        raise PredictError(str(error)) from error
 
 
 def run(cfg: DictConfig) -> Path:
