@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from tests.helpers import REPO as ROOT, compose_config
+from m4depthu import result_files
 from m4depthu.inference import writers
 from m4depthu.inference.poses import make_pose, quaternion_to_matrix, save_kitti, save_tum
 from m4depthu.model import M4DepthU
@@ -159,7 +160,7 @@ def test_atomic_writes_keep_the_old_file_on_interrupt(tmp_path):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        writers.atomic_write(path, interrupted)
+        result_files.atomic_write(path, interrupted)
     np.testing.assert_array_equal(np.load(path), np.ones((2, 3)))
     assert [p.name for p in path.parent.iterdir()] == ["a.npy"]
     with pytest.raises(RuntimeError):

@@ -32,7 +32,6 @@ INVALID_COLOUR = "#9a9a9a"  # grey: distinct from both ends of magma_r / inferno
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 
 
-save_figure_atomic = result_files.save_figure
 
 
 def _np(x: torch.Tensor | np.ndarray) -> np.ndarray:
@@ -85,7 +84,7 @@ def plot_curves(
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(title)
-    save_figure_atomic(fig, path)
+    result_files.save_figure(fig, path)
 
 
 @dataclass
@@ -177,4 +176,4 @@ def plot_sample(
         err = np.ma.masked_where(~valid, np.abs(e - g) / g)
         show(axes[r, 4], err, "inferno", Normalize(0.0, max_rel_error), f"{est.label}: |ẑ − z| / z", "relative error", "max")
     fig.suptitle(title, fontsize=10)
-    save_figure_atomic(fig, path)
+    result_files.save_figure(fig, path)

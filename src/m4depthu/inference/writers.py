@@ -28,7 +28,6 @@ DEPTH_COLORMAP = "turbo_r"  # near = red, far = blue (log depth)
 UNCERTAINTY_COLORMAP = "magma"  # low = dark, high = bright (log relative uncertainty)
 
 
-atomic_write = result_files.atomic_write
 
 
 def write_npy(path: str | Path, array: np.ndarray) -> Path:
@@ -39,7 +38,7 @@ def write_npy(path: str | Path, array: np.ndarray) -> Path:
         with open(tmp, "wb") as f:
             np.save(f, data)
 
-    return atomic_write(path, save)
+    return result_files.atomic_write(path, save)
 
 
 def write_image(path: str | Path, image: np.ndarray) -> Path:
@@ -50,7 +49,7 @@ def write_image(path: str | Path, image: np.ndarray) -> Path:
         if not cv2.imwrite(str(tmp), data):
             raise OSError(f"OpenCV could not write {path}")
 
-    return atomic_write(path, save)
+    return result_files.atomic_write(path, save)
 
 
 def encode_png16(values: np.ndarray, scale: float, valid: bool = True) -> np.ndarray:

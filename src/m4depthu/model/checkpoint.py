@@ -31,18 +31,13 @@ def checkpoint_metadata(net: M4DepthU) -> dict[str, Any]:
     return {"format_version": FORMAT_VERSION, "network_config": net.config.to_dict()}
 
 
-def atomic_torch_save(obj: Any, path: str | Path) -> None:
-    """Save through a temporary file, fsync and rename: a crash never leaves half a file."""
-    result_files.save_torch(obj, path)
-
-
 def save_network(net: M4DepthU, path: str | Path, extra: dict[str, Any] | None = None) -> None:
     """Write a network-only checkpoint (loadable by ``load_network``, eval.py and predict.py)."""
     state = {STATE_PREFIX + k: v.detach().cpu() for k, v in net.state_dict().items()}
     meta = checkpoint_metadata(net)
     if extra:
         meta.update(extra)
-    atomic_torch_save({"state_dict": state, "m4depthu": meta}, path)
+    result_files.save_torch({"state_dict": state, "m4depthu": meta}, path)  # atomic: never half a file
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
