@@ -70,7 +70,7 @@ def _independent(cfg, ckpt: Path):
     """Stream the same frames through net.step + EvaluationProtocol directly (deliberately not
     through DepthStream, the code under test: an independent statement of the reset rule)."""
     net = load_network(ckpt)
-    protocol = EvaluationProtocol.from_dataset_name(cfg.data.kind)
+    protocol = EvaluationProtocol.from_dataset_name(cfg.data.kind, uncertainty_mode=net.uncertainty_mode)
     dm = instantiate(cfg.data)
     dm.setup("test")
     state, per_traj = None, {}
@@ -80,7 +80,7 @@ def _independent(cfg, ckpt: Path):
             outputs, state = net.step(batch["image"][:, 0], batch["rotation"][:, 0], batch["translation"][:, 0],
                                       batch["focal"], batch["principal"], new_traj, None if new_traj else state)
             (row,) = protocol.update(outputs["depth"], net.prediction_uncertainty(outputs), batch["depth"][:, 0], new_traj,
-                                     return_frame_metrics=True)
+                                     return_frame_metrics=True, outputs=outputs)
             if row is not None:
                 per_traj.setdefault(batch["sample_id"][0].rsplit(":", 1)[0], []).append(row["AbsRel"])
     return {k: float(v) for k, v in protocol.compute().items()}, per_traj
@@ -101,7 +101,8 @@ def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env,
     assert list(summary["methods"]) == ["M4Depth+U_rho"] and list(results) == ["M4Depth+U_rho"]
     assert summary["methods"]["M4Depth+U_rho"]["trained_on"] == "midair/train_data"
     got = summary["methods"]["M4Depth+U_rho"]["metrics"]
-    for name in ("AbsRel", "SqRel", "RMSE", "RMSE_log", "Delta1", "Delta2", "Delta3", "AuSE_AbsRel", "AuSE_RMSE_log", "AuSE_Delta", "num_images", "AuSE_num_pixels"):
+    for name in ("AbsRel", "SqRel", "RMSE", "RMSE_log", "Delta1", "Delta2", "Delta3", "AuSE_AbsRel", "AuSE_RMSE_log", "AuSE_Delta", "num_images", "AuSE_num_pixels",
+                 "NLL", "Coverage50", "Coverage90", "MiscalibrationArea", "Width90", "CalibrationNumPixels"):
         assert math.isfinite(got[name]), name
         assert got[name] == pytest.approx(expected[name], rel=1e-6, abs=1e-6), name
     n_traj = len(env["csvs"])
@@ -111,6 +112,15 @@ def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env,
     table = (out / "metrics.md").read_text()
     assert "| Method | AbsRel | AuSE AbsRel | RMSE log | AuSE RMSE log | δ<1.25 | AuSE δ |" in table
     assert f"| M4Depth+U_rho | {got['AbsRel']:.3f} | {got['AuSE_AbsRel']:.3f} |" in table
+    assert "Uncertainty calibration" in table and f"| M4Depth+U_rho | {got['NLL']:.3f} | {got['Coverage50']:.3f} |" in table
+    assert got["CalibrationNumPixels"] == got["AuSE_num_pixels"]
+    method = summary["methods"]["M4Depth+U_rho"]
+    assert method["uncertainty_calibration"] is None
+    assert len(method["calibration_curve"]["observed"]) == 99
+    assert method["calibration_curve"]["observed"][89] == pytest.approx(got["Coverage90"])
+    assert sum(r["num_pixels"] for r in method["coverage_by_depth"]) == got["CalibrationNumPixels"]
+    for name in ("reliability_diagram.png", "coverage_by_depth.png"):
+        assert _is_png(out / name), name
 
     traj = pd.read_csv(out / "per_trajectory.csv")
     assert list(traj["trajectory"]) == env["csvs"]  # one row per CSV file, in streaming order
@@ -221,3 +231,59 @@ def test_deploy_precision_compared_on_the_same_frames(env, single):
         evaluate(_compose([*env["base"], f"ckpt_path={ckpt}", f"compare_ckpt_path={ckpt}", "compare_precision=fp16",
                            f"paths.output_dir={out / 'bad'}"]))
     assert method_labels(["relative", "relative"], [ckpt, ckpt], ["float32", "bf16"]) == ["M4Depth+U_rho", "M4Depth+U_rho bf16"]
+
+
+def _cut_split(source: Path, target: Path, names: list[str], rows: int) -> None:
+    for csv in sorted(source.rglob("*.csv")):
+        if csv.stem in names:
+            out = target / csv.relative_to(source)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text("".join(csv.read_text().splitlines(keepends=True)[: rows + 1]))
+
+
+@pytest.mark.slow
+def test_calibrate_fits_on_validation_writes_a_copy_and_reports_before_and_after(env, single):
+    from m4depthu.evaluation.calibrate import validation_loader, validation_pixels
+
+    _, single_results, _ = single
+    cfg0 = _compose([*env["base"], "ckpt_path=x"])
+    val_split = env["tmp"] / "val_split"
+    _cut_split(Path(cfg0.data.val_split), val_split, list(cfg0.data.val_trajectories), rows=9)
+    out = env["tmp"] / "calibrate"
+    ckpt = env["tmp"] / "urho.ckpt"
+    before = ckpt.read_bytes()
+    cfg = _compose([*env["base"], f"ckpt_path={ckpt}", f"data.val_split={val_split}", "calibrate=true",
+                    "calibration.method=scale", f"paths.output_dir={out}", "num_samples=0"])
+    results = evaluate(cfg)
+    assert list(results) == ["M4Depth+U_rho", "M4Depth+U_rho calibrated"]
+    assert ckpt.read_bytes() == before
+    raw, calibrated = results["M4Depth+U_rho"], results["M4Depth+U_rho calibrated"]
+    for name, value in single_results["M4Depth+U_rho"].items():  # the row before calibration is the plain evaluation
+        assert raw[name] == pytest.approx(value, rel=1e-6, abs=1e-9), name
+    for name in ("AbsRel", "RMSE_log", "Delta1", "AuSE_AbsRel", "AuSE_RMSE_log", "AuSE_Delta"):  # one scale keeps the ranking
+        assert calibrated[name] == pytest.approx(raw[name], rel=1e-6), name
+    assert calibrated["Coverage50"] != raw["Coverage50"]
+    copy = out / "urho.calibrated.ckpt"
+    net = load_network(copy)
+    stored = net.uncertainty_calibration.to_dict()
+    assert stored["method"] == "scale" and stored["info"]["fitted_on"] == str(val_split)
+    # the fit used the validation pixels only, and minimised their miscalibration
+    loader, name = validation_loader(cfg.data)
+    raw_net = load_network(ckpt)
+    _, _, val_raw = validation_pixels(raw_net, loader, name, torch.device("cpu"))
+    _, _, val_cal = validation_pixels(net, loader, name, torch.device("cpu"))
+    assert stored["info"]["num_pixels"] == val_raw["CalibrationNumPixels"]
+    assert val_cal["MiscalibrationArea"] < val_raw["MiscalibrationArea"]
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["methods"]["M4Depth+U_rho calibrated"]["checkpoint"] == str(copy)
+    assert summary["methods"]["M4Depth+U_rho calibrated"]["uncertainty_calibration"]["method"] == "scale"
+    # evaluating the copy later applies its calibration
+    again = evaluate(_compose([*env["base"], f"ckpt_path={copy}", f"paths.output_dir={out / 'again'}", "num_samples=0", "plots=false"]))
+    assert again["M4Depth+U_rho"]["Coverage50"] == pytest.approx(calibrated["Coverage50"], rel=1e-9)
+
+
+def test_calibrate_needs_a_validation_split(env, tmp_path):
+    cfg = _compose([*env["base"], f"ckpt_path={env['tmp'] / 'urho.ckpt'}", "calibrate=true", "data.val_split=null",
+                    f"paths.output_dir={tmp_path}"])
+    with pytest.raises(EvaluationError, match="data.val_split"):
+        evaluate(cfg)

@@ -10,6 +10,7 @@ import torch.distributed as dist
 import torch.multiprocessing as mp
 
 from m4depthu.metrics import EigenDepthMetrics, RobustMVDAuSE, SparsificationAuSE
+from m4depthu.metrics.calibration import CalibrationMetrics
 
 
 def _data():
@@ -25,12 +26,16 @@ def _data():
 
 def _run_all(g, e, u):
     eig, aus, rmvd = EigenDepthMetrics(), SparsificationAuSE(), RobustMVDAuSE()
+    cal = CalibrationMetrics("probabilistic")
     for b in range(g.shape[0]):  # frame by frame, as in the protocol
         sl = slice(b, b + 1)
         eig.update(e[sl], g[sl])
         aus.update(e[sl], g[sl].clamp(0.001, 80), u[sl], g[sl] > 0)
         rmvd.update(e[sl], g[sl], u[sl])
-    out = {**eig.compute(), **aus.compute(), **rmvd.compute()}
+        cal.update({"depth": e[sl], "uncertainty_depth": 0.1 + 5.0 * u[sl]}, g[sl].clamp(0.001, 80), g[sl] > 0)
+    out = {**eig.compute(), **aus.compute(), **rmvd.compute(), **cal.compute()}
+    out["calibration_curve"] = torch.tensor(cal.calibration_curve()["observed"], dtype=torch.float64)
+    out["coverage_by_depth"] = torch.tensor([r["Coverage90"] for r in cal.coverage_by_depth()], dtype=torch.float64)
     out["curve_absrel_unc"] = aus.sparsification_curves()["AbsRel"]["uncertainty"]
     out["rmvd_curve"] = rmvd.sparsification_curves()["uncertainty"]
     return out
@@ -61,7 +66,7 @@ def test_two_process_gloo_equals_single_process():
     for r, res in enumerate(results):
         assert set(res) == set(single)
         for k, v in single.items():
-            torch.testing.assert_close(res[k], v, rtol=1e-6, atol=1e-9, msg=f"rank {r}, {k}")
+            torch.testing.assert_close(res[k], v, rtol=1e-6, atol=1e-9, msg=lambda m: f"rank {r}, {k}: {m}")
     # each rank alone would see fewer pixels: the sync really happened
     local = _run_all(*(x[:3] for x in _data()))
     assert local["AuSE_num_pixels"].item() < single["AuSE_num_pixels"].item()

@@ -29,6 +29,14 @@ dataset_name: null
 protocol: {}              # extra EvaluationProtocol keyword arguments, e.g. {robustmvd_ause: true}
 
 max_frames: null          # stream only the first N frames of the split (quick look); null = all
+
+# Post-hoc calibration of the uncertainty (docs/metrics.md): fit it on data's *validation* split,
+# write <output_dir>/<checkpoint stem>.calibrated.ckpt (eval.py, predict.py, the Predictor and the
+# ONNX export apply it), then evaluate the test split before and after.
+calibrate: false
+calibration:
+  method: monotone        # monotone (a strictly increasing map by uncertainty quantile) | scale (one factor)
+  bins: 10                # quantile bins of the uncertainty for method=monotone
 progress: true            # rich progress bar with ETA
 
 per_frame_metrics: true   # per_frame.csv: the Eigen metrics of every evaluated frame
@@ -54,6 +62,9 @@ hydra:
       device=auto|cpu|cuda|cuda:N  precision=float32|bf16|fp16  compare_precision=...
       max_frames=N  num_samples=N  plots=true|false  per_frame_metrics=true|false
       +protocol.<option>=...       EvaluationProtocol options, e.g. +protocol.random_ause=true
+      calibrate=true               fit a post-hoc uncertainty calibration on data's validation split,
+                                   store it in a checkpoint copy, report the test split before/after
+      calibration.method=monotone|scale  calibration.bins=N
 
       == Config (every key can be overridden: key=value) ==
       $CONFIG

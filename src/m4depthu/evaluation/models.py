@@ -144,20 +144,28 @@ def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metric
     models = []
     for label, path, net, run_config, net_precision in zip(labels, paths, nets, run_configs, precisions):
         try:
-            protocol = EvaluationProtocol.from_dataset_name(dataset_name, **protocol_kwargs)
+            protocol = EvaluationProtocol.from_dataset_name(dataset_name, uncertainty_mode=net.uncertainty_mode, **protocol_kwargs)
         except TypeError as error:
             raise EvaluationError(f"protocol={protocol_kwargs}: {error}") from error
         models.append(EvaluatedModel(label, path, net, protocol.to(metrics_device or device), run_config, net_precision))
     return models
 
 
-def build_test_dataset(data_cfg: DictConfig) -> Any:
-    """Instantiate the data module of ``data_cfg`` and set up its test stream (dataset)."""
+def build_datamodule(data_cfg: DictConfig, stage: str = "test") -> Any:
+    """Instantiate the data module of ``data_cfg`` and set up its ``stage`` ("test" or
+    "validate") stream."""
+    split = data_cfg.get("test_split") if stage == "test" else data_cfg.get("val_split")
     try:
         datamodule = hydra.utils.instantiate(data_cfg)
-        datamodule.setup("test")
+        datamodule.setup(stage)
     except (DatasetRootError, SplitError, DecodeError, FileNotFoundError) as error:
-        raise EvaluationError(f"dataset not available ({data_cfg.get('kind')}, test split {data_cfg.get('test_split')}): {_short(error)}") from error
+        what = "test" if stage == "test" else "validation"
+        raise EvaluationError(f"dataset not available ({data_cfg.get('kind')}, {what} split {split}): {_short(error)}") from error
     except ValueError as error:
         raise EvaluationError(f"invalid data configuration: {error}") from error
     return datamodule
+
+
+def build_test_dataset(data_cfg: DictConfig) -> Any:
+    """Instantiate the data module of ``data_cfg`` and set up its test stream (dataset)."""
+    return build_datamodule(data_cfg, "test")

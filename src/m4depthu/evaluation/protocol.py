@@ -19,17 +19,21 @@ DDP each process counts its own frames (each rank streams its own shard).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Literal, Sequence
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from m4depthu.metrics.calibration import CalibrationMetrics
 from m4depthu.metrics.depth import EIGEN_METRIC_NAMES, EigenDepthMetrics, eigen_per_image
 from m4depthu.metrics.robustmvd import RobustMVDAuSE
 from m4depthu.metrics.sparsification import SparsificationAuSE
 
 Masking = Literal["eval", "validation"]
+#: The output maps the calibration metrics read.
+CALIBRATION_INPUT_KEYS = ("depth", "uncertainty_depth", "rel_uncertainty_depth", "rel_uncertainty_para")
 
 
 class EvaluationProtocol(nn.Module):
@@ -56,6 +60,11 @@ class EvaluationProtocol(nn.Module):
             ``RandomAuSE_RMSE_log``, ``RandomAuSE_Delta``. A learned uncertainty is informative
             only where its AuSE is well below these (the AuSE is 0 for the oracle ordering).
         rmse_log_mask, empty_image: passed to :class:`EigenDepthMetrics`.
+        uncertainty_mode: the evaluated network's mode; when given, the AuSE pixels also feed
+            :class:`CalibrationMetrics` (NLL, coverage, miscalibration area, sharpness) with the
+            ``outputs`` passed to :meth:`update`. None = no calibration metrics.
+        keep_calibration_pixels: the calibration metrics also keep every pixel's uncertainty and
+            standardised error, for fitting a post-hoc calibration (m4depthu.calibration.fit).
     """
 
     def __init__(
@@ -72,6 +81,8 @@ class EvaluationProtocol(nn.Module):
         rmse_log_mask: Literal["reference", "valid"] = "reference",
         empty_image: Literal["zero", "skip"] = "zero",
         random_ause: bool = False,
+        uncertainty_mode: str | None = None,
+        keep_calibration_pixels: bool = False,
     ) -> None:
         super().__init__()
         if masking not in ("eval", "validation"):
@@ -95,6 +106,8 @@ class EvaluationProtocol(nn.Module):
         self.ause = SparsificationAuSE()
         self.rmvd = RobustMVDAuSE() if robustmvd_ause else None
         self.random_ause = SparsificationAuSE() if random_ause else None
+        self.calibration = (CalibrationMetrics(uncertainty_mode, self.min_depth, self.max_depth, keep_pixels=keep_calibration_pixels)
+                            if uncertainty_mode else None)
         self._random: torch.Generator | None = None
         self._traj: dict[str, EigenDepthMetrics] = {}
         self.frame_index = 0  # running index i of the next frame
@@ -129,6 +142,7 @@ class EvaluationProtocol(nn.Module):
         new_traj: bool | Tensor | Sequence[bool],
         traj_key: str | Sequence[str] | None = None,
         return_frame_metrics: bool = False,
+        outputs: Mapping[str, Tensor] | None = None,
     ) -> list[dict[str, float] | None] | None:
         """Feed B consecutive frames of the stream (B = 1 in the reference eval loop).
 
@@ -143,6 +157,8 @@ class EvaluationProtocol(nn.Module):
             return_frame_metrics: if True, return per frame a dict of its Eigen values plus
                 ``frame_index`` and ``ause`` (1.0 if it fed the AuSE), or None for a frame that
                 was not evaluated (costs a device sync per frame).
+            outputs: the network's full-resolution maps (``M4DepthU.step``), (B, 1, H, W) each,
+                for the calibration metrics (needed when the protocol has an ``uncertainty_mode``).
         """
         shape = depth_est.shape
         if depth_est.dim() != 4 or shape[1] != 1:
@@ -154,6 +170,8 @@ class EvaluationProtocol(nn.Module):
         nt = torch.as_tensor(new_traj, dtype=torch.bool).reshape(-1).tolist()
         if len(nt) != b_size:
             raise ValueError(f"new_traj has {len(nt)} entries for a batch of {b_size} frames")
+        if self.calibration is not None and outputs is None:
+            raise ValueError("this protocol computes calibration metrics (uncertainty_mode is set): pass the network's outputs")
         if traj_key is None or isinstance(traj_key, str):
             keys = [traj_key] * b_size
         else:
@@ -196,6 +214,9 @@ class EvaluationProtocol(nn.Module):
                     self.rmvd.update(es, gs * vs, us, vs)
                 if self.random_ause is not None:
                     self.random_ause.update(es, gs, self._random_like(us), vs)
+                if self.calibration is not None:
+                    maps = {k: self._downscale(v[b : b + 1]) for k, v in outputs.items() if k in CALIBRATION_INPUT_KEYS}
+                    self.calibration.update(maps, gs, vs)
             if return_frame_metrics:
                 values, _ = eigen_per_image(x, y, self._eigen_kwargs["rmse_log_mask"])
                 row = {name: float(values[0, k]) for k, name in enumerate(EIGEN_METRIC_NAMES)}
@@ -222,11 +243,21 @@ class EvaluationProtocol(nn.Module):
         if self.random_ause is not None:
             out.update({k.replace("AuSE_", "RandomAuSE_"): v for k, v in self.random_ause.compute().items()
                         if k.startswith("AuSE_") and k != "AuSE_num_pixels"})
+        if self.calibration is not None:
+            out.update(self.calibration.compute())
         return out
 
     def sparsification_curves(self) -> dict[str, dict[str, Tensor]]:
         """Pooled AuSE curves, see :meth:`SparsificationAuSE.sparsification_curves`."""
         return self.ause.sparsification_curves()
+
+    def calibration_curve(self) -> dict[str, list[float]] | None:
+        """Observed against nominal coverage (reliability diagram), or None without calibration metrics."""
+        return self.calibration.calibration_curve() if self.calibration is not None else None
+
+    def coverage_by_depth(self) -> list[dict[str, float]] | None:
+        """Observed coverage per gt-depth range, or None without calibration metrics."""
+        return self.calibration.coverage_by_depth() if self.calibration is not None else None
 
     def compute_per_trajectory(self) -> dict[str, dict[str, Tensor]]:
         """``{traj_key: {Eigen metric: value, "num_images": n}}`` in first-seen order."""
@@ -240,6 +271,8 @@ class EvaluationProtocol(nn.Module):
             self.rmvd.reset()
         if self.random_ause is not None:
             self.random_ause.reset()
+        if self.calibration is not None:
+            self.calibration.reset()
         self._random = None
         self._traj.clear()
         self.frame_index = 0

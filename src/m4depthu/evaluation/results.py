@@ -1,6 +1,6 @@
 """eval.py's result files, one writer per file (each written atomically): metrics.json,
-metrics.md, per_trajectory.csv, per_frame.csv, sparsification_curves.csv, the sparsification plots
-and the sample pictures (docs/evaluation.md lists them)."""
+metrics.md, per_trajectory.csv, per_frame.csv, sparsification_curves.csv, the sparsification plots,
+the calibration plots and the sample pictures (docs/evaluation.md lists them)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,11 @@ from typing import Any
 
 import pandas as pd
 
+from m4depthu.evaluation.calibration_plots import plot_coverage_by_depth, plot_reliability_diagram
 from m4depthu.evaluation.plots import CURVE_METRICS, plot_curves, plot_sample
 from m4depthu.metrics.depth import EIGEN_METRIC_NAMES
 from m4depthu.result_files import write_json, write_text as write_text_atomic
-from m4depthu.metrics.tables import markdown_table, plain_metrics
+from m4depthu.metrics.tables import calibration_markdown_table, markdown_table, plain_metrics
 
 from m4depthu.evaluation.models import CapturedSample, EvaluatedModel, _training_split
 
@@ -40,22 +41,45 @@ def write_metrics_json(output_dir: Path, models: list[EvaluatedModel], results: 
     """metrics.json: the run's facts (``meta``) and, per method, checkpoint, mode, precision,
     training split and metrics."""
     summary = dict(meta)
-    summary["methods"] = {
-        m.label: {
+    summary["methods"] = {}
+    for m in models:
+        calibration = m.net.uncertainty_calibration
+        summary["methods"][m.label] = {
             "checkpoint": str(m.ckpt_path),
             "uncertainty_mode": m.net.uncertainty_mode,
             "precision": m.precision,
             "trained_on": _training_split(m.run_config),
+            "uncertainty_calibration": calibration.to_dict() if calibration is not None else None,
             "metrics": dict(results[m.label]),
+            "calibration_curve": m.protocol.calibration_curve(),
+            "coverage_by_depth": m.protocol.coverage_by_depth(),
         }
-        for m in models
-    }
     return write_json(output_dir / "metrics.json", summary)
 
 
 def write_metrics_md(output_dir: Path, results: Mapping[str, Mapping[str, float]], title: str) -> Path:
-    """metrics.md: the Table-I layout."""
-    return write_text_atomic(output_dir / "metrics.md", f"## {title}\n\n" + markdown_table(results))
+    """metrics.md: the Table-I layout, then the uncertainty calibration (docs/metrics.md)."""
+    text = f"## {title}\n\n" + markdown_table(results)
+    calibration = calibration_markdown_table(results)
+    if calibration:
+        text += "\n### Uncertainty calibration (central intervals of the loss's error model)\n\n" + calibration
+    return write_text_atomic(output_dir / "metrics.md", text)
+
+
+def write_calibration_plots(output_dir: Path, models: list[EvaluatedModel], results: Mapping[str, Mapping[str, float]],
+                            title: str) -> list[Path]:
+    """reliability_diagram.png and coverage_by_depth.png of the models with calibration metrics."""
+    with_pixels = [m for m in models if m.protocol.calibration is not None
+                   and results[m.label].get("CalibrationNumPixels", 0) > 0]
+    if not with_pixels:
+        return []
+    curves = {m.label: m.protocol.calibration_curve() for m in with_pixels}
+    areas = {m.label: results[m.label]["MiscalibrationArea"] for m in with_pixels}
+    reliability = output_dir / "reliability_diagram.png"
+    plot_reliability_diagram(curves, areas, reliability, title)
+    by_depth = output_dir / "coverage_by_depth.png"
+    plot_coverage_by_depth({m.label: m.protocol.coverage_by_depth() for m in with_pixels}, by_depth, title)
+    return [reliability, by_depth]
 
 
 def write_per_trajectory_csv(output_dir: Path, models: list[EvaluatedModel]) -> Path:
@@ -134,5 +158,6 @@ def write_results(
     written.append(write_sparsification_csv(output_dir, curves))
     if plots:
         written += write_sparsification_plots(output_dir, curves, results, title)
+        written += write_calibration_plots(output_dir, models, results, title)
         written += write_samples(output_dir, samples, title)
     return written

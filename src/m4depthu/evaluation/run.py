@@ -29,6 +29,7 @@ from m4depthu.evaluation.models import (  # noqa: F401 - the public names of eva
     resolve_device,
     trajectory_key,
 )
+from m4depthu.evaluation.calibrate import calibrate_models
 from m4depthu.evaluation.results import per_trajectory_rows, write_results  # noqa: F401
 from m4depthu.evaluation.streaming import sample_targets, stream  # noqa: F401
 
@@ -53,6 +54,9 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     if not dataset_name:
         raise EvaluationError("cannot tell the protocol rules: set dataset_name (e.g. midair, kitti, tartanair)")
     models = load_models(cfg, device, dataset_name, metrics_device)
+    output_dir = Path(cfg.paths.output_dir)
+    if cfg.get("calibrate"):
+        models = calibrate_models(models, cfg, device, dataset_name, output_dir, metrics_device)
     datamodule = build_test_dataset(cfg.data)
     dataset = datamodule.test_dataset
     height, width = dataset.source.size
@@ -82,7 +86,6 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
         "frames_in_split": len(dataset),
         "device": str(device),
     }
-    output_dir = Path(cfg.paths.output_dir)
     print_table(results, title=f"Evaluation on {title}")
     write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     written = write_results(output_dir, models, results, meta, samples, bool(cfg.get("per_frame_metrics", True)), bool(cfg.get("plots", True)), title)

@@ -76,7 +76,9 @@ def stream(
                     depth, uncertainty = outputs["depth"], model.stream.evaluated_uncertainty(outputs)
                     if metrics_device is not None:
                         depth, uncertainty = depth.to(metrics_device), uncertainty.to(metrics_device)
-                    (row,) = model.protocol.update(depth, uncertainty, gt_metrics, new_traj, traj_key=key, return_frame_metrics=True)
+                        outputs = {k: v.to(metrics_device) for k, v in outputs.items()}
+                    (row,) = model.protocol.update(depth, uncertainty, gt_metrics, new_traj, traj_key=key,
+                                                   return_frame_metrics=True, outputs=outputs)
                     if row is not None:
                         model.frame_rows.append({"frame": count, "sample_id": sample_id, "trajectory": key, **row})
                     frame_rows.append(row)

@@ -13,6 +13,18 @@ from rich.table import Table
 # The paper's Table I columns, then the other Eigen metrics.
 HEADLINE_METRICS = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
 OTHER_METRICS = ("SqRel", "RMSE", "Delta2", "Delta3")
+# The calibration table (m4depthu.metrics.calibration): column title per metric.
+CALIBRATION_COLUMNS: dict[str, str] = {
+    "NLL": "NLL [nats]",
+    "Coverage50": "cov. 50 %",
+    "Coverage68": "cov. 68 %",
+    "Coverage90": "cov. 90 %",
+    "Coverage95": "cov. 95 %",
+    "MiscalibrationArea": "miscal. area",
+    "Width68": "width 68 % [m]",
+    "Width90": "width 90 % [m]",
+    "Unbounded90": "unbounded 90 %",
+}
 
 
 def plain_metrics(metrics: Mapping[str, object], prefix: str = "") -> dict[str, float]:
@@ -67,6 +79,42 @@ def markdown_table(rows: Mapping[str, Mapping[str, float]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _has_calibration(rows: Mapping[str, Mapping[str, float]]) -> bool:
+    return any("MiscalibrationArea" in m for m in rows.values())
+
+
+def _cell(metrics: Mapping[str, float], name: str, digits: int) -> str:
+    value = metrics.get(name)
+    return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def calibration_table(rows: Mapping[str, Mapping[str, float]], title: str) -> Table:
+    """A rich table of the calibration metrics, one row per method that has them."""
+    table = Table(title=title)
+    table.add_column("")
+    for column in CALIBRATION_COLUMNS.values():
+        table.add_column(column, justify="right")
+    for label, metrics in rows.items():
+        if "MiscalibrationArea" in metrics:
+            table.add_row(label, *(_cell(metrics, name, 3) for name in CALIBRATION_COLUMNS))
+    return table
+
+
+def calibration_markdown_table(rows: Mapping[str, Mapping[str, float]]) -> str:
+    """The calibration metrics in markdown (empty string when no row has them)."""
+    if not _has_calibration(rows):
+        return ""
+    lines = ["| Method | " + " | ".join(CALIBRATION_COLUMNS.values()) + " |", "|---" * (len(CALIBRATION_COLUMNS) + 1) + "|"]
+    for label, metrics in rows.items():
+        if "MiscalibrationArea" in metrics:
+            lines.append(f"| {label} | " + " | ".join(_cell(metrics, name, 3) for name in CALIBRATION_COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def print_table(rows: Mapping[str, Mapping[str, float]], title: str) -> None:
-    Console(width=200).print(metrics_table(rows, title))
+    """Table I (and the calibration metrics of the rows that have them)."""
+    console = Console(width=200)
+    console.print(metrics_table(rows, title))
+    if _has_calibration(rows):
+        console.print(calibration_table(rows, f"{title}: uncertainty calibration"))
 

@@ -2,8 +2,9 @@
 
 One format for training checkpoints (Lightning's, with our entry added by the LightningModule) and
 for exported/converted networks: a dict with ``state_dict`` (parameter names prefixed ``net.``) and
-``m4depthu = {"format_version", "network_config"}``. Only plain Python types and tensors are stored,
-so every checkpoint loads with ``torch.load(..., weights_only=True)``.
+``m4depthu = {"format_version", "network_config"}`` (optionally ``"uncertainty_calibration"``, a
+post-hoc calibration that ``load_network`` applies: ``write_calibrated_checkpoint``). Only plain
+Python types and tensors are stored, so every checkpoint loads with ``torch.load(..., weights_only=True)``.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Any
 import torch
 
 from m4depthu import result_files
+from m4depthu.calibration.uncertainty_map import CalibrationError, UncertaintyCalibration
 from m4depthu.errors import UserError
 from m4depthu.model.network import M4DepthU, M4DepthUConfig
 
@@ -96,4 +98,30 @@ def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> 
     missing, unexpected = net.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise CheckpointError(f"{path}: weights do not fit the stored configuration (missing {missing[:3]}, unexpected {unexpected[:3]})")
+    stored = checkpoint["m4depthu"].get("uncertainty_calibration")
+    if stored is not None:
+        try:
+            net.set_uncertainty_calibration(UncertaintyCalibration.from_dict(stored))
+        except (CalibrationError, ValueError) as error:
+            raise CheckpointError(f"{path}: {error}") from error
     return net.to(map_location).eval()
+
+
+def stored_calibration(checkpoint: dict[str, Any]) -> dict[str, Any] | None:
+    """The post-hoc calibration stored in a checkpoint read by ``read_checkpoint`` (or None)."""
+    return checkpoint["m4depthu"].get("uncertainty_calibration")
+
+
+def write_calibrated_checkpoint(source: str | Path, target: str | Path, calibration: UncertaintyCalibration) -> Path:
+    """A copy of checkpoint ``source`` with ``calibration`` stored in it, written atomically to
+    ``target`` (``source`` is never modified; a calibration already in it is replaced)."""
+    source, target = Path(source), Path(target)
+    if source.resolve() == target.resolve():
+        raise CheckpointError(f"the calibrated copy must not overwrite its source {source}")
+    checkpoint = read_checkpoint(source)
+    config = network_config_from_checkpoint(checkpoint)
+    if calibration.mode != config.uncertainty_mode:
+        raise CheckpointError(f"{source}: a {calibration.mode.value!r} calibration does not fit its {config.uncertainty_mode!r} network")
+    checkpoint["m4depthu"] = {**checkpoint["m4depthu"], "uncertainty_calibration": calibration.to_dict()}
+    result_files.save_torch(checkpoint, target)
+    return target

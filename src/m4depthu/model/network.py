@@ -22,6 +22,7 @@ from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.model.encoder import DEFAULT_ENCODER_CHANNELS, FeaturePyramidEncoder
 from m4depthu.model.feature_groups import feature_groups_for_level, normalize_feature_groups
 from m4depthu.model.level import DecoderLevel, recurrent_depth_uncertainty
+from m4depthu.calibration.uncertainty_map import UncertaintyCalibration
 
 LevelOutputs = list[dict[str, torch.Tensor]]  # one dict per level, finest (level 1) first
 
@@ -91,10 +92,24 @@ class M4DepthU(nn.Module):
             )
             for level, groups in enumerate(self.groups, start=1)
         )
+        self.uncertainty_calibration: UncertaintyCalibration | None = None
 
     @property
     def uncertainty_mode(self) -> str:
         return self.config.uncertainty_mode
+
+    def set_uncertainty_calibration(self, calibration: UncertaintyCalibration | None) -> None:
+        """Apply ``calibration`` to the uncertainty outputs of ``step`` (None removes it).
+
+        The temporal state keeps the raw uncertainty, which is what the network was trained with;
+        training-mode ``forward`` is never calibrated.
+        """
+        if calibration is not None and calibration.mode != self.config.uncertainty_mode:
+            raise ValueError(
+                f"a calibration fitted for {calibration.mode.value!r} uncertainty cannot be applied to a "
+                f"{self.config.uncertainty_mode!r} network"
+            )
+        self.uncertainty_calibration = calibration
 
     def _check_size(self, height: int, width: int) -> None:
         multiple = 2**self.config.levels
@@ -204,7 +219,10 @@ class M4DepthU(nn.Module):
             raise ValueError("step() without a state must start a trajectory (new_traj=True)")
         features = self.encode(image)
         outputs = self._decode(features, None if new_traj else state, rotation, translation, focal, principal)
-        return self.full_resolution_outputs(outputs[0], image.shape[-2:]), self._state_after(features, outputs)
+        full = self.full_resolution_outputs(outputs[0], image.shape[-2:])
+        if self.uncertainty_calibration is not None:
+            full = self.uncertainty_calibration(full)
+        return full, self._state_after(features, outputs)
 
     @staticmethod
     def full_resolution_outputs(finest: dict[str, torch.Tensor], size: Sequence[int]) -> dict[str, torch.Tensor]:

@@ -76,8 +76,9 @@ class M4DepthULitModule(L.LightningModule):
         self.scheduler_factory = scheduler
         self.picture_every_n_steps = picture_every_n_steps
         self.run_config = run_config
-        self.val_protocol = EvaluationProtocol.from_dataset_name(val_dataset_name or test_dataset_name, ause_stride=val_ause_stride)
-        self.test_protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, random_ause=test_random_ause)
+        mode = net.uncertainty_mode
+        self.val_protocol = EvaluationProtocol.from_dataset_name(val_dataset_name or test_dataset_name, ause_stride=val_ause_stride, uncertainty_mode=mode)
+        self.test_protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, random_ause=test_random_ause, uncertainty_mode=mode)
         self.automatic_optimization = False  # manual steps: a non-finite step is skipped on every rank
         self.max_consecutive_skipped_steps = int(max_consecutive_skipped_steps)
         self.register_buffer("skipped_steps", torch.zeros((), dtype=torch.long))
@@ -151,7 +152,7 @@ class M4DepthULitModule(L.LightningModule):
         if batch["image"].shape[0] != 1:
             raise ValueError("evaluation streams one sequence at a time (batch size 1)")
         for t, outputs, new_traj in self._depth_stream.frames(batch):
-            protocol.update(outputs["depth"], self._depth_stream.evaluated_uncertainty(outputs), batch["depth"][:, t], new_traj)
+            protocol.update(outputs["depth"], self._depth_stream.evaluated_uncertainty(outputs), batch["depth"][:, t], new_traj, outputs=outputs)
 
     @staticmethod
     def _first_frame(dataloaders: Any) -> int:
