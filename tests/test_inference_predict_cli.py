@@ -74,7 +74,7 @@ def test_predict_script_end_to_end(scene, tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     stems = [f"frame_{i:02d}" for i in range(4)]
-    for folder in ("depth", "uncertainty", "rel_uncertainty"):
+    for folder in ("depth", "uncertainty", "rel_uncertainty", "depth_lower", "depth_upper"):
         assert sorted(p.name for p in (out / folder).iterdir()) == sorted([f"{s}.npy" for s in stems] + [f"{s}.png" for s in stems])
     assert sorted(p.name for p in (out / "preview").iterdir()) == [f"{s}.png" for s in stems]
     video = cv2.VideoCapture(str(out / "preview.mp4"))
@@ -97,6 +97,14 @@ def test_predict_script_end_to_end(scene, tmp_path):
     rel_png = cv2.imread(str(out / "rel_uncertainty" / "frame_02.png"), cv2.IMREAD_UNCHANGED)
     np.testing.assert_array_equal(rel_png, np.clip(np.round(rel.astype(np.float64) * 1000), 1, 65535).astype(np.uint16))
     assert cv2.imread(str(out / "preview" / "frame_02.png")).shape[0] == 384  # preview_height
+    # the 90 % depth interval; an uncalibrated checkpoint is said to be one
+    lower, upper = (np.load(out / name / "frame_02.npy") for name in ("depth_lower", "depth_upper"))
+    assert np.all(lower <= depth) and np.all(upper >= depth)
+    upper_png = cv2.imread(str(out / "depth_upper" / "frame_02.png"), cv2.IMREAD_UNCHANGED)
+    assert np.all(upper_png[np.isinf(upper)] == 65535) and np.all(upper_png > 0)
+    info = __import__("json").loads((out / "predict_info.json").read_text())
+    assert info["interval_coverage"] == 0.9 and info["uncertainty_calibration"] is None
+    assert "carries no uncertainty calibration" in done.stderr + done.stdout
 
 
 def test_same_maps_as_the_predictor_and_kitti_poses(scene, tmp_path):

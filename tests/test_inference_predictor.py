@@ -297,3 +297,36 @@ def test_a_frame_with_non_finite_outputs_does_not_enter_the_state(monkeypatch):
     assert after.status == "ok"
     for a, b in zip(_maps(after), _maps(expected)):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("mode", ["relative", "probabilistic"])
+def test_predictions_carry_the_error_models_interval_and_apply_a_stored_calibration(mode, tmp_path):
+    from m4depthu.calibration import DepthErrorModel, UncertaintyCalibration
+    from m4depthu.model.checkpoint import write_calibrated_checkpoint
+
+    net = tiny_net(mode)
+    images, poses = frames(3, 96, 128), trajectory(3)
+    intrinsics = (90.0, 88.0, 63.0, 49.0)
+    expected = evaluation_path(net, images, poses, intrinsics, SIZE)
+    predictor = Predictor(net, input_size=SIZE, interval_coverage=0.68)
+    results = [predictor.step(image, intrinsics, pose=pose) for image, pose in zip(images, poses)]
+    result = results[2]
+    assert result.interval_coverage == 0.68
+    maps = {k: resize_nearest(v.double(), (96, 128)) for k, v in expected[2].items()}
+    lower, upper = DepthErrorModel.from_outputs(maps, mode).interval(0.68)
+    np.testing.assert_allclose(result.depth_lower, lower[0, 0].numpy(), rtol=1e-6)
+    np.testing.assert_allclose(result.depth_upper, upper[0, 0].numpy(), rtol=1e-6)
+    finite = np.isfinite(result.depth_upper)
+    assert np.all(result.depth_lower <= result.depth + 1e-4) and np.all(result.depth_upper[finite] >= result.depth[finite] - 1e-4)
+    # a checkpoint copy with a calibration: same depth, intervals scaled by the stored factor
+    source = tmp_path / "net.ckpt"
+    save_network(net, source)
+    calibrated = write_calibrated_checkpoint(source, tmp_path / "net.calibrated.ckpt", UncertaintyCalibration.single_scale(mode, 0.1))
+    narrow = Predictor.from_checkpoint(calibrated, input_size=SIZE, interval_coverage=0.68)
+    assert narrow.calibrated and not predictor.calibrated
+    again = [narrow.step(image, intrinsics, pose=pose) for image, pose in zip(images, poses)][2]
+    np.testing.assert_array_equal(again.depth, result.depth)
+    np.testing.assert_allclose(again.uncertainty, result.uncertainty * 0.1, rtol=1e-5)
+    assert np.all(again.depth_upper - again.depth_lower <= result.depth_upper - result.depth_lower + 1e-4)
+    with pytest.raises(ValueError, match="interval_coverage"):
+        Predictor(net, input_size=SIZE, interval_coverage=1.0)

@@ -15,9 +15,11 @@ output_interpolation: nearest  # network size -> image size: nearest | bilinear
 output_dir: ${hydra:runtime.output_dir}
 overwrite: false      # true: delete predict.py's previous outputs in output_dir first (else a non-empty output_dir is refused)
 min_translation: 0.001  # metres since the last estimated frame; below it a frame gets no estimate (no parallax: depth unobservable)
+interval_coverage: 0.9  # nominal coverage of depth_lower/ depth_upper/ (the error model's central interval; docs/predict.md)
 
 image_extensions: [.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp]
-save_npy: true        # depth/ uncertainty/ rel_uncertainty/ <stem>.npy float32
+save_npy: true        # depth/ uncertainty/ rel_uncertainty/ depth_lower/ depth_upper/ <stem>.npy float32
+save_interval: true   # depth_lower/ depth_upper/: the interval holding the depth with probability interval_coverage
 save_png: true        # the same as 16-bit PNG (scales in docs/predict.md)
 save_preview: true    # preview/<stem>.png: image | log depth | log relative uncertainty
 preview_height: 384   # preview panel height in pixels; null = image height
@@ -44,6 +46,7 @@ hydra:
       ckpt_path=<file>             m4depthu checkpoint (required)
       output_dir=<folder>          overwrite=true to replace predict.py's previous outputs there
       input_size=[H,W]  device=auto|cpu|cuda  precision=float32|bf16|fp16  min_translation=<m>
+      interval_coverage=0.9        coverage of the depth interval written to depth_lower/ depth_upper/
       save_npy / save_png / save_preview / video=true|false
 
       == Config (every key can be overridden: key=value) ==

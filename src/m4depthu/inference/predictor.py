@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from m4depthu.calibration.error_model import DepthErrorModel
 from m4depthu.devices import resolve_device
 from m4depthu.geometry.resize import resize_bilinear, resize_nearest
 from m4depthu.inference.poses import (
@@ -38,6 +39,10 @@ DEFAULT_MIN_TRANSLATION: float = 1e-3
 #: Network input (H, W) when neither the caller nor the checkpoint says otherwise (Mid-Air's).
 DEFAULT_INPUT_SIZE: tuple[int, int] = (384, 384)
 OUTPUT_INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear")
+#: Nominal coverage of ``Prediction.depth_lower`` / ``depth_upper``.
+DEFAULT_INTERVAL_COVERAGE: float = 0.9
+#: The outputs the depth interval is computed from (m4depthu.calibration.error_model).
+INTERVAL_INPUT_KEYS: tuple[str, ...] = ("depth", "uncertainty_depth", "rel_uncertainty_depth", "rel_uncertainty_para")
 
 Intrinsics = Sequence[float] | np.ndarray | torch.Tensor
 
@@ -57,6 +62,12 @@ class Prediction:
         outputs: every network output at the network resolution, (1, 1, H, W) tensors on the
             predictor's device (``M4DepthU.full_resolution_outputs`` keys); empty when the
             network did not run (``status="no_translation"``).
+        depth_lower, depth_upper: (H0, W0) float32 metres: the central interval holding the depth
+            with probability ``interval_coverage`` under the network's error model
+            (m4depthu.calibration.error_model; U_rho: ``depth_upper = inf`` where the parallax
+            interval reaches zero). Meaningful once the checkpoint carries a post-hoc calibration
+            (``eval.py calibrate=true``): raw uncertainties of a beta < 1 loss are too wide by design.
+        interval_coverage: the nominal coverage of that interval.
         status: ``"ok"``; ``"first_frame"`` (the network outputs its constant 1000 m prior,
             uncertainty 1000 m / relative 1: no estimate); ``"no_translation"`` (the camera moved
             less than ``min_translation`` since the last estimated frame: depth is unobservable,
@@ -72,6 +83,9 @@ class Prediction:
     frame_index: int
     outputs: dict[str, torch.Tensor] = field(repr=False)
     status: str = "ok"
+    depth_lower: np.ndarray | None = field(default=None, repr=False)
+    depth_upper: np.ndarray | None = field(default=None, repr=False)
+    interval_coverage: float = DEFAULT_INTERVAL_COVERAGE
 
 
 def intrinsics_vector(intrinsics: Intrinsics) -> np.ndarray:
@@ -127,6 +141,8 @@ class Predictor:
             estimated frame gets no estimate (``status="no_translation"``): without translation
             there is no parallax and depth is unobservable. Its motion is carried over, so the
             next frame is estimated against the last estimated one.
+        interval_coverage: nominal coverage in (0, 1) of the depth interval of each prediction
+            (``Prediction.depth_lower`` / ``depth_upper``).
 
     Example::
 
@@ -145,7 +161,11 @@ class Predictor:
         output_interpolation: str = "nearest",
         precision: str = "float32",
         min_translation: float = DEFAULT_MIN_TRANSLATION,
+        interval_coverage: float = DEFAULT_INTERVAL_COVERAGE,
     ) -> None:
+        if not 0.0 < interval_coverage < 1.0:
+            raise ValueError(f"interval_coverage={interval_coverage} must be in (0, 1)")
+        self.interval_coverage = float(interval_coverage)
         if not (np.isfinite(min_translation) and min_translation >= 0):
             raise ValueError(f"min_translation={min_translation} must be a finite distance >= 0 (metres)")
         self.min_translation = float(min_translation)
@@ -172,6 +192,7 @@ class Predictor:
         output_interpolation: str = "nearest",
         precision: str = "float32",
         min_translation: float = DEFAULT_MIN_TRANSLATION,
+        interval_coverage: float = DEFAULT_INTERVAL_COVERAGE,
     ) -> Predictor:
         """Load a checkpoint written by training or ``save_network`` (see ``Predictor``).
 
@@ -182,7 +203,12 @@ class Predictor:
         if input_size is None:
             input_size = read_checkpoint(path)["m4depthu"].get("input_size")
         return cls(load_network(path, map_location=device), input_size, device, output_interpolation, precision,
-                   min_translation)
+                   min_translation, interval_coverage)
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether the network's uncertainty carries a post-hoc calibration (``eval.py calibrate=true``)."""
+        return self.net.uncertainty_calibration is not None
 
     @property
     def uncertainty_mode(self) -> str:
@@ -290,24 +316,33 @@ class Predictor:
                 self._carried = self._pending_step
             empty = np.zeros(size, dtype=np.float32)
             return Prediction(empty, empty.copy(), empty.copy(), valid=False, frame_index=index, outputs={},
-                              status="no_translation")
+                              status="no_translation", depth_lower=empty.copy(), depth_upper=empty.copy(),
+                              interval_coverage=self.interval_coverage)
         frame = {"image": tensor, "rotation": rotation_t, "translation": translation_t, "focal": focal,
                  "principal": principal, "new_traj": first}
         outputs, _, state = self._stream.try_step(frame)  # kept below only if its outputs are finite
         maps = [self._to_image_size(outputs[k], size) for k in ("depth", "uncertainty_depth", "rel_uncertainty_depth")]
+        # the interval of the resized model parameters (resizing the bounds would blend inf into NaN)
+        model_maps = {k: self._resized(outputs[k].double(), size) for k in INTERVAL_INPUT_KEYS}
+        lower, upper = DepthErrorModel.from_outputs(model_maps, self.net.uncertainty_mode).interval(self.interval_coverage)
+        interval = {"depth_lower": lower[0, 0].float().cpu().numpy(), "depth_upper": upper[0, 0].float().cpu().numpy(),
+                    "interval_coverage": self.interval_coverage}
         if not all(np.isfinite(m).all() for m in maps):
             if first:
                 self.reset()  # nothing to keep: the next frame starts the trajectory again
             elif self._pending_step is not None:
                 self._carried = self._pending_step  # the next frame is estimated against the last good one
-            return Prediction(*maps, valid=False, frame_index=index, outputs=outputs, status="non_finite_output")
+            return Prediction(*maps, valid=False, frame_index=index, outputs=outputs, status="non_finite_output", **interval)
         self._stream.commit(state)
         self._carried = None
         self._previous_pose = self._pending_pose  # None after relative motions
         return Prediction(*maps, valid=not first, frame_index=index, outputs=outputs,
-                          status="first_frame" if first else "ok")
+                          status="first_frame" if first else "ok", **interval)
 
-    def _to_image_size(self, x: torch.Tensor, size: tuple[int, int]) -> np.ndarray:
+    def _resized(self, x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
         if tuple(x.shape[-2:]) != size:
             x = resize_nearest(x, size) if self.output_interpolation == "nearest" else resize_bilinear(x, size)
-        return x[0, 0].float().cpu().numpy()
+        return x
+
+    def _to_image_size(self, x: torch.Tensor, size: tuple[int, int]) -> np.ndarray:
+        return self._resized(x, size)[0, 0].float().cpu().numpy()

@@ -33,7 +33,7 @@ from m4depthu.errors import UserError, is_hydra_bookkeeping
 from m4depthu.inference import writers
 from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
 from m4depthu.inference.precision import precision_dtype
-from m4depthu.inference.predictor import DEFAULT_MIN_TRANSLATION, Predictor
+from m4depthu.inference.predictor import DEFAULT_INTERVAL_COVERAGE, DEFAULT_MIN_TRANSLATION, Predictor
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 
 log = logging.getLogger("predict")
@@ -150,7 +150,8 @@ def _load_predictor(cfg: DictConfig) -> Predictor:
     size = _input_size(cfg.input_size) or stored_size
     try:
         return Predictor(net, size, device, cfg.output_interpolation, cfg.get("precision", "float32"),
-                         float(cfg.get("min_translation", DEFAULT_MIN_TRANSLATION)))
+                         float(cfg.get("min_translation", DEFAULT_MIN_TRANSLATION)),
+                         float(cfg.get("interval_coverage", DEFAULT_INTERVAL_COVERAGE)))
     except ValueError as error:  # the Predictor's messages start with the option at fault
         raise PredictError(str(error)) from error
 
@@ -188,14 +189,23 @@ def run(cfg: DictConfig) -> Path:
         "precision": predictor.precision,
         "device": str(predictor.device),
         "min_translation_m": predictor.min_translation,
+        "interval_coverage": predictor.interval_coverage,
+        "uncertainty_calibration": (predictor.net.uncertainty_calibration.to_dict()
+                                    if predictor.net.uncertainty_calibration is not None else None),
         "intrinsics": intrinsics,
         "png_scales": {
             "depth": writers.DEPTH_PNG_SCALE,
             "uncertainty": writers.UNCERTAINTY_PNG_SCALE,
             "rel_uncertainty": writers.REL_UNCERTAINTY_PNG_SCALE,
+            "depth_lower": writers.DEPTH_PNG_SCALE,
+            "depth_upper": writers.DEPTH_PNG_SCALE,
         },
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
+    if cfg.get("save_interval", True) and not predictor.calibrated:
+        log.warning("%s carries no uncertainty calibration: depth_lower/depth_upper are the raw model's %d %% intervals, "
+                    "which a loss with beta < 1 makes too wide by design; fit one with eval.py calibrate=true (docs/metrics.md)",
+                    cfg.ckpt_path, round(100 * predictor.interval_coverage))
     result_files.write_json(out / "predict_info.json", info)
     log.info("%d images, network %s at %dx%d, writing to %s", len(images), predictor.uncertainty_mode, *predictor.input_size, out)
 
@@ -251,11 +261,18 @@ def _write_frame(cfg, out: Path, stem: str, image: np.ndarray, result, depth_ran
         "uncertainty": writers.UNCERTAINTY_PNG_SCALE,
         "rel_uncertainty": writers.REL_UNCERTAINTY_PNG_SCALE,
     }
+    if cfg.get("save_interval", True):
+        maps.update(depth_lower=result.depth_lower, depth_upper=result.depth_upper)
+        scales.update(depth_lower=writers.DEPTH_PNG_SCALE, depth_upper=writers.DEPTH_PNG_SCALE)
     for name, values in maps.items():
         values = values if result.valid else np.zeros_like(values)
         if cfg.save_npy:
             writers.write_npy(out / name / f"{stem}.npy", values)
         if cfg.save_png:
+            if name == "depth_upper":  # unbounded (inf) saturates at 65535 instead of reading as invalid (0)
+                values = np.where(np.isposinf(values), np.inf if not result.valid else 1e30, values)
+            elif name == "depth_lower":  # a lower bound of 0 m is a bound, not a missing value
+                values = np.maximum(values, 1.0 / scales[name])
             writers.write_image(out / name / f"{stem}.png", writers.encode_png16(values, scales[name], result.valid))
     rgb8 = image if image.dtype == np.uint8 else np.round(image.astype(np.float64) / 257.0).astype(np.uint8)
     panel = writers.preview_panel(
