@@ -100,3 +100,34 @@ def test_onnx_streamer_follows_the_stream_contract(exported):
             ref, ref_new = stream.step(frame)
         assert ort_new == ref_new == (t in (0, 3))
         np.testing.assert_allclose(ort["depth"], ref["depth"].numpy(), rtol=1e-3, atol=1e-3)
+
+
+def test_a_calibrated_checkpoint_exports_calibrated_uncertainties(exported, tmp_path):
+    import json
+
+    from m4depthu.calibration import UncertaintyCalibration
+    from m4depthu.model.checkpoint import load_network, write_calibrated_checkpoint
+
+    net, raw_path = exported
+    source = tmp_path / "net.ckpt"
+    save_network(net, source)
+    calibration = UncertaintyCalibration("relative", [-3.0, 0.0], [-2.0, -1.0], "monotone")
+    calibrated = write_calibrated_checkpoint(source, tmp_path / "net.calibrated.ckpt", calibration)
+    out = tmp_path / "calibrated.onnx"
+    assert main(["--ckpt", str(calibrated), "--out", str(out), "--height", str(HEIGHT), "--width", str(WIDTH)]) == 0
+    meta = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
+    assert json.loads(meta["uncertainty_calibration"])["log_factors"] == [-2.0, -1.0]
+    assert json.loads({p.key: p.value for p in onnx.load(str(raw_path)).metadata_props}["uncertainty_calibration"]) is None
+    diff = compare_with_pytorch(load_network(calibrated), out, frames=3)
+    assert diff["uncertainty_per_step"] < 1e-3
+    # and it is not the raw graph: its uncertainties differ from the raw network's
+    raw = OnnxStreamer(raw_path)
+    cal = OnnxStreamer(out)
+    frame = dict(image=np.random.default_rng(0).random((1, 3, HEIGHT, WIDTH), dtype=np.float32),
+                 rotation=np.array([[1.0, 0, 0, 0]], np.float32), translation=np.array([[0, 0, 0.5]], np.float32),
+                 focal=np.array([[32.0, 32.0]], np.float32), principal=np.array([[32.0, 32.0]], np.float32))
+    for streamer in (raw, cal):
+        streamer.step(**frame)
+    a, b = raw.step(**frame), cal.step(**frame)
+    np.testing.assert_allclose(a["depth"], b["depth"], rtol=1e-6)
+    assert not np.allclose(a["rel_uncertainty_depth"], b["rel_uncertainty_depth"])

@@ -87,8 +87,9 @@ def _nearest_exact_symbolic(g, input, output_size, scales):  # noqa: A002 - expo
 def export_onnx(net: M4DepthU, path: str | Path, height: int, width: int, opset: int = OPSET) -> Path:
     """Write the streaming-step graph of ``net`` for (height, width) inputs to ``path`` (atomically).
 
-    The model's metadata_props hold ``levels``, ``uncertainty_mode``, ``height``, ``width`` and the
-    network configuration (JSON).
+    The model's metadata_props hold ``levels``, ``uncertainty_mode``, ``height``, ``width``, the
+    network configuration (JSON) and the ``uncertainty_calibration`` the graph applies (JSON, "null"
+    for none: a checkpoint written by ``eval.py calibrate=true`` exports calibrated uncertainties).
     """
     import onnx
 
@@ -132,6 +133,8 @@ def export_onnx(net: M4DepthU, path: str | Path, height: int, width: int, opset:
             "width": str(width),
             "network_config": json.dumps(net.config.to_dict()),
             "first_frame": "new_traj=True: state inputs ignored, outputs are the 1000 m prior (not an estimate)",
+            # the post-hoc calibration applied to the uncertainty outputs inside the graph ("null": none)
+            "uncertainty_calibration": json.dumps(net.uncertainty_calibration.to_dict() if net.uncertainty_calibration is not None else None),
         }
         for key, value in meta.items():
             entry = model.metadata_props.add()
