@@ -287,3 +287,25 @@ def test_calibrate_needs_a_validation_split(env, tmp_path):
                     f"paths.output_dir={tmp_path}"])
     with pytest.raises(EvaluationError, match="data.val_split"):
         evaluate(cfg)
+
+
+@pytest.mark.slow
+def test_results_also_go_to_the_chosen_loggers(env, single):
+    _, single_results, _ = single
+    out = env["tmp"] / "logged"
+    from omegaconf import OmegaConf, open_dict
+
+    cfg = _compose([*env["base"], f"ckpt_path={env['tmp'] / 'urho.ckpt'}", f"paths.output_dir={out}", "num_samples=1", "logger=csv"])
+    with open_dict(cfg):  # two loggers at once, as a logger config listing several would give
+        cfg.logger.tensorboard = OmegaConf.load(REPO / "conf" / "logger" / "tensorboard.yaml").tensorboard
+    evaluate(cfg)
+    logged = pd.read_csv(next((out / "csv").rglob("metrics.csv")))
+    assert logged["eval/M4Depth+U_rho/AbsRel"].iloc[0] == pytest.approx(single_results["M4Depth+U_rho"]["AbsRel"], rel=1e-6)
+    assert "eval/M4Depth+U_rho/Coverage90" in logged.columns
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(next((out / "tensorboard").rglob("events.*")).parent))
+    events.Reload()
+    tags = events.Tags()
+    assert "eval/M4Depth+U_rho/AuSE_AbsRel" in tags["scalars"]
+    assert {"eval/sparsification_AbsRel", "eval/reliability_diagram"} <= set(tags["images"])

@@ -8,8 +8,10 @@ defaults:
   - data: midair
   - paths: default
   - hydra: default
+  - logger: none          # logger=wandb|tensorboard|csv: also send the metrics and pictures there (offline wandb)
 
 task_name: eval
+tags: [eval]
 
 ckpt_path: ???            # m4depthu checkpoint (training .ckpt, save_network, converted TF weights)
 compare_ckpt_path: null   # optional second checkpoint evaluated on the same frames (U_rho vs U_z)
@@ -65,6 +67,7 @@ hydra:
       calibrate=true               fit a post-hoc uncertainty calibration on data's validation split,
                                    store it in a checkpoint copy, report the test split before/after
       calibration.method=monotone|scale  calibration.bins=N
+      logger=wandb|tensorboard|csv also log the metrics, plots and pictures there (files are always written)
 
       == Config (every key can be overridden: key=value) ==
       $CONFIG

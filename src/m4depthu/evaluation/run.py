@@ -30,6 +30,7 @@ from m4depthu.evaluation.models import (  # noqa: F401 - the public names of eva
     trajectory_key,
 )
 from m4depthu.evaluation.calibrate import calibrate_models
+from m4depthu.evaluation.loggers import log_evaluation
 from m4depthu.evaluation.results import per_trajectory_rows, write_results  # noqa: F401
 from m4depthu.evaluation.streaming import sample_targets, stream  # noqa: F401
 
@@ -89,5 +90,6 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     print_table(results, title=f"Evaluation on {title}")
     write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     written = write_results(output_dir, models, results, meta, samples, bool(cfg.get("per_frame_metrics", True)), bool(cfg.get("plots", True)), title)
-    print(f"results: {output_dir} ({len(written) + 1} files)")
+    loggers = log_evaluation(cfg, results, written)
+    print(f"results: {output_dir} ({len(written) + 1} files)" + (f"; also logged to {', '.join(type(x).__name__ for x in loggers)}" if loggers else ""))
     return results
