@@ -190,7 +190,28 @@ def test_png16_encoding_and_previews():
     assert rgb.shape == (1, 4, 3) and rgb.dtype == np.uint8 and rgb[0, 3].tolist() == [0, 0, 0]
     assert rgb[0, 0].tolist() != rgb[0, 2].tolist()
     panel = writers.preview_panel(np.zeros((20, 30, 3), np.uint8), np.ones((20, 30)), np.ones((20, 30)), True, height=40)
-    assert panel.shape == (40, 180, 3)
+    assert panel.shape == (40, 2 * (3 * 30 + 2 * 72), 3)  # image | depth | its colour bar | uncertainty | its bar
+
+
+def test_previews_use_the_projects_colour_maps_with_colour_bars():
+    from m4depthu import visualization
+
+    depth = np.tile(np.geomspace(2.0, 50.0, 30), (20, 1))
+    unc = np.full((20, 30), 0.5)
+    panel = writers.preview_panel(np.zeros((20, 30, 3), np.uint8), depth, unc, True, depth_range=(2.0, 50.0), uncertainty_range=(0.1, 1.0))
+    near = visualization.colorize(np.array([[0.0]]), visualization.DEPTH_COLORMAP)[0, 0]
+    far = visualization.colorize(np.array([[1.0]]), visualization.DEPTH_COLORMAP)[0, 0]
+    np.testing.assert_array_equal(panel[10, 30], near)   # nearest column of the depth map
+    np.testing.assert_array_equal(panel[10, 59], far)
+    bar = panel[:, 60:132]
+    np.testing.assert_array_equal(bar[0, 0], far)   # the bar's top is the far end (high value)
+    np.testing.assert_array_equal(bar[-1, 0], near)
+    assert (bar[:, -30:] < 128).any()  # labelled (dark text on white)
+    # the same colour maps in the training pictures' helpers
+    import inspect
+
+    assert inspect.signature(visualization.colorize_depth).parameters["cmap"].default == visualization.DEPTH_COLORMAP
+    assert inspect.signature(visualization.colorize_uncertainty).parameters["cmap"].default == visualization.UNCERTAINTY_COLORMAP
 
 
 def test_bf16_deploy_path_is_recorded_and_close(scene, tmp_path):

@@ -7,6 +7,12 @@ import torch
 from matplotlib import colormaps
 
 DEPTH_RANGE = (1.0, 200.0)  # metres; log scale between these, as the reference's summaries
+# One colour map per quantity, for every picture of the project (training pictures, eval.py's
+# sample pictures, predict.py's previews): depth on a log scale, near = bright; uncertainty,
+# bright = uncertain; relative error, bright = wrong.
+DEPTH_COLORMAP = "magma_r"
+UNCERTAINTY_COLORMAP = "viridis"
+ERROR_COLORMAP = "inferno"
 
 
 def _as_numpy(x: torch.Tensor | np.ndarray) -> np.ndarray:
@@ -23,7 +29,7 @@ def colorize(values: np.ndarray, cmap: str, invalid: np.ndarray | None = None) -
     return (rgb * 255 + 0.5).astype(np.uint8)
 
 
-def colorize_depth(depth: torch.Tensor | np.ndarray, depth_range: tuple[float, float] = DEPTH_RANGE, cmap: str = "magma_r") -> np.ndarray:
+def colorize_depth(depth: torch.Tensor | np.ndarray, depth_range: tuple[float, float] = DEPTH_RANGE, cmap: str = DEPTH_COLORMAP) -> np.ndarray:
     """Depth (H, W) in metres, log-scaled over ``depth_range``; 0 (invalid) is black. Near = bright."""
     d = _as_numpy(depth)
     lo, hi = depth_range
@@ -31,7 +37,7 @@ def colorize_depth(depth: torch.Tensor | np.ndarray, depth_range: tuple[float, f
     return colorize(scaled, cmap, invalid=d <= 0)
 
 
-def colorize_uncertainty(uncertainty: torch.Tensor | np.ndarray, scale: float | None = None, cmap: str = "viridis") -> np.ndarray:
+def colorize_uncertainty(uncertainty: torch.Tensor | np.ndarray, scale: float | None = None, cmap: str = UNCERTAINTY_COLORMAP) -> np.ndarray:
     """Uncertainty (H, W) scaled by ``scale`` (default its 99th percentile); bright = uncertain."""
     u = _as_numpy(uncertainty)
     finite = u[np.isfinite(u)]
@@ -39,7 +45,7 @@ def colorize_uncertainty(uncertainty: torch.Tensor | np.ndarray, scale: float | 
     return colorize(u / scale, cmap)
 
 
-def colorize_error(estimate: torch.Tensor | np.ndarray, gt: torch.Tensor | np.ndarray, max_rel_error: float = 0.5, cmap: str = "inferno") -> np.ndarray:
+def colorize_error(estimate: torch.Tensor | np.ndarray, gt: torch.Tensor | np.ndarray, max_rel_error: float = 0.5, cmap: str = ERROR_COLORMAP) -> np.ndarray:
     """|est - gt| / gt (H, W) clipped at ``max_rel_error``; invalid gt is black."""
     e, g = _as_numpy(estimate), _as_numpy(gt)
     valid = g > 0
@@ -65,3 +71,22 @@ def side_by_side(pictures: list[np.ndarray], gap: int = 2) -> np.ndarray:
             parts.append(spacer)
         parts.append(p)
     return np.concatenate(parts, axis=1)
+
+
+def colour_bar(height: int, cmap: str, low: float, high: float, unit: str, log: bool = True, width: int = 72) -> np.ndarray:
+    """A vertical colour bar (height, width, 3) uint8 for ``cmap`` from ``low`` (bottom) to
+    ``high`` (top), labelled with both ends and ``unit``, for pictures drawn without matplotlib."""
+    import cv2
+
+    ramp = np.linspace(1.0, 0.0, max(height, 2))[:, None].repeat(max(width // 4, 4), axis=1)
+    bar = colorize(ramp, cmap)
+    panel = np.full((max(height, 2), width, 3), 255, dtype=np.uint8)
+    panel[:, : bar.shape[1]] = bar
+    fmt = (lambda v: f"{v:.3g}")  # noqa: E731
+    scale = max(0.3, min(0.45, height / 400))
+    x = bar.shape[1] + 3
+    cv2.putText(panel, fmt(high), (x, 12), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(panel, fmt(low), (x, max(height, 2) - 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    label = unit + (" (log)" if log else "")
+    cv2.putText(panel, label, (x, max(height, 2) // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    return panel

@@ -20,7 +20,7 @@ from matplotlib.ticker import FuncFormatter, NullLocator
 
 from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu import result_files
-from m4depthu.visualization import to_rgb8
+from m4depthu.visualization import DEPTH_COLORMAP, ERROR_COLORMAP, UNCERTAINTY_COLORMAP, to_rgb8
 
 #: Display name, y-axis label of the curves, and the AuSE key of each sparsification metric.
 CURVE_METRICS: dict[str, tuple[str, str, str]] = {
@@ -28,7 +28,7 @@ CURVE_METRICS: dict[str, tuple[str, str, str]] = {
     "RMSE_log": ("RMSE log", "RMSE log of the remaining pixels", "AuSE_RMSE_log"),
     "Delta": ("δ<1.25", "δ<1.25 accuracy of the remaining pixels", "AuSE_Delta"),
 }
-INVALID_COLOUR = "#9a9a9a"  # grey: distinct from both ends of magma_r / inferno (far depth, zero error)
+INVALID_COLOUR = "#9a9a9a"  # grey: distinct from both ends of the depth and error colour maps
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 
 
@@ -131,8 +131,8 @@ def plot_sample(
         max_rel_error: upper end of the error colour bar (|e − g| / g, the per-pixel AbsRel).
 
     Depth is shown on a log scale shared by gt and estimates (2–98th percentile of the valid gt),
-    near = bright (``magma_r``, as :mod:`m4depthu.visualization`); uncertainty with ``viridis``
-    from 0 to its 99th percentile (unitless Δz for U_rho, σ_z in metres for U_z).
+    near = bright; uncertainty from 0 to its 99th percentile (the colour maps of
+    :mod:`m4depthu.visualization`) (unitless Δz for U_rho, σ_z in metres for U_z).
     """
     gt = np.asarray(depth_gt, dtype=np.float64)
     valid = (gt > min_depth) & (gt < max_depth)
@@ -165,15 +165,15 @@ def plot_sample(
         axes[r, 0].set_xticks([])
         axes[r, 0].set_yticks([])
         axes[r, 0].set_ylabel(est.label, fontsize=10)
-        show(axes[r, 1], gt_masked, "magma_r", depth_norm, "ground-truth depth (grey: invalid)", "depth [m]", "both")
+        show(axes[r, 1], gt_masked, DEPTH_COLORMAP, depth_norm, "ground-truth depth (grey: invalid)", "depth [m]", "both")
         e = np.clip(np.asarray(est.depth, dtype=np.float64), min_depth, max_depth)
-        show(axes[r, 2], e, "magma_r", depth_norm, f"{est.label}: depth", "depth [m]", "both")
+        show(axes[r, 2], e, DEPTH_COLORMAP, depth_norm, f"{est.label}: depth", "depth [m]", "both")
         u = np.asarray(est.uncertainty, dtype=np.float64)
         _, u_hi = _robust_range(u, 0, 99, (0.0, 1.0))
         unit = UncertaintyMode.parse(est.uncertainty_mode).unit
-        show(axes[r, 3], u, "viridis", Normalize(0.0, max(u_hi, 1e-12)), f"{est.label}: uncertainty", unit, "max")
+        show(axes[r, 3], u, UNCERTAINTY_COLORMAP, Normalize(0.0, max(u_hi, 1e-12)), f"{est.label}: uncertainty", unit, "max")
         g = np.clip(gt, min_depth, max_depth)
         err = np.ma.masked_where(~valid, np.abs(e - g) / g)
-        show(axes[r, 4], err, "inferno", Normalize(0.0, max_rel_error), f"{est.label}: |ẑ − z| / z", "relative error", "max")
+        show(axes[r, 4], err, ERROR_COLORMAP, Normalize(0.0, max_rel_error), f"{est.label}: |ẑ − z| / z", "relative error", "max")
     fig.suptitle(title, fontsize=10)
     result_files.save_figure(fig, path)

@@ -19,13 +19,13 @@ import cv2
 import numpy as np
 
 from m4depthu import result_files
+from m4depthu.visualization import DEPTH_COLORMAP, UNCERTAINTY_COLORMAP, colour_bar
 from m4depthu.visualization import colorize as colorize_unit_range
 
 DEPTH_PNG_SCALE: float = 256.0
 UNCERTAINTY_PNG_SCALE: float = 256.0
 REL_UNCERTAINTY_PNG_SCALE: float = 1000.0
-DEPTH_COLORMAP = "turbo_r"  # near = red, far = blue (log depth)
-UNCERTAINTY_COLORMAP = "magma"  # low = dark, high = bright (log relative uncertainty)
+# the project's colour maps (m4depthu.visualization): depth near = bright, uncertainty bright = uncertain
 
 
 
@@ -94,7 +94,8 @@ def preview_panel(
     uncertainty_range: tuple[float, float] | None = None,
     height: int | None = None,
 ) -> np.ndarray:
-    """Side-by-side uint8 RGB preview: image | log depth | log relative uncertainty.
+    """Side-by-side uint8 RGB preview: image | log depth + colour bar [m] | log relative
+    uncertainty + colour bar (the project's colour maps, m4depthu.visualization).
 
     Args:
         image: (H0, W0, 3) RGB uint8 or float in [0, 1].
@@ -105,14 +106,20 @@ def preview_panel(
     """
     if image.dtype != np.uint8:
         image = np.round(np.clip(image, 0.0, 1.0) * 255).astype(np.uint8)
+    rows = image.shape[0]
     if valid:
-        depth_rgb = colorize(depth, depth_range or auto_range(depth), DEPTH_COLORMAP)
-        unc_rgb = colorize(rel_uncertainty, uncertainty_range or auto_range(rel_uncertainty), UNCERTAINTY_COLORMAP)
+        d_range = depth_range or auto_range(depth)
+        u_range = uncertainty_range or auto_range(rel_uncertainty)
+        depth_rgb = colorize(depth, d_range, DEPTH_COLORMAP)
+        unc_rgb = colorize(rel_uncertainty, u_range, UNCERTAINTY_COLORMAP)
+        depth_bar = colour_bar(rows, DEPTH_COLORMAP, *d_range, "depth m")
+        unc_bar = colour_bar(rows, UNCERTAINTY_COLORMAP, *u_range, "rel. unc.")
     else:
         depth_rgb = np.full_like(image, 64)
         cv2.putText(depth_rgb, "first frame: no estimate", (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1)
         unc_rgb = np.full_like(image, 64)
-    panel = np.concatenate([image, depth_rgb, unc_rgb], axis=1)
+        depth_bar = unc_bar = np.full((rows, 72, 3), 255, dtype=np.uint8)
+    panel = np.concatenate([image, depth_rgb, depth_bar, unc_rgb, unc_bar], axis=1)
     if height is not None and height != panel.shape[0]:
         width = max(2, int(round(panel.shape[1] * height / panel.shape[0])))
         panel = cv2.resize(panel, (width, int(height)), interpolation=cv2.INTER_AREA)
