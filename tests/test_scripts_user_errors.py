@@ -40,6 +40,16 @@ def test_train_with_a_missing_dataset_creates_nothing(tmp_path):
 
 
 @pytest.mark.slow
+def test_train_with_enforce_tags_and_no_tags_creates_nothing(tmp_path):
+    run_dir = tmp_path / "run"
+    result = run_script("train.py", "extras.enforce_tags=true", "tags=[]", f"hydra.run.dir={run_dir}", "logger=wandb",
+                        f"paths.log_dir={tmp_path / 'logs'}")
+    assert_user_error(result, "train.py", "no tags", "tags=[beta_sweep]", "extras.enforce_tags=false")
+    assert not run_dir.exists()
+    assert not (tmp_path / "logs").exists()
+
+
+@pytest.mark.slow
 def test_train_refuses_to_resume_a_network_only_checkpoint(tmp_path):
     exported = tmp_path / "net.ckpt"
     save_network(M4DepthU(levels=2), exported)

@@ -13,7 +13,12 @@ defaults:
   # Each training dataset brings its default schedule (steps, validation cadence): schedule/<data>.yaml
   # (data=midair: the paper's 250k steps; data=synthetic: minutes on a CPU). trainer.* overrides win.
   - optional schedule: ${data}
+  - extras: default
   - experiment: null
+  # Options of a search (lightning-hydra-template): python train.py hparams_search=beta_optuna
+  - hparams_search: null
+  # Last, so that it wins: python train.py debug=fdr (also default, overfit, limit, profiler)
+  - debug: null
 
 task_name: train
 seed: 42

@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
+from m4depthu.training.extras import apply_extras
 from m4depthu.training.host_memory import keep_freed_memory
 from m4depthu.training.quiet import quiet_lightning
 from m4depthu.training.resume import resolve_ckpt_path
@@ -84,6 +85,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
 def fit_and_test(cfg: DictConfig) -> TrainingResult:
     """What ``python train.py`` does (see :func:`train`); the result carries the monitored
     validation metric, which train.py returns to Hydra so that a sweeper can optimise it."""
+    apply_extras(cfg)  # extras.enforce_tags may refuse the run: before anything is created
     offline_by_default()
     quiet_lightning()
     if cfg.get("keep_freed_memory", True) and _trains_on_cpu(cfg):

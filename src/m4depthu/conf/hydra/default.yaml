@@ -10,4 +10,4 @@ job:
     override_dirname:
       kv_sep: "="
       item_sep: ","
-      exclude_keys: [ckpt_path, compare_ckpt_path, trainer.devices, hydra.launcher, data.num_workers, paths.log_dir, paths.cache_dir, paths.output_dir, paths.midair_root, paths.kitti_root, paths.tartanair_root]
+      exclude_keys: [hparams_search, ckpt_path, compare_ckpt_path, trainer.devices, hydra.launcher, data.num_workers, paths.log_dir, paths.cache_dir, paths.output_dir, paths.midair_root, paths.kitti_root, paths.tartanair_root]

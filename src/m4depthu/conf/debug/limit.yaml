@@ -1,0 +1,13 @@
+# @package _global_
+# python train.py debug=limit: a few batches of everything: 3 epochs of 5 training batches (15 steps), 8
+# validation and 8 test frames (on top of debug/default).
+defaults:
+  - default
+
+trainer:
+  max_steps: 15
+  limit_train_batches: 5
+  val_check_interval: 5
+  limit_val_batches: 8
+  limit_test_batches: 8
+  detect_anomaly: false  # it makes every step several times slower: debug=default keeps it
