@@ -10,4 +10,40 @@ def folder_name(text: str, limit: int = 120) -> str:
     return text.replace("/", "_")[:limit] or "default"
 
 
+def _multirun_job():
+    """Hydra's config of the running job if it is one job of a multirun (``-m``), else None
+    (a single run, or no Hydra at all: tests composing configs, the Python API)."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        hydra_cfg = HydraConfig.get()
+    except (ImportError, ValueError):
+        return None
+    return hydra_cfg if hydra_cfg.mode == RunMode.MULTIRUN else None
+
+
+def run_name(task_name: str) -> str:
+    """The logger's run name (resolver ``m4depthu_run_name``): the task for a single run; for each
+    job of a multirun, ``<task>/<job number>_<its overrides>``, the name of its sweep folder, so
+    that every job of a sweep is a run of its own (``train/1_loss.beta=0.02``)."""
+    job = _multirun_job()
+    if job is None:
+        return task_name
+    return f"{task_name}/{job.job.num}_{folder_name(job.job.override_dirname)}"
+
+
+def run_group(task_name: str) -> str | None:
+    """The logger's run group (resolver ``m4depthu_run_group``): the jobs of one multirun share
+    ``<task>/<sweep time>``; a single run has none."""
+    job = _multirun_job()
+    if job is None:
+        return None
+    from pathlib import Path
+
+    return f"{task_name}/{Path(job.sweep.dir).name}"
+
+
 OmegaConf.register_new_resolver("m4depthu_dirname", folder_name, replace=True)
+OmegaConf.register_new_resolver("m4depthu_run_name", run_name, replace=True)
+OmegaConf.register_new_resolver("m4depthu_run_group", run_group, replace=True)

@@ -37,7 +37,10 @@ def log_pictures(logger, key: str, pictures: dict[str, np.ndarray], step: int) -
         return
     name = type(logger).__name__
     if name == "WandbLogger":
-        logger.log_image(key=key, images=list(pictures.values()), caption=list(pictures), step=step)
+        # One key per picture, as TensorBoard below: wandb shows a list of images as one gallery
+        # of a single size ("Images sizes do not match"), and these differ (4 panels, one per level).
+        for caption, picture in pictures.items():
+            logger.log_image(key=f"{key}/{caption}", images=[picture], caption=[caption], step=step)
         return
     if name == "TensorBoardLogger":
         for caption, picture in pictures.items():

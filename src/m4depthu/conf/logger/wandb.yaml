@@ -2,7 +2,10 @@
 wandb:
   _target_: lightning.pytorch.loggers.WandbLogger
   project: m4depthu
-  name: ${task_name}
+  # A single run is named after its task; each job of a multirun after its sweep folder
+  # (train/1_loss.beta=0.02), grouped by sweep (config_resolvers.run_name, run_group).
+  name: ${m4depthu_run_name:${task_name}}
+  group: ${m4depthu_run_group:${task_name}}
   save_dir: ${paths.output_dir}
   offline: true
   log_model: false
