@@ -142,3 +142,27 @@ def test_beta_optuna_sweep_of_two_tiny_trials_in_a_subprocess(tmp_path):
     best_beta = min(scores, key=scores.get)
     assert results["best_params"]["loss.beta"] == pytest.approx(best_beta)
     assert results["best_value"] == pytest.approx(scores[best_beta])
+
+
+def documented_train_commands() -> list[list[str]]:
+    """The ``python train.py ...`` lines of the code blocks of README.md and docs/configuration.md."""
+    import re
+    import shlex
+
+    commands = []
+    for doc in ("README.md", "docs/configuration.md"):
+        for block in re.findall(r"```bash\n(.*?)```", (REPO / doc).read_text(), re.S):
+            for line in block.splitlines():
+                if line.startswith("python train.py"):
+                    args = shlex.split(line.split("  #")[0])[2:]
+                    if "-m" in args:  # a multirun: its first job (loss.beta=0.01,0.02 -> loss.beta=0.01)
+                        args = [a.split(",")[0] if "=" in a and "[" not in a else a for a in args if a != "-m"]
+                    commands.append(args)
+    return commands
+
+
+def test_documented_train_commands_compose():
+    commands = documented_train_commands()
+    assert any("debug=fdr" in c for c in commands) and any("hparams_search=beta_optuna" in c for c in commands)
+    for overrides in commands:
+        compose_config("train", overrides, return_hydra_config=True)  # raises on an unknown group or key
