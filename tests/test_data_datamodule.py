@@ -145,7 +145,7 @@ def _compose(name, overrides=()):
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
 EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
-SIZES = {"midair": (384, 384), "kitti": (256, 768), "synthetic": (128, 128), "tartanair": (384, 512)}
+SIZES = {"midair": (384, 384), "kitti": (256, 768), "synthetic": (64, 64), "tartanair": (384, 512)}
 
 
 @pytest.mark.parametrize("name", DATA_CONFIGS)
@@ -211,5 +211,5 @@ def test_synthetic_config_default_path(tmp_path, monkeypatch):
     dm.prepare_data()
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
-    assert batch["image"].shape == (3, 4, 3, 128, 128) and torch.isfinite(batch["depth"]).all()
+    assert batch["image"].shape == (3, 4, 3, 64, 64) and torch.isfinite(batch["depth"]).all()
     assert (tmp_path / "synthetic" / "splits" / "train_data").is_dir()

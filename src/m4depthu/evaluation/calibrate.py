@@ -85,7 +85,7 @@ def calibrate_models(models: list[EvaluatedModel], cfg: DictConfig, device: torc
         for net, label, path, into in ((raw, model.label, model.ckpt_path, before), (calibrated, f"{model.label} calibrated", target, after)):
             protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, uncertainty_mode=net.uncertainty_mode,
                                                             **_protocol_options(cfg)).to(metrics_device or device)
-            into.append(EvaluatedModel(label, path, net, protocol, model.run_config, model.precision))
+            into.append(EvaluatedModel(label, path, net, protocol, model.run_config, model.precision, model.trained_size))
     return before + after
 
 

@@ -43,6 +43,7 @@ class EvaluatedModel:
     protocol: EvaluationProtocol
     run_config: dict[str, Any] | None
     precision: str = "float32"
+    trained_size: tuple[int, int] | None = None  # the checkpoint's stored input_size (training resolution)
     frame_rows: list[dict[str, Any]] = field(default_factory=list)
     stream: DepthStream = field(init=False)
 
@@ -128,7 +129,7 @@ def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metric
         raise EvaluationError(f"protocol must be a mapping of EvaluationProtocol options, got {protocol_cfg!r}")
     precision = str(cfg.get("precision") or "float32")
     precisions = [precision, str(cfg.get("compare_precision") or precision)][: len(paths)]
-    nets, run_configs = [], []
+    nets, run_configs, sizes = [], [], []
     for key, path, net_precision in zip(("ckpt_path", "compare_ckpt_path"), paths, precisions):
         try:
             checkpoint = read_checkpoint(path)
@@ -140,14 +141,16 @@ def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metric
         except ValueError as error:
             raise EvaluationError(f"{'precision' if key == 'ckpt_path' else 'compare_precision'}: {error}") from error
         run_configs.append(checkpoint["m4depthu"].get("run_config"))
+        stored = checkpoint["m4depthu"].get("input_size")
+        sizes.append(tuple(int(v) for v in stored) if stored else None)
     labels = method_labels([n.uncertainty_mode for n in nets], paths, precisions)
     models = []
-    for label, path, net, run_config, net_precision in zip(labels, paths, nets, run_configs, precisions):
+    for label, path, net, run_config, net_precision, size in zip(labels, paths, nets, run_configs, precisions, sizes):
         try:
             protocol = EvaluationProtocol.from_dataset_name(dataset_name, uncertainty_mode=net.uncertainty_mode, **protocol_kwargs)
         except TypeError as error:
             raise EvaluationError(f"protocol={protocol_kwargs}: {error}") from error
-        models.append(EvaluatedModel(label, path, net, protocol.to(metrics_device or device), run_config, net_precision))
+        models.append(EvaluatedModel(label, path, net, protocol.to(metrics_device or device), run_config, net_precision, size))
     return models
 
 

@@ -68,6 +68,10 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
                 f"data.image_size={[height, width]} is not a multiple of 2^levels = {multiple} "
                 f"required by the network of {model.ckpt_path}"
             )
+    for model in models:
+        if model.trained_size is not None and model.trained_size != (height, width):
+            print(f"warning: {model.ckpt_path} was trained at {list(model.trained_size)} but is evaluated at "
+                  f"data.image_size={[height, width]}; pass data.image_size={list(model.trained_size)} to evaluate it as trained")
     loader = datamodule.test_dataloader()
     num_frames = len(dataset) if max_frames is None else min(len(dataset), max_frames)
     set_name = _hydra_choice("data") or dataset_name

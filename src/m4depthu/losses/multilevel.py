@@ -26,6 +26,12 @@ class MultiLevelLoss(nn.Module):
         uncertainty_weight: weight of the whole uncertainty term.
         min_depth, max_depth: training depth range in metres (gt clipped to it).
         sparse_depth: ground truth is sparse LiDAR (block-mean downscaling).
+        straight_through_clip: False (reference): the predicted depth enters the log-depth term as
+            ``log(clip(z, min_depth, max_depth))``, so a prediction outside the range gets no depth
+            gradient at all; a network that starts by predicting beyond max_depth almost
+            everywhere can stay there (measured: 1 of 3 seeds of a 64x64 run, docs/training.md).
+            True: the same value, with the gradient of the unclipped log depth (straight-through),
+            which pulls such predictions back into the range. Off in the paper presets.
     """
 
     uncertainty_mode: str = ""
@@ -38,6 +44,7 @@ class MultiLevelLoss(nn.Module):
         max_depth: float = 200.0,
         sparse_depth: bool = False,
         uncertainty_mode: str | None = None,
+        straight_through_clip: bool = False,
     ) -> None:
         super().__init__()
         if uncertainty_mode is not None and UncertaintyMode.parse(uncertainty_mode) != self.uncertainty_mode:
@@ -54,6 +61,15 @@ class MultiLevelLoss(nn.Module):
         self.min_depth = min_depth
         self.max_depth = max_depth
         self.sparse_depth = sparse_depth
+        self.straight_through_clip = bool(straight_through_clip)
+
+    def predicted_log_depth(self, depth: torch.Tensor) -> torch.Tensor:
+        """log of the predicted depth as the depth term sees it (see ``straight_through_clip``)."""
+        clipped = self.log_depth(depth)
+        if not self.straight_through_clip:
+            return clipped
+        raw = torch.log(torch.clamp(depth, min=1e-12))
+        return raw + (clipped - raw).detach()
 
     def log_depth(self, depth: torch.Tensor) -> torch.Tensor:
         return torch.log(torch.clamp(depth, self.min_depth, self.max_depth))
@@ -91,7 +107,7 @@ class MultiLevelLoss(nn.Module):
                 size = tuple(pred["depth"].shape[-2:])
                 weight = level_weight(index) / (frames - 1)
                 gt_log, mask = downscale_map(frame["log_depth"], size, self.sparse_depth)
-                depth_loss = depth_loss + weight * masked_mean(torch.abs(gt_log - self.log_depth(pred["depth"])), mask)
+                depth_loss = depth_loss + weight * masked_mean(torch.abs(gt_log - self.predicted_log_depth(pred["depth"])), mask)
                 uncertainty_loss = uncertainty_loss + weight * self.uncertainty_term(pred, frame, size, full_size)
         total = depth_loss + self.uncertainty_weight * uncertainty_loss
         return {"loss": total, "depth_loss": depth_loss, "uncertainty_loss": uncertainty_loss}

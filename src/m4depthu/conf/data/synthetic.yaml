@@ -3,7 +3,9 @@
 # the Mid-Air split generator (m4depthu.data.midair_splits), then read by the Mid-Air loader.
 # 9 flights per climate (sunny, fall): test = traj_0000/0003/0006 (6 flights), validation =
 # traj_0001/0004 held out of train_data (4 flights), training = the other 8 flights.
-# 128x128 so that CPU training takes minutes.
+# Read at 64x64 (generated at 128x128): the default run learns an informative uncertainty in
+# 1200 steps at 64x64 within ~10 CPU minutes, where 300 steps at 128x128 did not (docs/training.md).
+# The CPU presets (experiment=cpu_*) read it at 128x128.
 _target_: m4depthu.data.datamodule.M4DepthDataModule
 kind: midair
 root: ${paths.cache_dir}/synthetic
@@ -15,7 +17,7 @@ val_image_size: null
 val_seq_len: null
 val_trajectories: [traj_0001, traj_0004]
 test_split: ${paths.cache_dir}/synthetic/splits/test_data
-image_size: [128, 128]
+image_size: [64, 64]
 seq_len: 4
 db_seq_len: 8
 batch_size: 3

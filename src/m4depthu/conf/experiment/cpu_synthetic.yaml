@@ -2,14 +2,18 @@
 # The longer CPU recipe on the synthetic flights (base of experiment=cpu_urho / cpu_uz; same data,
 # budget and seed for both strategies). Deviates from the paper like the default run does
 # (peak lr 1e-3, warm-up + cosine decay, no augmentation: docs/training.md), only longer:
-# 800 steps of batch 3 at 128x128 (2.7x the default run), 15-30 min on 2 CPU cores (docs/training.md),
-# validation every 200 steps.
+# 800 steps of batch 3 at 128x128 (the default run reads the flights at 64x64), 15-30 min on 2 CPU
+# cores (docs/training.md), validation every 200 steps.
 defaults:
   - override /data: synthetic
   - override /model/scheduler: warmup_cosine
 
 task_name: cpu_synthetic
 tags: [cpu, synthetic]
+data:
+  image_size: [128, 128]
+loss:
+  straight_through_clip: false  # as these presets were measured (docs/training.md); the default run turns it on
 trainer:
   max_steps: 800
   val_check_interval: 200

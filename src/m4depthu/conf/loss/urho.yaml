@@ -6,3 +6,4 @@ uncertainty_weight: 1.0
 min_depth: 0.01
 max_depth: 200.0
 sparse_depth: false
+straight_through_clip: false  # reference: no depth gradient outside [min_depth, max_depth] (the default run turns it on)

@@ -7,3 +7,4 @@ min_depth: 0.01
 max_depth: 200.0   # also the far cut-off of the uncertainty term (the paper says 400 m; the code masks gt >= 200 m)
 linear_clip: 400.0
 sparse_depth: false
+straight_through_clip: false  # reference: no depth gradient outside [min_depth, max_depth] (the default run turns it on)

@@ -1,12 +1,18 @@
 # @package _global_
-# The default run's recipe (data=synthetic: 128x128, 2 CPU cores, minutes). It deviates from the
+# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, about 10 minutes). It deviates from the
 # paper's on purpose, each change measured in docs/training.md ("Why it learns slowly"):
 # peak lr 1e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant) and no
 # augmentation (data/synthetic.yaml: flips/transposes/colour inversion kept 300 steps from learning).
+# 1200 steps at 64x64 rather than 300 at 128x128 (the same CPU time): the uncertainty is the slow
+# part, and only the longer run made all three AuSE fall below 0.8x a random ordering's.
 trainer:
-  max_steps: 300
-  val_check_interval: 100
+  max_steps: 1200
+  val_check_interval: 300
   log_every_n_steps: 5
+loss:
+  # Straight-through gradient of the depth clip: with the reference's hard clip, 1 of 3 seeds of the
+  # 64x64 recipe started beyond 200 m almost everywhere and never left (docs/training.md).
+  straight_through_clip: true
 model:
   optimizer:
     lr: 1.0e-3
