@@ -309,3 +309,15 @@ def test_results_also_go_to_the_chosen_loggers(env, single):
     tags = events.Tags()
     assert "eval/M4Depth+U_rho/AuSE_AbsRel" in tags["scalars"]
     assert {"eval/sparsification_AbsRel", "eval/reliability_diagram"} <= set(tags["images"])
+
+
+def test_a_checkpoint_evaluated_at_another_size_than_trained_is_warned_about(env, tmp_path, capsys):
+    net = load_network(env["tmp"] / "urho.ckpt")
+    ckpt = tmp_path / "trained128.ckpt"
+    save_network(net, ckpt, extra={"input_size": [128, 128]})
+    cfg = _compose([*env["base"], f"ckpt_path={ckpt}", f"paths.output_dir={tmp_path / 'out'}", "num_samples=0", "plots=false",
+                    "max_frames=2", "per_frame_metrics=false"])
+    evaluate(cfg)
+    out = capsys.readouterr().out
+    assert f"warning: {ckpt} was trained at [128, 128] but is evaluated at data.image_size=[{SIZE}, {SIZE}]" in out
+    assert "data.image_size=[128, 128]" in out
