@@ -26,7 +26,7 @@ DEBUG = {
     "default": {"trainer.max_steps": 10, "trainer.detect_anomaly": True},
     "fdr": {"trainer.fast_dev_run": 5, "trainer.detect_anomaly": True},
     "overfit": {"trainer.overfit_batches": 3, "trainer.detect_anomaly": False},
-    "limit": {"trainer.limit_train_batches": 5, "trainer.limit_val_batches": 8, "trainer.limit_test_batches": 8},
+    "limit": {"trainer.limit_train_batches": 5, "trainer.limit_val_batches": 16, "trainer.limit_test_batches": 16},
     "profiler": {"trainer.profiler": "simple", "trainer.detect_anomaly": False},
 }
 
@@ -61,11 +61,14 @@ def test_debug_fdr_trains_validates_and_tests(tmp_path):
 def test_debug_overfit_limit_and_profiler_run(tmp_path, capsys, caplog):
     """Lightning accepts what they set with this data module (overfit_batches replaces the samplers)."""
     for name in ("overfit", "limit", "profiler"):
+        frames = () if name == "limit" else ("trainer.limit_val_batches=6",)  # limit: its own 16, the AuSE scored
         cfg = compose_train(tmp_path / name, f"debug={name}", *SMALL_NET, "trainer.max_steps=2", "trainer.val_check_interval=2",
-                            "trainer.limit_val_batches=6", "trainer.limit_test_batches=6", "test=false")
+                            *frames, "test=false")
         with caplog.at_level(logging.INFO):
             result = fit_and_test(cfg)
         assert result.best_score is not None, name
+        if name == "limit":
+            assert math.isfinite(result.best_score)
     assert "Profiler Report" in caplog.text + capsys.readouterr().out
 
 
