@@ -38,8 +38,11 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
     """Fitting the training flights (no augmentation, evaluated on the same windows): the whole
     pipeline (data, geometry, network, loss, optimiser) must drive the error down. Generalisation
     to held-out flights is measured by the default run (README)."""
+    # The recipe this test was measured with (the default run's until 2026-12-15): its warm-up +
+    # cosine schedule spans 300 steps (of which 200 run below) and the reference's hard depth clip.
+    # The default run's 1200-step schedule would leave the lr near its peak at step 200.
     cfg = compose_train(tmp_path, "data.batch_size=3", "model.optimizer.lr=3e-4", "data.augment=false",
-                        "data.val_split=null")
+                        "data.val_split=null", "trainer.max_steps=300", "loss.straight_through_clip=false")
     L.seed_everything(0)
     datamodule = hydra.utils.instantiate(cfg.data)
     datamodule.setup("fit")
