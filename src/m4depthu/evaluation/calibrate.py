@@ -18,7 +18,7 @@ import torch
 from omegaconf import DictConfig
 
 from m4depthu.calibration.fit import fit_calibration
-from m4depthu.evaluation.models import EvaluatedModel, EvaluationError, build_datamodule
+from m4depthu.evaluation.models import EvaluatedModel, EvaluationError, build_datamodule, protocol_options
 from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.metrics.tables import plain_metrics
 from m4depthu.model.checkpoint import CheckpointError, write_calibrated_checkpoint
@@ -84,13 +84,7 @@ def calibrate_models(models: list[EvaluatedModel], cfg: DictConfig, device: torc
         calibrated.set_uncertainty_calibration(calibration)
         for net, label, path, into in ((raw, model.label, model.ckpt_path, before), (calibrated, f"{model.label} calibrated", target, after)):
             protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, uncertainty_mode=net.uncertainty_mode,
-                                                            **_protocol_options(cfg)).to(metrics_device or device)
+                                                            **protocol_options(cfg)).to(metrics_device or device)
             into.append(EvaluatedModel(label, path, net, protocol, model.run_config, model.precision, model.trained_size))
     return before + after
 
-
-def _protocol_options(cfg: DictConfig) -> dict[str, Any]:
-    from omegaconf import OmegaConf
-
-    protocol_cfg = cfg.get("protocol")
-    return OmegaConf.to_container(protocol_cfg, resolve=True) if isinstance(protocol_cfg, DictConfig) else {}

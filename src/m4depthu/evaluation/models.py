@@ -115,6 +115,14 @@ def _training_split(run_config: dict[str, Any] | None) -> str | None:
     return str(data.get("train_split")) if isinstance(data, dict) and data.get("train_split") else None
 
 
+def protocol_options(cfg: DictConfig) -> dict[str, Any]:
+    """``cfg.protocol`` as EvaluationProtocol keyword arguments (checked to be a mapping)."""
+    protocol_cfg = cfg.get("protocol")
+    if protocol_cfg is not None and not isinstance(protocol_cfg, DictConfig):
+        raise EvaluationError(f"protocol must be a mapping of EvaluationProtocol options, got {protocol_cfg!r}")
+    return OmegaConf.to_container(protocol_cfg, resolve=True) if protocol_cfg is not None else {}
+
+
 def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metrics_device: torch.device | None = None) -> list[EvaluatedModel]:
     """Rebuild the network(s) of ``ckpt_path`` (and ``compare_ckpt_path``) on ``device``, with
     their protocols on ``metrics_device`` (default ``device``)."""
@@ -123,10 +131,7 @@ def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metric
     paths = [Path(str(cfg.ckpt_path))]
     if cfg.get("compare_ckpt_path"):
         paths.append(Path(str(cfg.compare_ckpt_path)))
-    protocol_cfg = cfg.get("protocol")
-    protocol_kwargs = OmegaConf.to_container(protocol_cfg, resolve=True) if isinstance(protocol_cfg, DictConfig) else {}
-    if protocol_cfg is not None and not isinstance(protocol_cfg, DictConfig):
-        raise EvaluationError(f"protocol must be a mapping of EvaluationProtocol options, got {protocol_cfg!r}")
+    protocol_kwargs = protocol_options(cfg)
     precision = str(cfg.get("precision") or "float32")
     precisions = [precision, str(cfg.get("compare_precision") or precision)][: len(paths)]
     nets, run_configs, sizes = [], [], []
