@@ -110,7 +110,14 @@ def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env,
     assert summary["frames_streamed"] == n_traj * ROWS and summary["image_size"] == [SIZE, SIZE]
 
     table = (out / "metrics.md").read_text()
-    assert "| Method | AbsRel | AuSE AbsRel | RMSE log | AuSE RMSE log | δ<1.25 | AuSE δ |" in table
+    assert "| Method | AbsRel | AuSE_AbsRel | RMSE_log | AuSE_RMSE_log | Delta1 | AuSE_Delta |" in table
+    # One naming: every column of metrics.md's tables is a key of metrics.json (and of the logger).
+    headers = [line for line in table.splitlines() if line.startswith("| Method |")]
+    assert len(headers) == 2
+    for header in headers:
+        for column in header.strip("| ").split(" | ")[1:]:
+            assert column in got, column
+    assert "`Delta1`: δ<1.25" in table and "`MiscalibrationArea`:" in table  # the legend says what each key is
     assert f"| M4Depth+U_rho | {got['AbsRel']:.3f} | {got['AuSE_AbsRel']:.3f} |" in table
     assert "Uncertainty calibration" in table and f"| M4Depth+U_rho | {got['NLL']:.3f} | {got['Coverage50']:.3f} |" in table
     assert got["CalibrationNumPixels"] == got["AuSE_num_pixels"]
@@ -128,7 +135,9 @@ def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env,
     for key, values in per_traj.items():
         assert traj.set_index("trajectory").loc[key, "AbsRel"] == pytest.approx(sum(values) / len(values), rel=1e-5)
 
+    assert {c for c in traj.columns if c not in ("method", "trajectory")} <= set(got)
     frames = pd.read_csv(out / "per_frame.csv")
+    assert {c for c in frames.columns if c not in ("method", "frame", "sample_id", "trajectory", "ause")} <= set(got)
     assert len(frames) == n_traj * (ROWS - 1)
     assert frames["AbsRel"].mean() == pytest.approx(got["AbsRel"], rel=1e-6)
     assert set(frames["frame"] % ROWS) == set(range(1, ROWS))  # no new_traj frame evaluated

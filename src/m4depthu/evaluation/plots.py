@@ -25,8 +25,8 @@ from m4depthu.visualization import DEPTH_COLORMAP, ERROR_COLORMAP, UNCERTAINTY_C
 #: Display name, y-axis label of the curves, and the AuSE key of each sparsification metric.
 CURVE_METRICS: dict[str, tuple[str, str, str]] = {
     "AbsRel": ("AbsRel", "AbsRel of the remaining pixels", "AuSE_AbsRel"),
-    "RMSE_log": ("RMSE log", "RMSE log of the remaining pixels", "AuSE_RMSE_log"),
-    "Delta": ("δ<1.25", "δ<1.25 accuracy of the remaining pixels", "AuSE_Delta"),
+    "RMSE_log": ("RMSE_log", "RMSE_log of the remaining pixels", "AuSE_RMSE_log"),
+    "Delta": ("Delta1 (δ<1.25)", "Delta1 (δ<1.25 accuracy) of the remaining pixels", "AuSE_Delta"),
 }
 INVALID_COLOUR = "#9a9a9a"  # grey: distinct from both ends of the depth and error colour maps
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
@@ -75,7 +75,7 @@ def plot_curves(
         left.plot(frac, unc, color=colour, label=f"{label}: uncertainty")
         left.plot(frac, ora, color=colour, linestyle="--", label=f"{label}: oracle")
         value = ause.get(label, float("nan"))
-        right.plot(frac, unc - ora, color=colour, label=f"{label} (AuSE {value:.4f})")
+        right.plot(frac, unc - ora, color=colour, label=f"{label} ({CURVE_METRICS[metric][2]} {value:.4f})")
     left.set(xlabel="fraction of pixels removed", ylabel=ylabel, title=f"Sparsification curves — {name}")
     right.set(xlabel="fraction of pixels removed", ylabel="S_unc − S_oracle", title=f"Sparsification error — {name}")
     right.axhline(0.0, color="grey", linewidth=0.8)

@@ -9,22 +9,14 @@ from collections.abc import Mapping
 from rich.console import Console
 from rich.table import Table
 
+from m4depthu.metrics import names
 
-# The paper's Table I columns, then the other Eigen metrics.
-HEADLINE_METRICS = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
-OTHER_METRICS = ("SqRel", "RMSE", "Delta2", "Delta3")
-# The calibration table (m4depthu.metrics.calibration): column title per metric.
-CALIBRATION_COLUMNS: dict[str, str] = {
-    "NLL": "NLL [nats]",
-    "Coverage50": "cov. 50 %",
-    "Coverage68": "cov. 68 %",
-    "Coverage90": "cov. 90 %",
-    "Coverage95": "cov. 95 %",
-    "MiscalibrationArea": "miscal. area",
-    "Width68": "width 68 % [m]",
-    "Width90": "width 90 % [m]",
-    "Unbounded90": "unbounded 90 %",
-}
+
+# Column headers are the metric keys themselves (m4depthu.metrics.names): the same names as in
+# metrics.json, the logger and the CSV files; metrics.md explains them in a legend.
+HEADLINE_METRICS = names.TABLE_I
+OTHER_METRICS = names.OTHER_DEPTH
+CALIBRATION_COLUMNS = names.CALIBRATION
 
 
 def plain_metrics(metrics: Mapping[str, object], prefix: str = "") -> dict[str, float]:
@@ -58,7 +50,7 @@ def metrics_table(rows: Mapping[str, Mapping[str, float]], title: str) -> Table:
     table = Table(title=title)
     table.add_column("")
     for name in (*HEADLINE_METRICS, *OTHER_METRICS):
-        table.add_column(name.replace("Delta1", "δ<1.25").replace("AuSE_Delta", "AuSE δ"), justify="right")
+        table.add_column(name, justify="right")
     for label, metrics in rows.items():
         cells = []
         for name in (*HEADLINE_METRICS, *OTHER_METRICS):
@@ -69,14 +61,12 @@ def metrics_table(rows: Mapping[str, Mapping[str, float]], title: str) -> Table:
 
 
 def markdown_table(rows: Mapping[str, Mapping[str, float]]) -> str:
-    """The same table in markdown, laid out like the paper's Table I."""
-    names = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
-    header = "| Method | AbsRel | AuSE AbsRel | RMSE log | AuSE RMSE log | δ<1.25 | AuSE δ |"
-    lines = [header, "|---" * 7 + "|"]
+    """The same table in markdown, laid out like the paper's Table I, with a legend of the keys."""
+    lines = ["| Method | " + " | ".join(HEADLINE_METRICS) + " |", "|---" * (len(HEADLINE_METRICS) + 1) + "|"]
     for label, metrics in with_random_ordering_rows(rows).items():
-        cells = [f"{metrics[n]:.3f}" if n in metrics and not math.isnan(metrics[n]) else "–" for n in names]
+        cells = [f"{metrics[n]:.3f}" if n in metrics and not math.isnan(metrics[n]) else "–" for n in HEADLINE_METRICS]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n\n" + names.legend(HEADLINE_METRICS) + "\n"
 
 
 def _has_calibration(rows: Mapping[str, Mapping[str, float]]) -> bool:
@@ -92,7 +82,7 @@ def calibration_table(rows: Mapping[str, Mapping[str, float]], title: str) -> Ta
     """A rich table of the calibration metrics, one row per method that has them."""
     table = Table(title=title)
     table.add_column("")
-    for column in CALIBRATION_COLUMNS.values():
+    for column in CALIBRATION_COLUMNS:
         table.add_column(column, justify="right")
     for label, metrics in rows.items():
         if "MiscalibrationArea" in metrics:
@@ -104,11 +94,11 @@ def calibration_markdown_table(rows: Mapping[str, Mapping[str, float]]) -> str:
     """The calibration metrics in markdown (empty string when no row has them)."""
     if not _has_calibration(rows):
         return ""
-    lines = ["| Method | " + " | ".join(CALIBRATION_COLUMNS.values()) + " |", "|---" * (len(CALIBRATION_COLUMNS) + 1) + "|"]
+    lines = ["| Method | " + " | ".join(CALIBRATION_COLUMNS) + " |", "|---" * (len(CALIBRATION_COLUMNS) + 1) + "|"]
     for label, metrics in rows.items():
         if "MiscalibrationArea" in metrics:
             lines.append(f"| {label} | " + " | ".join(_cell(metrics, name, 3) for name in CALIBRATION_COLUMNS) + " |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n\n" + names.legend(CALIBRATION_COLUMNS) + "\n"
 
 
 def print_table(rows: Mapping[str, Mapping[str, float]], title: str) -> None:
