@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import multiprocessing
 import os
 import shutil
@@ -21,6 +22,8 @@ from .scene import Scene, make_textures
 from .terrain import make_terrain
 from .trajectory import GT_PER_FRAME, GT_RATE_HZ, Flight, make_flight
 from .writer import write_disparity_png, write_jpeg, write_sensor_records
+
+log = logging.getLogger(__name__)
 
 GENERATOR_VERSION = 2  # 2: Mid-Air-like motion (faster, fewer turns per row)
 MARKER_NAME = "synthetic_midair_complete.json"
@@ -122,6 +125,9 @@ def generate_synthetic_midair(root: Path, *, seed: int = 0, resolution: int = 25
     jobs = [(str(root), seed, name, CLIMATES[name].first_traj + i, n_gt, resolution, frame_stride)
             for name in climates for i in range(trajectories_per_climate)]
     workers = min(2, os.cpu_count() or 1) if workers is None else workers
+    # Said before the minute of silence a first run would otherwise show.
+    log.info("Generating the synthetic Mid-Air-format set once: %d flights at %dx%d into %s (%d worker%s)",
+             len(jobs), resolution, resolution, root, min(workers, len(jobs)), "" if workers == 1 else "s")
     if workers > 1 and len(jobs) > 1:
         ctx = multiprocessing.get_context("spawn")  # no fork of a parent that may hold torch threads
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
