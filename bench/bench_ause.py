@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
+
+import bench_common as bc
 import time
 
 import torch
@@ -73,7 +74,7 @@ def main() -> None:
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
-        "machine": platform.processor() or platform.machine(),
+        "machine": bc.describe_cpu(bc.machine_info()),
     }
     text = json.dumps(result, indent=2)
     print(text)

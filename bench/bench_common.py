@@ -32,6 +32,27 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+#: CPU features that decide which fast path pays (vector width, bf16/int8 dot products, AMX).
+INTERESTING_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "avx512_vnni", "avx_vnni", "amx_tile", "amx_bf16", "amx_int8")
+
+
+def cpu_flags() -> list[str]:
+    """The :data:`INTERESTING_FLAGS` this CPU has (from /proc/cpuinfo; empty where unreadable)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                present = set(line.split(":", 1)[1].split())
+                return [f for f in INTERESTING_FLAGS if f in present]
+    except OSError:
+        pass
+    return []
+
+
+def describe_cpu(info: dict) -> str:
+    """``"<model> [avx2 avx512f ...]"`` of a :func:`machine_info` dict, for every bench's first line."""
+    return f"{info['cpu_model']} [{' '.join(info.get('cpu_flags') or ['flags unknown'])}]"
+
+
 def load_average() -> list[float]:
     try:
         return [round(x, 2) for x in os.getloadavg()]
@@ -43,6 +64,7 @@ def machine_info(device: str = "cpu") -> dict:
     info = {
         "date_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "cpu_model": cpu_model(),
+        "cpu_flags": cpu_flags(),
         "cpus_visible": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "torch": torch.__version__,

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
+
+import bench_common as bc
 import time
 import sys
 from pathlib import Path
@@ -67,7 +68,7 @@ def main() -> None:
     args = parser.parse_args()
     split = prepare(args.root, args.resolution, args.fake)
     dataset = TrainingWindowDataset(make_source("midair", args.root, split, (args.size, args.size)), seed=0)
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs visible; "
+    print(f"machine: {bc.describe_cpu(bc.machine_info())}, {os.cpu_count()} CPUs visible; "
           f"files {args.resolution}², input {args.size}², {len(dataset)} windows")
     for workers in args.workers:
         rate = measure(dataset, workers, args.batches, args.batch_size)

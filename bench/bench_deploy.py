@@ -145,7 +145,7 @@ def main() -> None:
             except Exception as error:  # noqa: BLE001
                 report["variants"][f"ort_{name}"] = {"error": repr(error)}
     report["ceiling_after"] = bc.matmul_ceiling()
-    print(f"machine: {report['machine']['cpu_model']}, threads {threads}; ceiling {report['ceiling_before']['gflops_median']:.0f} / "
+    print(f"machine: {bc.describe_cpu(report['machine'])}, threads {threads}; ceiling {report['ceiling_before']['gflops_median']:.0f} / "
           f"{report['ceiling_after']['gflops_median']:.0f} GFLOP/s (median before/after); {args.size}")
     print(f"{'variant':<18} {'median ms':>9} {'p10':>6} {'p90':>6} {'d rel med':>10} {'d rel p99':>10} {'u rel p99':>10}  load")
     for name, v in report["variants"].items():

@@ -81,7 +81,7 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     report = {"machine": bc.machine_info(args.device), "speed": [], "accuracy": []}
-    print(f"machine: {report['machine']['cpu_model']}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
+    print(f"machine: {bc.describe_cpu(report['machine'])}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
     if not args.skip_speed:
         for size in args.sizes:
             r = speed(*bc.parse_size(size), args.frames, args.device, args.precision)

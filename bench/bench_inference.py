@@ -274,7 +274,7 @@ def main() -> None:
     device = args.device
     net = build(device)
     report = {"machine": bc.machine_info(device), "ceiling_before": bc.matmul_ceiling(device=device), "results": []}
-    print(f"machine: {report['machine']['cpu_model']}, {report['machine']['cpus_visible']} CPUs, "
+    print(f"machine: {bc.describe_cpu(report['machine'])}, {report['machine']['cpus_visible']} CPUs, "
           f"torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
     print(f"float32 matmul ceiling (2048^3, median): {report['ceiling_before']['gflops_median']:.1f} GFLOP/s")
     for size in args.sizes:

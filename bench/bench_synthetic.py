@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
+
+import bench_common as bc
 import shutil
 import tempfile
 import time
@@ -36,7 +37,7 @@ def main() -> None:
     files = [p for p in root.rglob("*") if p.is_file()]
     n_frames = sum(p.suffix == ".JPEG" for p in files)
     size_mb = sum(p.stat().st_size for p in files) / 1e6
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs visible")
+    print(f"machine: {bc.describe_cpu(bc.machine_info())}, {os.cpu_count()} CPUs visible")
     print(f"one 256x256 frame (render only, 1 process): {per_frame:.3f} s")
     print(f"default set: {n_frames} frames (+ disparity PNGs), {size_mb:.1f} MB, {total:.1f} s wall")
     if args.root is None:

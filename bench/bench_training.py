@@ -177,7 +177,7 @@ def main() -> None:
         torch.set_num_threads(args.threads)
     height, width = bc.parse_size(args.size)
     report = {"keep_freed_memory": args.keep_freed_memory, "machine": bc.machine_info(args.device), "ceiling_before": bc.matmul_ceiling(device=args.device), "results": []}
-    print(f"machine: {report['machine']['cpu_model']}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
+    print(f"machine: {bc.describe_cpu(report['machine'])}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
     print(f"float32 matmul ceiling: {report['ceiling_before']['gflops_median']:.1f} GFLOP/s")
     for batch_size in args.batches:
         for amp in [False, True] if args.amp else [False]:

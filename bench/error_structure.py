@@ -64,7 +64,7 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     info = bc.machine_info()
-    print(f"machine: {info['cpu_model']}, torch {info['torch']}; {args.checkpoint}, split {args.split}")
+    print(f"machine: {bc.describe_cpu(info)}, torch {info['torch']}; {args.checkpoint}, split {args.split}")
     c = collect(args.checkpoint, args.split)
     errors = pixel_errors(c["gt"], c["est"])
     generator = torch.Generator().manual_seed(0)

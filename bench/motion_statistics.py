@@ -253,7 +253,7 @@ def main() -> None:
         "Parallax in pixels of the training resolution; level l divides it by 2**l "
         "(m4depthu.geometry.level_intrinsics: level 1 = 1/2, level 6 = 1/64).",
     ]
-    print(f"machine: {machine['cpu_model']} ({machine['cpus_visible']} CPUs visible); date: {machine['date_utc']}")
+    print(f"machine: {bc.describe_cpu(machine)} ({machine['cpus_visible']} CPUs visible); date: {machine['date_utc']}")
     print("\n".join(f"- {n}" for n in notes))
     print()
     print(table)

@@ -65,7 +65,7 @@ def main() -> None:
     parser.add_argument("--bucket", type=int, default=10, help="positions per table row")
     args = parser.parse_args()
     info = bc.machine_info()
-    print(f"machine: {info['cpu_model']}, torch {info['torch']}; {args.checkpoint}, split {args.split}")
+    print(f"machine: {bc.describe_cpu(info)}, torch {info['torch']}; {args.checkpoint}, split {args.split}")
     runs = {"streamed": per_position(args.checkpoint, args.split, 0, args.bucket)}
     if args.reset_every:
         runs[f"reset every {args.reset_every}"] = per_position(args.checkpoint, args.split, args.reset_every, args.bucket)

@@ -93,7 +93,7 @@ def main() -> int:
     parser.add_argument("overrides", nargs="*", help="train.py overrides (after --)")
     args = parser.parse_args()
     info = bc.machine_info()
-    print(f"machine: {info['cpu_model']}, {info['cpus_visible']} CPUs, torch {info['torch']}, load {info['load_average_start']}")
+    print(f"machine: {bc.describe_cpu(info)}, {info['cpus_visible']} CPUs, torch {info['torch']}, load {info['load_average_start']}")
     runs, walls = {}, {}
     for seed in args.seeds:
         if args.check_only:
