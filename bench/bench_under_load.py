@@ -15,8 +15,9 @@ Configurations:
 * ``torch_default``: what torch does by itself (one intra-op thread per CPU, libgomp's defaults);
 * ``threads1``: ``torch.set_num_threads(1)``;
 * ``passive``: all threads, ``OMP_WAIT_POLICY=PASSIVE`` (threads sleep instead of spinning at barriers);
-* ``auto``: the project's policy (``m4depthu.runtime.threads``): threads chosen from the idle CPUs
-  at start and adapted by a governor that watches the frame / step time.
+* ``auto``: the project's default (``cpu_threads=auto``, ``m4depthu.cpu_threads.ThreadGovernor``):
+  every unit timed, the other thread counts probed after the warm-up, on a slowdown and every
+  150 units; it needs a few units to settle, so give it ``--frames`` / ``--steps`` of 15 or more.
 
 Writes bench/results/<--name>.json with the machine (CPU model and flags) and the load average.
 """
@@ -48,11 +49,11 @@ COMPETITOR = "import time\nend = time.time() + {seconds}\nwhile time.time() < en
 def worker(task: str, size: tuple[int, int], count: int) -> dict:
     import torch
 
-    from m4depthu.runtime import threads as runtime_threads
+    from m4depthu.cpu_threads import ThreadGovernor
 
     if os.environ.get("M4DEPTHU_BENCH_THREADS"):
         torch.set_num_threads(int(os.environ["M4DEPTHU_BENCH_THREADS"]))
-    governor = runtime_threads.ThreadGovernor() if os.environ.get("M4DEPTHU_BENCH_AUTO") else None
+    governor = ThreadGovernor() if os.environ.get("M4DEPTHU_BENCH_AUTO") else None
     if governor is not None:
         governor.start()
     height, width = size

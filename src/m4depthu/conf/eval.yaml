@@ -22,6 +22,9 @@ compare_ckpt_path: null   # optional second checkpoint evaluated on the same fra
 precision: float32
 compare_precision: null
 device: auto              # auto (cuda if available) | cpu | cuda | cuda:1 ...
+# CPU threads: auto (measured per frame, fewer threads while other processes load the CPUs;
+# docs/performance.md "Beside other processes") | N (fixed) | torch (torch's own default).
+cpu_threads: auto
 # Where the metric states live; null = device. The pooled AuSE keeps 12 bytes per AuSE pixel
 # (Mid-Air test: ~3.9 GB), so metrics_device=cpu spares GPU memory on a small card.
 metrics_device: null
@@ -62,6 +65,7 @@ hydra:
                                    tartanair_<scene>, synthetic (conf/data/)
       paths.<set>_root=<folder>    dataset roots (also M4DEPTHU_MIDAIR_ROOT, ..._KITTI_ROOT, ..._TARTANAIR_ROOT)
       device=auto|cpu|cuda|cuda:N  precision=float32|bf16|fp16  compare_precision=...
+      cpu_threads=auto|N|torch     CPU threads (auto: adapted to the load, docs/performance.md)
       max_frames=N  num_samples=N  plots=true|false  per_frame_metrics=true|false
       +protocol.<option>=...       EvaluationProtocol options, e.g. +protocol.random_ause=true
       calibrate=true               fit a post-hoc uncertainty calibration on data's validation split,

@@ -10,6 +10,7 @@ intrinsics: ???       # [fx, fy, cx, cy] in pixels of the input images (pixel ce
 ckpt_path: ???        # m4depthu checkpoint (training checkpoint or save_network / converted TF weights)
 input_size: null      # [H, W] fed to the network (multiples of 2^levels); null = checkpoint's, else 384x384
 device: auto          # auto (cuda if available, else cpu) | cpu | cuda | cuda:1 ... (as eval.py)
+cpu_threads: auto     # auto (adapted to the load, frame by frame) | N (fixed) | torch (torch's default); docs/performance.md
 precision: float32    # float32 (exact) | bf16 (refiners in bfloat16: ~2x faster on AMX CPUs) | fp16 (CUDA); docs/performance.md
 output_interpolation: nearest  # network size -> image size: nearest | bilinear
 output_dir: ${hydra:runtime.output_dir}
@@ -46,6 +47,7 @@ hydra:
       ckpt_path=<file>             m4depthu checkpoint (required)
       output_dir=<folder>          overwrite=true to replace predict.py's previous outputs there
       input_size=[H,W]  device=auto|cpu|cuda  precision=float32|bf16|fp16  min_translation=<m>
+      cpu_threads=auto|N|torch     CPU threads (auto: adapted to the load, docs/performance.md)
       interval_coverage=0.9        coverage of the depth interval written to depth_lower/ depth_upper/
       save_npy / save_png / save_preview / video=true|false
 

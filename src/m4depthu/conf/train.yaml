@@ -28,6 +28,9 @@ ckpt_path: null
 # every step (CPU training steps ~15 % faster with 2 threads, ~100 MB more RSS; docs/performance.md).
 # Applied only when training on the CPU (not measured on GPU runs, where host memory is not the cost).
 keep_freed_memory: true
+# CPU threads of CPU training: auto (each step timed, fewer threads while other processes load the
+# CPUs; docs/performance.md "Beside other processes") | N (fixed) | torch (torch's own default).
+cpu_threads: auto
 # After training, evaluate the best checkpoint (by the monitored validation metric) on data's test split.
 test: true
 # Also test the untrained network of this seed and report the AuSE of a random ordering of each

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from m4depthu.cpu_threads import threads_for_device
 from m4depthu.result_files import write_text as write_text_atomic
 from m4depthu.metrics.tables import plain_metrics, print_table
 from m4depthu.evaluation.models import (  # noqa: F401 - the public names of eval.py's pipeline
@@ -48,6 +49,10 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     if max_frames is not None and (not isinstance(max_frames, int) or max_frames < 1):
         raise EvaluationError(f"max_frames must be a positive integer or null, got {max_frames!r}")
     device = resolve_device(str(cfg.get("device", "auto")))
+    try:
+        governor = threads_for_device(cfg.get("cpu_threads", "auto"), device)
+    except ValueError as error:
+        raise EvaluationError(str(error)) from error
     metrics_device = resolve_device(str(cfg.metrics_device)) if cfg.get("metrics_device") else None
     if metrics_device == device:
         metrics_device = None
@@ -55,6 +60,8 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     if not dataset_name:
         raise EvaluationError("cannot tell the protocol rules: set dataset_name (e.g. midair, kitti, tartanair)")
     models = load_models(cfg, device, dataset_name, metrics_device)
+    for model in models:  # one governor: the frames of all compared models are units of one kind
+        model.stream.governor = governor
     output_dir = Path(cfg.paths.output_dir)
     if cfg.get("calibrate"):
         models = calibrate_models(models, cfg, device, dataset_name, output_dir, metrics_device)

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from m4depthu.calibration.error_model import DepthErrorModel
+from m4depthu.cpu_threads import threads_for_device
 from m4depthu.devices import resolve_device
 from m4depthu.geometry.resize import resize_bilinear, resize_nearest
 from m4depthu.inference.poses import (
@@ -143,6 +144,10 @@ class Predictor:
             next frame is estimated against the last estimated one.
         interval_coverage: nominal coverage in (0, 1) of the depth interval of each prediction
             (``Prediction.depth_lower`` / ``depth_upper``).
+        cpu_threads: on the CPU, ``"auto"`` (default) times every frame and keeps torch's thread
+            count at the fastest for the load now (``m4depthu.cpu_threads``: beside busy processes
+            all threads collapse, one keeps its share); an integer fixes the count; ``"torch"``
+            leaves torch's setting alone. The count is process-wide (``torch.set_num_threads``).
 
     Example::
 
@@ -162,6 +167,7 @@ class Predictor:
         precision: str = "float32",
         min_translation: float = DEFAULT_MIN_TRANSLATION,
         interval_coverage: float = DEFAULT_INTERVAL_COVERAGE,
+        cpu_threads: str | int | None = "auto",
     ) -> None:
         if not 0.0 < interval_coverage < 1.0:
             raise ValueError(f"interval_coverage={interval_coverage} must be in (0, 1)")
@@ -180,7 +186,7 @@ class Predictor:
         self.precision = precision
         self.input_size: tuple[int, int] = (size[0], size[1])
         self.output_interpolation = output_interpolation
-        self._stream = DepthStream(self.net)
+        self._stream = DepthStream(self.net, threads_for_device(cpu_threads, self.device))
         self.reset()
 
     @classmethod
@@ -193,6 +199,7 @@ class Predictor:
         precision: str = "float32",
         min_translation: float = DEFAULT_MIN_TRANSLATION,
         interval_coverage: float = DEFAULT_INTERVAL_COVERAGE,
+        cpu_threads: str | int | None = "auto",
     ) -> Predictor:
         """Load a checkpoint written by training or ``save_network`` (see ``Predictor``).
 
@@ -203,7 +210,7 @@ class Predictor:
         if input_size is None:
             input_size = read_checkpoint(path)["m4depthu"].get("input_size")
         return cls(load_network(path, map_location=device), input_size, device, output_interpolation, precision,
-                   min_translation, interval_coverage)
+                   min_translation, interval_coverage, cpu_threads)
 
     @property
     def calibrated(self) -> bool:

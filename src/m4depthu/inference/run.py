@@ -151,7 +151,8 @@ def _load_predictor(cfg: DictConfig) -> Predictor:
     try:
         return Predictor(net, size, device, cfg.output_interpolation, cfg.get("precision", "float32"),
                          float(cfg.get("min_translation", DEFAULT_MIN_TRANSLATION)),
-                         float(cfg.get("interval_coverage", DEFAULT_INTERVAL_COVERAGE)))
+                         float(cfg.get("interval_coverage", DEFAULT_INTERVAL_COVERAGE)),
+                         cpu_threads=cfg.get("cpu_threads", "auto"))
     except ValueError as error:  # the Predictor's messages start with the option at fault
         raise PredictError(str(error)) from error
 

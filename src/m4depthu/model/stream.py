@@ -20,12 +20,16 @@ exported graph.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
 from m4depthu.model.network import M4DepthU, StreamingState
+
+if TYPE_CHECKING:
+    from m4depthu.cpu_threads import ThreadGovernor
 
 FRAME_KEYS: tuple[str, ...] = ("image", "rotation", "translation", "focal", "principal")
 
@@ -66,9 +70,11 @@ class DepthStream:
                 use(outputs["depth"], stream.evaluated_uncertainty(outputs))
     """
 
-    def __init__(self, net: M4DepthU) -> None:
+    def __init__(self, net: M4DepthU, governor: ThreadGovernor | None = None) -> None:
+        """``governor``: a CPU thread governor (``m4depthu.cpu_threads``) told the time of every frame."""
         self.net = net
         self.state: StreamingState | None = None
+        self.governor = governor
 
     def reset(self) -> None:
         """Forget the trajectory: the next frame starts a new one."""
@@ -81,7 +87,10 @@ class DepthStream:
         """Run the frame without keeping its state: ``(outputs, new_traj, state)``; keep the state
         with :meth:`commit` (callers that drop unusable frames, e.g. the Predictor)."""
         new_traj = self.starts_trajectory(frame)
+        started = time.perf_counter()
         outputs, state = self.net.step(*(frame[k] for k in FRAME_KEYS), new_traj, None if new_traj else self.state)
+        if self.governor is not None:
+            self.governor.observe(time.perf_counter() - started)
         return outputs, new_traj, state
 
     def commit(self, state: StreamingState) -> None:

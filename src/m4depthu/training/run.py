@@ -14,6 +14,8 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
+from m4depthu.cpu_threads import configure_cpu_threads, threads_for_device
+from m4depthu.training.cpu_threads_callback import ThreadGovernorCallback
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.extras import apply_extras
 from m4depthu.training.host_memory import keep_freed_memory
@@ -51,6 +53,18 @@ def _trains_on_cpu(cfg: DictConfig) -> bool:
 
         return not torch.cuda.is_available()
     return accelerator == "cpu"
+
+
+def cpu_threads_callbacks(cfg: DictConfig) -> list[Any]:
+    """``cpu_threads``: auto → a ThreadGovernorCallback for CPU training; N → fixed now; torch → nothing."""
+    option = cfg.get("cpu_threads", "auto")
+    if not _trains_on_cpu(cfg):
+        threads_for_device(option, "cuda")  # a fixed count still applies to the host threads
+        return []
+    if option == "auto":
+        return [ThreadGovernorCallback()]
+    configure_cpu_threads(option)
+    return []
 
 
 def build_trainer(cfg: DictConfig, callbacks: list[Any], loggers: list[Any]) -> L.Trainer:
@@ -100,6 +114,7 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
                                   module.net.config.to_dict(), run_config.get("loss"))
     datamodule.check(test=bool(cfg.get("test")))
     callbacks = instantiate_list(cfg.get("callbacks"))
+    callbacks += cpu_threads_callbacks(cfg)
     loggers = instantiate_list(cfg.get("logger"))
     trainer = build_trainer(cfg, callbacks, loggers)
     # The seed's initial weights, for the untrained row of the test table (test_baselines).
