@@ -169,3 +169,21 @@ def test_documented_train_commands_compose():
     assert any("debug=fdr" in c for c in commands) and any("hparams_search=beta_optuna" in c for c in commands)
     for overrides in commands:
         compose_config("train", overrides, return_hydra_config=True)  # raises on an unknown group or key
+
+
+def test_default_run_augments_with_flips_and_colour_only_and_presets_do_not():
+    import numpy as np
+
+    from m4depthu.data.augmentation import draw_augmentation
+    from m4depthu.data.base import AugmentationFlags
+
+    cfg = compose_config("train")
+    assert cfg.data.augment is True
+    flags = AugmentationFlags(**cfg.data.augmentations)
+    rng = np.random.default_rng(0)
+    draws = [draw_augmentation(flags, rng, square=True) for _ in range(200)]
+    assert 60 < sum(d.horizontal_flip for d in draws) < 140 and all(d.color for d in draws)
+    assert not any(d.vertical_flip or d.transpose or d.invert for d in draws)  # the cues a short run needs
+    for preset in ("cpu_urho", "cpu_uz"):  # measured without augmentation (docs/training.md)
+        assert compose_config("train", [f"experiment={preset}"]).data.augment is False
+    assert compose_config("train", ["experiment=paper_midair_urho"]).data.augmentations is None  # the reference's set

@@ -22,8 +22,13 @@ seq_len: 4
 db_seq_len: 8
 batch_size: 3
 num_workers: 0   # on a 2-core CPU, loader workers only compete with the training threads
-augment: false  # measured: flips, transposes and colour inversion keep a 300-step run from learning (docs/training.md)
-augmentations: null
+# Horizontal flips + colour jitter only (docs/training.md "Augmentation that keeps the cues"): the
+# 8 training flights are fitted far better than the held-out ones are predicted (train AbsRel
+# 0.16-0.24 vs validation 0.35-0.70 at step 1200), and these two double the data without removing
+# the cues a short run learns first. The reference's vertical flips, transposes and colour
+# inversion kept a 300-step run from learning.
+augment: true
+augmentations: {horizontal_flip: true, color: true}
 seed: 42
 split_hint: null
 synthetic:              # keyword arguments of generate_synthetic_midair

@@ -1,7 +1,7 @@
 # @package _global_
 # The longer CPU recipe on the synthetic flights (base of experiment=cpu_urho / cpu_uz; same data,
 # budget and seed for both strategies). Deviates from the paper like the default run does
-# (peak lr 1e-3, warm-up + cosine decay, no augmentation: docs/training.md), only longer:
+# (peak lr 1e-3, warm-up + cosine decay: docs/training.md), only longer and without augmentation:
 # 800 steps of batch 3 at 128x128 (the default run reads the flights at 64x64), 15-30 min on 2 CPU
 # cores (docs/training.md), validation every 200 steps.
 defaults:
@@ -12,6 +12,7 @@ task_name: cpu_synthetic
 tags: [cpu, synthetic]
 data:
   image_size: [128, 128]
+  augment: false  # as these presets were measured (docs/training.md); the default run augments
 loss:
   straight_through_clip: false  # as these presets were measured (docs/training.md); the default run turns it on
 trainer:

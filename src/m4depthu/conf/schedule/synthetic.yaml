@@ -1,8 +1,9 @@
 # @package _global_
-# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, about 10 minutes). It deviates from the
-# paper's on purpose, each change measured in docs/training.md ("Why it learns slowly"):
-# peak lr 1e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant) and no
-# augmentation (data/synthetic.yaml: flips/transposes/colour inversion kept 300 steps from learning).
+# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, 10-12 minutes: docs/training.md). It
+# deviates from the paper's on purpose, each change measured in docs/training.md ("Why it learns slowly"):
+# peak lr 1e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant) and horizontal
+# flips + colour only (data/synthetic.yaml: vertical flips/transposes/colour inversion kept 300 steps
+# from learning).
 # 1200 steps at 64x64 rather than 300 at 128x128 (the same CPU time): the uncertainty is the slow
 # part, and only the longer run made all three AuSE fall below 0.8x a random ordering's.
 trainer:
