@@ -14,9 +14,15 @@ from m4depthu.training.run import build_module, resolve_ckpt_path, train
 
 @pytest.mark.slow
 def test_fast_dev_run_with_both_losses(tmp_path):
+    import warnings
+
     for loss in ("urho", "uz"):
         cfg = compose_train(tmp_path / loss, f"loss={loss}", "trainer.fast_dev_run=1", "test=false")
-        train(cfg)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            train(cfg)
+        # One validation batch holds no AuSE frame: its empty metrics are not a warning.
+        assert not [w for w in caught if "before the ``update``" in str(w.message)]
 
 
 def test_loss_and_network_modes_must_agree(tmp_path):

@@ -19,6 +19,7 @@ DDP each process counts its own frames (each rank streams its own shard).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from typing import Literal, Sequence
 
@@ -235,7 +236,15 @@ class EvaluationProtocol(nn.Module):
     def compute(self) -> dict[str, Tensor]:
         """Eigen metrics (``AbsRel`` … ``Delta3``), ``AuSE_AbsRel``, ``AuSE_RMSE_log``,
         ``AuSE_Delta`` (NaN if fewer than 999 AuSE pixels) and, if enabled, ``RMVD_AuSE`` and
-        ``RandomAuSE_*``; plus ``num_images`` (frames in the Eigen mean) and ``AuSE_num_pixels``."""
+        ``RandomAuSE_*``; plus ``num_images`` (frames in the Eigen mean) and ``AuSE_num_pixels``.
+
+        A stage that saw no (AuSE) frame, e.g. ``fast_dev_run``, gets the metrics' empty values
+        (NaN, counts 0) without torchmetrics' "compute before update" warning: the counts say it."""
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r"The ``compute`` method of metric .* was called before the ``update``")
+            return self._compute()
+
+    def _compute(self) -> dict[str, Tensor]:
         out: dict[str, Tensor] = dict(self.eigen.compute())
         out.update(self.ause.compute())
         if self.rmvd is not None:
