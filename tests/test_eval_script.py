@@ -25,6 +25,7 @@ from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.evaluation.run import EvaluationError, evaluate, method_labels, sample_targets, trajectory_key
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import load_network, save_network
+from m4depthu.inference.precision import onednn_has_bf16_convolution
 
 ROWS = 3  # rows kept per trajectory CSV (AuSE frames: i % 4 == 0 and not new_traj -> 4, 8)
 SIZE = 64
@@ -213,6 +214,7 @@ def test_helpers():
     assert method_labels(["relative", "relative"], [Path("a.ckpt"), Path("b.ckpt")]) == ["M4Depth+U_rho (a)", "M4Depth+U_rho (b)"]
 
 
+@pytest.mark.skipif(not onednn_has_bf16_convolution(), reason="this CPU has no bfloat16 convolution (AVX2 only)")
 @pytest.mark.slow
 def test_deploy_precision_compared_on_the_same_frames(env, single):
     """compare_ckpt_path=<same file> compare_precision=bf16: the exact row is unchanged, the bf16

@@ -12,7 +12,11 @@ import m4depthu.model.fused_conv as fused_conv
 from tests import helpers
 from m4depthu.model.fast_paths import fast_paths
 from m4depthu.inference import Predictor
-from m4depthu.inference.precision import cpu_has_native_bf16, precision_dtype, refiner_precision, set_refiner_precision
+from m4depthu.inference.precision import (cpu_has_native_bf16, onednn_has_bf16_convolution, precision_dtype, refiner_precision,
+                                          resolve_precision, set_refiner_precision)
+
+needs_bf16_convolution = pytest.mark.skipif(not onednn_has_bf16_convolution(),
+                                            reason="this CPU has no bfloat16 convolution (AVX2 only)")
 from m4depthu.model import M4DepthU
 from m4depthu.model.encoder import FeaturePyramidEncoder
 from m4depthu.model.fused_conv import can_fuse, conv_leaky_relu
@@ -111,7 +115,7 @@ def test_precision_names_and_errors():
     assert precision_dtype("float32") is torch.float32 and precision_dtype("bf16") is torch.bfloat16
     assert precision_dtype("fp16") is torch.float16
     net = M4DepthU(levels=3, encoder_channels=(8, 8, 8))
-    with pytest.raises(ValueError, match=r"precision='int4'; expected one of \['float32', 'bf16', 'fp16'\]"):
+    with pytest.raises(ValueError, match=r"precision='int4'; expected one of \['float32', 'bf16', 'fp16', 'auto'\]"):
         set_refiner_precision(net, "int4")
     with pytest.raises(ValueError, match="'fp16' is for CUDA"):
         set_refiner_precision(net, "fp16")
@@ -129,11 +133,50 @@ def test_bf16_support_is_read_from_cpuinfo_and_a_missing_unit_warns(tmp_path, mo
     assert cpu_has_native_bf16(tmp_path / "missing") is None
     net = M4DepthU(levels=3, encoder_channels=(8, 8, 8))
     monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: False)
+    monkeypatch.setattr(precision, "onednn_has_bf16_convolution", lambda: True)
     with pytest.warns(RuntimeWarning, match="without AMX or AVX512-BF16"):
         set_refiner_precision(net, "bf16")
-    assert refiner_precision(net) == "bf16"  # a warning, not a refusal
+    assert refiner_precision(net) == "bf16"  # emulated (AVX-512 without bf16): a warning, not a refusal
+    monkeypatch.setattr(precision, "onednn_has_bf16_convolution", lambda: False)
+    with pytest.raises(ValueError, match="AVX2 only"):  # no bf16 convolution at all: refused before it crashes
+        set_refiner_precision(M4DepthU(levels=3, encoder_channels=(8, 8, 8)), "bf16")
 
 
+def test_auto_precision_is_bf16_only_where_the_cpu_has_bf16_units(monkeypatch):
+    import m4depthu.inference.precision as precision
+
+    for native, convolution, expected in ((True, True, "bf16"), (False, True, "float32"), (True, False, "float32"),
+                                          (None, True, "float32")):
+        monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda native=native: native)
+        monkeypatch.setattr(precision, "onednn_has_bf16_convolution", lambda convolution=convolution: convolution)
+        assert resolve_precision("auto") == expected, (native, convolution)
+        assert resolve_precision("auto", "cuda") == "float32"  # GPU deploy path not measured yet
+    assert resolve_precision("fp16") == "fp16"
+    with pytest.raises(ValueError, match="int4"):
+        resolve_precision("int4")
+    net = M4DepthU(levels=3, encoder_channels=(8, 8, 8))
+    monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: False)
+    assert refiner_precision(set_refiner_precision(net, "auto")) == "float32"
+
+
+def test_an_avx2_only_cpu_is_seen_and_bf16_refused(tmp_path):
+    import subprocess
+    import sys
+
+    # oneDNN capped to AVX2 stands for an AVX2-only CPU (a laptop, a drone computer).
+    code = ("from m4depthu.inference.precision import onednn_has_bf16_convolution, resolve_precision, set_refiner_precision\n"
+            "from m4depthu.model import M4DepthU\n"
+            "assert not onednn_has_bf16_convolution()\n"
+            "assert resolve_precision('auto') == 'float32'\n"
+            "try:\n    set_refiner_precision(M4DepthU(levels=3, encoder_channels=(8, 8, 8)), 'bf16')\n"
+            "except ValueError as error:\n    print('refused:', error)\n")
+    env = {**__import__("os").environ, "ONEDNN_MAX_CPU_ISA": "AVX2"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "refused: precision='bf16' needs a CPU with bfloat16 convolutions" in done.stdout
+
+
+@needs_bf16_convolution
 def test_bf16_refiners_only_and_close_to_float32():
     exact = helpers.tiny_net()
     with warnings.catch_warnings():
@@ -162,6 +205,7 @@ def test_bf16_refiners_only_and_close_to_float32():
     assert refiner_precision(reduced) == "float32"
 
 
+@needs_bf16_convolution
 def test_predictor_precision():
     torch.manual_seed(0)
     net = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16))

@@ -14,6 +14,7 @@ from m4depthu.inference import writers
 from m4depthu.inference.poses import make_pose, quaternion_to_matrix, save_kitti, save_tum
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import save_network
+from m4depthu.inference.precision import onednn_has_bf16_convolution
 
 
 
@@ -214,6 +215,7 @@ def test_previews_use_the_projects_colour_maps_with_colour_bars():
     assert inspect.signature(visualization.colorize_uncertainty).parameters["cmap"].default == visualization.UNCERTAINTY_COLORMAP
 
 
+@pytest.mark.skipif(not onednn_has_bf16_convolution(), reason="this CPU has no bfloat16 convolution (AVX2 only)")
 def test_bf16_deploy_path_is_recorded_and_close(scene, tmp_path):
     import json
     import warnings

@@ -20,7 +20,7 @@ from m4depthu.data.csv_split import SplitError
 from m4depthu.data.decode import DecodeError
 from m4depthu.evaluation.plots import SampleEstimate
 from m4depthu.evaluation.protocol import EvaluationProtocol
-from m4depthu.inference.precision import set_refiner_precision
+from m4depthu.inference.precision import refiner_precision, set_refiner_precision
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 from m4depthu.model.network import M4DepthU
 from m4depthu.model.stream import DepthStream
@@ -143,6 +143,7 @@ def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metric
             raise EvaluationError(f"{key}={path}: {error}") from error
         try:
             nets.append(set_refiner_precision(net, net_precision))
+            precisions[len(nets) - 1] = refiner_precision(net)  # "auto" resolved: labels and results say which
         except ValueError as error:
             raise EvaluationError(f"{'precision' if key == 'ckpt_path' else 'compare_precision'}: {error}") from error
         run_configs.append(checkpoint["m4depthu"].get("run_config"))

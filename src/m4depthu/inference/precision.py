@@ -12,9 +12,13 @@ estimate is most sensitive (the cost volumes, see docs/fidelity.md) are exact wh
 the convolutions runs on the bf16 units (AMX / AVX512-BF16 on recent x86 CPUs) or half-precision
 tensor cores. Measured speed and accuracy cost: docs/performance.md ("Deploy path").
 
-* ``bf16``: CPU with AMX or AVX512-BF16 (elsewhere it is emulated and slower than float32:
-  a warning says so), or a GPU with bfloat16 support.
+* ``bf16``: CPU with AMX or AVX512-BF16 (on other AVX-512 CPUs it is emulated and slower than
+  float32: a warning says so; on AVX2-only CPUs oneDNN has no bfloat16 convolution at all and it
+  is refused with an error), or a GPU with bfloat16 support.
 * ``fp16``: CUDA only (float16 convolutions on CPU are not accelerated).
+* ``auto`` (opt-in, never the default: it changes the outputs): ``bf16`` on a CPU with AMX or
+  AVX512-BF16 (where it was measured to pay), ``float32`` elsewhere, GPUs included until the GPU
+  deploy path is measured. :func:`resolve_precision` says which; eval.py and predict.py record it.
 """
 
 from __future__ import annotations
@@ -26,15 +30,36 @@ import torch
 
 from m4depthu.model.network import M4DepthU
 
-PRECISIONS = ("float32", "bf16", "fp16")
+PRECISIONS = ("float32", "bf16", "fp16", "auto")
 _DTYPES = {"float32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 def precision_dtype(precision: str) -> torch.dtype:
-    """``"float32" | "bf16" | "fp16"`` -> the refiners' dtype; anything else raises ValueError."""
+    """``"float32" | "bf16" | "fp16"`` -> the refiners' dtype; anything else raises ValueError
+    (resolve ``"auto"`` first with :func:`resolve_precision`)."""
     if precision not in _DTYPES:
         raise ValueError(f"precision={precision!r}; expected one of {list(PRECISIONS)}")
     return _DTYPES[precision]
+
+
+def onednn_has_bf16_convolution() -> bool:
+    """Whether this CPU (as oneDNN sees it: ``ONEDNN_MAX_CPU_ISA`` caps it) has bfloat16
+    convolutions at all (AVX-512 BW/VL/DQ or AVX-NE-CONVERT); AVX2-only CPUs do not."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return torch.backends.mkldnn.is_available()
+
+
+def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str:
+    """``"auto"`` -> ``"bf16"`` on a CPU with AMX or AVX512-BF16 whose oneDNN has bfloat16
+    convolutions, else ``"float32"``; any other precision is returned checked."""
+    if precision != "auto":
+        precision_dtype(precision)
+        return precision
+    if torch.device(device).type == "cpu" and cpu_has_native_bf16() and onednn_has_bf16_convolution():
+        return "bf16"
+    return "float32"
 
 
 def cpu_has_native_bf16(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
@@ -54,10 +79,14 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
     converts back (a round trip through bf16/fp16 loses the low bits of the weights: reload the
     checkpoint for the exact network).
     """
-    dtype = precision_dtype(precision)
     device = next(net.parameters()).device
+    precision = resolve_precision(precision, device)
+    dtype = precision_dtype(precision)
     if precision == "fp16" and device.type == "cpu":
         raise ValueError("precision='fp16' is for CUDA devices; on a CPU use 'bf16' (AMX / AVX512-BF16) or 'float32'")
+    if precision == "bf16" and device.type == "cpu" and not onednn_has_bf16_convolution():
+        raise ValueError("precision='bf16' needs a CPU with bfloat16 convolutions (AVX-512 or AVX-NE-CONVERT); "
+                         "this one has neither (AVX2 only?): use precision=float32")
     if precision == "bf16" and device.type == "cpu" and cpu_has_native_bf16() is False:
         warnings.warn(
             "precision='bf16' on a CPU without AMX or AVX512-BF16: bfloat16 convolutions are emulated "

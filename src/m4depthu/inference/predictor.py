@@ -29,7 +29,7 @@ from m4depthu.inference.poses import (
     quaternion_to_matrix,
     relative_motion,
 )
-from m4depthu.inference.precision import set_refiner_precision
+from m4depthu.inference.precision import refiner_precision, set_refiner_precision
 from m4depthu.model.checkpoint import load_network, read_checkpoint
 from m4depthu.model.network import M4DepthU
 from m4depthu.model.stream import DepthStream
@@ -183,7 +183,7 @@ class Predictor:
             raise ValueError(f"input_size={list(size)} must be (H, W), both multiples of 2^levels = {multiple}")
         self.device = resolve_device(device)
         self.net = set_refiner_precision(net.to(self.device).eval(), precision)
-        self.precision = precision
+        self.precision = refiner_precision(self.net)  # "auto" resolved to what runs
         self.input_size: tuple[int, int] = (size[0], size[1])
         self.output_interpolation = output_interpolation
         self._stream = DepthStream(self.net, threads_for_device(cpu_threads, self.device))

@@ -32,7 +32,7 @@ from m4depthu.devices import DeviceError, resolve_device
 from m4depthu.errors import UserError, is_hydra_bookkeeping
 from m4depthu.inference import writers
 from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
-from m4depthu.inference.precision import precision_dtype
+from m4depthu.inference.precision import resolve_precision
 from m4depthu.inference.predictor import DEFAULT_INTERVAL_COVERAGE, DEFAULT_MIN_TRANSLATION, Predictor
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 
@@ -175,7 +175,7 @@ def run(cfg: DictConfig) -> Path:
             "one pose per image is needed, in the images' name order (associate by timestamp first)"
         )
     try:
-        precision_dtype(str(cfg.get("precision", "float32")))
+        resolve_precision(str(cfg.get("precision", "float32")))
     except ValueError as error:
         raise PredictError(str(error)) from error
     predictor = _load_predictor(cfg)
