@@ -50,6 +50,15 @@ def test_train_with_enforce_tags_and_no_tags_creates_nothing(tmp_path):
 
 
 @pytest.mark.slow
+def test_train_with_a_bad_cpu_threads_creates_nothing(tmp_path):
+    run_dir = tmp_path / "run"
+    result = run_script("train.py", "cpu_threads=many", f"hydra.run.dir={run_dir}", "logger=csv",
+                        f"paths.log_dir={tmp_path / 'logs'}")
+    assert_user_error(result, "train.py", "cpu_threads='many'", "auto, torch, or a positive number")
+    assert not run_dir.exists()
+
+
+@pytest.mark.slow
 def test_train_refuses_to_resume_a_network_only_checkpoint(tmp_path):
     exported = tmp_path / "net.ckpt"
     save_network(M4DepthU(levels=2), exported)

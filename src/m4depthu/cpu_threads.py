@@ -25,6 +25,8 @@ from collections.abc import Callable
 
 import torch
 
+from m4depthu.errors import UserError
+
 
 def available_cpus() -> int:
     """CPUs this process may run on (its affinity mask where the OS has one)."""
@@ -159,32 +161,45 @@ class ThreadGovernor:
             self._reference += 0.1 * (median - self._reference)
 
 
+class CpuThreadsError(UserError, ValueError):
+    """A ``cpu_threads`` value that is none of auto, torch or a positive integer."""
+
+
+def parse_cpu_threads(option: str | int | None) -> str | int:
+    """``"auto"``, ``"torch"`` (also for None) or a positive ``int``; raises :class:`CpuThreadsError`."""
+    if option is None or option in ("auto", "torch"):
+        return option or "torch"
+    try:
+        count = int(option)
+    except (TypeError, ValueError):
+        count = 0
+    if count < 1 or str(option).strip() != str(count):
+        raise CpuThreadsError(f"cpu_threads={option!r}: use auto, torch, or a positive number of threads")
+    return count
+
+
 def configure_cpu_threads(option: str | int | None) -> ThreadGovernor | None:
     """Apply a ``cpu_threads`` option: ``"auto"`` → a started :class:`ThreadGovernor` (returned),
     an integer → ``torch.set_num_threads`` (None returned), ``"torch"``/None → nothing.
 
     Raises:
-        ValueError: any other value (the message names it).
+        CpuThreadsError: any other value (the message names it).
     """
-    if option is None or option == "torch":
+    option = parse_cpu_threads(option)
+    if option == "torch":
         return None
     if option == "auto":
         return ThreadGovernor().start()
-    try:
-        count = int(option)
-    except (TypeError, ValueError):
-        count = 0
-    if count < 1 or str(option).strip() not in (str(count),):
-        raise ValueError(f"cpu_threads={option!r}: use auto, torch, or a positive number of threads")
-    torch.set_num_threads(count)
+    torch.set_num_threads(option)
     return None
 
 
 def threads_for_device(option: str | int | None, device: torch.device | str) -> ThreadGovernor | None:
     """:func:`configure_cpu_threads` where the network runs on the CPU; on a GPU only a fixed count
     is applied (the host threads only feed the GPU there, and no governor is needed)."""
+    option = parse_cpu_threads(option)
     if torch.device(device).type == "cpu":
         return configure_cpu_threads(option)
-    if option not in (None, "auto", "torch"):
-        configure_cpu_threads(option)
+    if isinstance(option, int):
+        torch.set_num_threads(option)
     return None

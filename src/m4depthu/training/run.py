@@ -14,7 +14,7 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
-from m4depthu.cpu_threads import configure_cpu_threads, threads_for_device
+from m4depthu.cpu_threads import configure_cpu_threads, parse_cpu_threads, threads_for_device
 from m4depthu.training.cpu_threads_callback import ThreadGovernorCallback
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.extras import apply_extras
@@ -100,6 +100,7 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
     """What ``python train.py`` does (see :func:`train`); the result carries the monitored
     validation metric, which train.py returns to Hydra so that a sweeper can optimise it."""
     apply_extras(cfg)  # extras.enforce_tags may refuse the run: before anything is created
+    parse_cpu_threads(cfg.get("cpu_threads", "auto"))  # likewise a bad cpu_threads
     offline_by_default()
     quiet_lightning()
     if cfg.get("keep_freed_memory", True) and _trains_on_cpu(cfg):
