@@ -8,7 +8,7 @@ processes"). The best count therefore depends on the load, which changes while a
 
 :class:`ThreadGovernor` measures instead of guessing: it times the units of work it is told about
 (streamed frames, training steps), tries the other thread counts now and then, and keeps the
-fastest. Quiet, it settles on all CPUs and its probes cost under 2 % (a probe is ``probe_length``
+fastest. Quiet, it settles on all CPUs and its probes cost under 2 % (a probe is ``window``
 units at another count every ``probe_every`` units); under load it moves to fewer threads within a
 few units. Only the thread count changes: results are the same up to floating-point summation order.
 
@@ -18,7 +18,6 @@ an integer (``torch.set_num_threads``, fixed), or ``torch`` (leave torch's own d
 
 from __future__ import annotations
 
-import os
 import statistics
 from collections import deque
 from collections.abc import Callable
@@ -26,14 +25,6 @@ from collections.abc import Callable
 import torch
 
 from m4depthu.errors import UserError
-
-
-def available_cpus() -> int:
-    """CPUs this process may run on (its affinity mask where the OS has one)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
 
 
 def candidate_counts(cpus: int) -> tuple[int, ...]:
@@ -48,9 +39,10 @@ class ThreadGovernor:
     the same kind: frames of one resolution, training steps of one batch shape).
 
     Policy: settled at one count, it compares the median of its last ``window`` units with a
-    reference: the median when that count was chosen, then a slow moving average of the medians. It probes the other counts (``window`` units each)
-    after the warm-up, when the median grows beyond ``slowdown`` x the reference (the load came),
-    and every ``probe_every`` units (the load may have gone). A probed count whose first unit takes
+    reference (the median when that count was chosen, then a slow moving average of the medians).
+    It probes the other counts (``window`` units each) after the warm-up, when the median grows
+    beyond ``slowdown`` x the reference (the load came), and every ``probe_every`` units (the load
+    may have gone). A probed count whose first unit takes
     over ``abort_ratio`` x the settled median is dropped at once, so that trying a collapsing count
     costs one unit, not ``window``. After a probe it settles at the count with the lowest median.
 
@@ -78,7 +70,7 @@ class ThreadGovernor:
         self._set_threads = set_threads
         self.current = self.counts[0]
         self._recent: dict[int, deque[float]] = {c: deque(maxlen=window) for c in self.counts}
-        self._reference: float | None = None  # median when the current count was chosen
+        self._reference: float | None = None  # see the policy above
         self._seen = 0
         self._since_probe = 0
         self._to_probe: list[int] = []
