@@ -17,7 +17,8 @@ from reference.inputs import golden_inputs
 from tests.helpers import compose_config, compose_train
 
 from m4depthu.model import M4DepthU
-from m4depthu.training.pictures import log_pictures, training_pictures
+from m4depthu.loggers import log_pictures
+from m4depthu.training.pictures import training_pictures
 from m4depthu.training.run import fit_and_test
 
 

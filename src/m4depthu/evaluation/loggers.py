@@ -13,8 +13,7 @@ from typing import Any
 import cv2
 from omegaconf import DictConfig
 
-from m4depthu.training.pictures import log_pictures
-from m4depthu.training.run import instantiate_list
+from m4depthu.loggers import instantiate_list, log_pictures
 
 _IMAGE_LOGGERS = ("WandbLogger", "TensorBoardLogger")
 

@@ -18,7 +18,8 @@ from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.model.checkpoint import checkpoint_metadata
 from m4depthu.model.network import M4DepthU
 from m4depthu.model.stream import DepthStream
-from m4depthu.training.pictures import log_pictures, training_pictures
+from m4depthu.loggers import log_pictures
+from m4depthu.training.pictures import training_pictures
 from m4depthu.uncertainty_mode import check_pairing
 
 

@@ -1,10 +1,7 @@
-"""Pictures logged during training, for any Lightning logger (wandb, TensorBoard, CSV)."""
+"""Pictures made during training (sent to the loggers by :func:`m4depthu.loggers.log_pictures`)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import cv2
 import numpy as np
 import torch
 
@@ -29,24 +26,3 @@ def training_pictures(batch: dict[str, torch.Tensor], outputs: list[list[dict[st
     )
     levels = side_by_side([colorize_depth(up(level["depth"])) for level in last])
     return {"rgb_gt_estimate_uncertainty": overview, "depth_per_level": levels}
-
-
-def log_pictures(logger, key: str, pictures: dict[str, np.ndarray], step: int) -> None:
-    """Send pictures to the run's logger; loggers without image support get PNG files."""
-    if logger is None:
-        return
-    name = type(logger).__name__
-    if name == "WandbLogger":
-        # One key per picture, as TensorBoard below: wandb shows a list of images as one gallery
-        # of a single size ("Images sizes do not match"), and these differ (4 panels, one per level).
-        for caption, picture in pictures.items():
-            logger.log_image(key=f"{key}/{caption}", images=[picture], caption=[caption], step=step)
-        return
-    if name == "TensorBoardLogger":
-        for caption, picture in pictures.items():
-            logger.experiment.add_image(f"{key}/{caption}", picture, step, dataformats="HWC")
-        return
-    folder = Path(logger.log_dir or ".") / "pictures"
-    folder.mkdir(parents=True, exist_ok=True)
-    for caption, picture in pictures.items():
-        cv2.imwrite(str(folder / f"step{step:07d}_{caption}.png"), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))

@@ -14,6 +14,7 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
+from m4depthu.loggers import instantiate_list
 from m4depthu.cpu_threads import configure_cpu_threads, parse_cpu_threads, threads_for_device
 from m4depthu.training.cpu_threads_callback import ThreadGovernorCallback
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
@@ -29,12 +30,6 @@ def offline_by_default() -> None:
     """No call may need the internet: wandb stays offline unless the user says otherwise."""
     os.environ.setdefault("WANDB_MODE", "offline")
     os.environ.setdefault("WANDB_SILENT", "true")
-
-
-def instantiate_list(section: DictConfig | None) -> list[Any]:
-    if not section:
-        return []
-    return [hydra.utils.instantiate(entry) for entry in section.values() if entry is not None and "_target_" in entry]
 
 
 def build_module(cfg: DictConfig, run_config: dict | None = None):
