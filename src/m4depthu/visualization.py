@@ -13,6 +13,7 @@ DEPTH_RANGE = (1.0, 200.0)  # metres; log scale between these, as the reference'
 DEPTH_COLORMAP = "magma_r"
 UNCERTAINTY_COLORMAP = "viridis"
 ERROR_COLORMAP = "inferno"
+COLOUR_BAR_WIDTH = 72  # pixels, the colour bars of pictures drawn without matplotlib
 
 
 def _as_numpy(x: torch.Tensor | np.ndarray) -> np.ndarray:
@@ -73,7 +74,8 @@ def side_by_side(pictures: list[np.ndarray], gap: int = 2) -> np.ndarray:
     return np.concatenate(parts, axis=1)
 
 
-def colour_bar(height: int, cmap: str, low: float, high: float, unit: str, log: bool = True, width: int = 72) -> np.ndarray:
+def colour_bar(height: int, cmap: str, low: float, high: float, unit: str, log: bool = True,
+               width: int = COLOUR_BAR_WIDTH) -> np.ndarray:
     """A vertical colour bar (height, width, 3) uint8 for ``cmap`` from ``low`` (bottom) to
     ``high`` (top), labelled with both ends and ``unit``, for pictures drawn without matplotlib."""
     import cv2
@@ -82,11 +84,10 @@ def colour_bar(height: int, cmap: str, low: float, high: float, unit: str, log: 
     bar = colorize(ramp, cmap)
     panel = np.full((max(height, 2), width, 3), 255, dtype=np.uint8)
     panel[:, : bar.shape[1]] = bar
-    fmt = (lambda v: f"{v:.3g}")  # noqa: E731
     scale = max(0.3, min(0.45, height / 400))
     x = bar.shape[1] + 3
-    cv2.putText(panel, fmt(high), (x, 12), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(panel, fmt(low), (x, max(height, 2) - 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(panel, f"{high:.3g}", (x, 12), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(panel, f"{low:.3g}", (x, max(height, 2) - 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
     label = unit + (" (log)" if log else "")
     cv2.putText(panel, label, (x, max(height, 2) // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
     return panel

@@ -19,15 +19,12 @@ import cv2
 import numpy as np
 
 from m4depthu import result_files
-from m4depthu.visualization import DEPTH_COLORMAP, UNCERTAINTY_COLORMAP, colour_bar
+from m4depthu.visualization import COLOUR_BAR_WIDTH, DEPTH_COLORMAP, UNCERTAINTY_COLORMAP, colour_bar
 from m4depthu.visualization import colorize as colorize_unit_range
 
 DEPTH_PNG_SCALE: float = 256.0
 UNCERTAINTY_PNG_SCALE: float = 256.0
 REL_UNCERTAINTY_PNG_SCALE: float = 1000.0
-# the project's colour maps (m4depthu.visualization): depth near = bright, uncertainty bright = uncertain
-
-
 
 
 def write_npy(path: str | Path, array: np.ndarray) -> Path:
@@ -118,7 +115,7 @@ def preview_panel(
         depth_rgb = np.full_like(image, 64)
         cv2.putText(depth_rgb, "first frame: no estimate", (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1)
         unc_rgb = np.full_like(image, 64)
-        depth_bar = unc_bar = np.full((rows, 72, 3), 255, dtype=np.uint8)
+        depth_bar = unc_bar = np.full((rows, COLOUR_BAR_WIDTH, 3), 255, dtype=np.uint8)
     panel = np.concatenate([image, depth_rgb, depth_bar, unc_rgb, unc_bar], axis=1)
     if height is not None and height != panel.shape[0]:
         width = max(2, int(round(panel.shape[1] * height / panel.shape[0])))
