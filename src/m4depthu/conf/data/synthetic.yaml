@@ -4,7 +4,7 @@
 # 9 flights per climate (sunny, fall): test = traj_0000/0003/0006 (6 flights), validation =
 # traj_0001/0004 held out of train_data (4 flights), training = the other 8 flights.
 # Read at 64x64 (generated at 128x128): the default run learns an informative uncertainty in
-# 1200 steps at 64x64 within ~10 CPU minutes, where 300 steps at 128x128 did not (docs/training.md).
+# 1200 steps at 64x64 within 10-12 CPU minutes, where 300 steps at 128x128 did not (docs/training.md).
 # The CPU presets (experiment=cpu_*) read it at 128x128.
 _target_: m4depthu.data.datamodule.M4DepthDataModule
 kind: midair
@@ -23,8 +23,8 @@ db_seq_len: 8
 batch_size: 3
 num_workers: 0   # on a 2-core CPU, loader workers only compete with the training threads
 # Horizontal flips + colour jitter only (docs/training.md "Augmentation that keeps the cues"): the
-# 8 training flights are fitted far better than the held-out ones are predicted (train AbsRel
-# 0.16-0.24 vs validation 0.35-0.70 at step 1200), and these two double the data without removing
+# 8 training flights are fitted far better than the held-out ones are predicted (AbsRel by position,
+# step 1200: training flights 0.13-0.28, validation flights 0.27-0.82), and these two double the data without removing
 # the cues a short run learns first. The reference's vertical flips, transposes and colour
 # inversion kept a 300-step run from learning.
 augment: true
