@@ -110,3 +110,25 @@ def test_noisy_units_do_not_turn_into_probes():
         governor.observe(LOADED[applied[-1]] * rng.uniform(0.6, 1.4))
     reasons = [why for _, _, why in governor.history]
     assert reasons.count("slowdown") <= 1 and governor.current == 1
+
+
+def test_depth_stream_reports_continuation_frames_only():
+    from tests.helpers import tiny_net
+    from m4depthu.model.stream import DepthStream
+
+    class Recorder:
+        def __init__(self):
+            self.seconds = []
+
+        def observe(self, seconds):
+            self.seconds.append(seconds)
+
+    recorder = Recorder()
+    stream = DepthStream(tiny_net(), recorder)
+    frame = {"image": torch.rand(1, 3, 64, 64), "rotation": torch.tensor([[1.0, 0.0, 0.0, 0.0]]),
+             "translation": torch.tensor([[0.0, 0.0, 0.5]]), "focal": torch.tensor([[32.0, 32.0]]),
+             "principal": torch.tensor([[32.0, 32.0]])}
+    with torch.inference_mode():
+        for t in range(5):
+            stream.step({**frame, "new_traj": t in (0, 3)})
+    assert len(recorder.seconds) == 3 and all(s > 0 for s in recorder.seconds)  # frames 1, 2 and 4

@@ -60,12 +60,12 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     if not dataset_name:
         raise EvaluationError("cannot tell the protocol rules: set dataset_name (e.g. midair, kitti, tartanair)")
     models = load_models(cfg, device, dataset_name, metrics_device)
-    # The first model's frames are the governor's units (one kind of work: a compared model may
-    # cost more or less per frame); the thread count it picks applies to every model.
-    models[0].stream.governor = governor
     output_dir = Path(cfg.paths.output_dir)
     if cfg.get("calibrate"):
         models = calibrate_models(models, cfg, device, dataset_name, output_dir, metrics_device)
+    # The first model's frames are the governor's units (one kind of work: a compared model may
+    # cost more or less per frame); the thread count it picks applies to every model.
+    models[0].stream.governor = governor
     datamodule = build_test_dataset(cfg.data)
     dataset = datamodule.test_dataset
     height, width = dataset.source.size

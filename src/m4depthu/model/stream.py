@@ -71,7 +71,8 @@ class DepthStream:
     """
 
     def __init__(self, net: M4DepthU, governor: ThreadGovernor | None = None) -> None:
-        """``governor``: a CPU thread governor (``m4depthu.cpu_threads``) told the time of every frame."""
+        """``governor``: a CPU thread governor (``m4depthu.cpu_threads``) told the time of every
+        continuation frame."""
         self.net = net
         self.state: StreamingState | None = None
         self.governor = governor
@@ -89,7 +90,7 @@ class DepthStream:
         new_traj = self.starts_trajectory(frame)
         started = time.perf_counter()
         outputs, state = self.net.step(*(frame[k] for k in FRAME_KEYS), new_traj, None if new_traj else self.state)
-        if self.governor is not None:
+        if self.governor is not None and not new_traj:  # a trajectory's first frame is another kind of work
             self.governor.observe(time.perf_counter() - started)
         return outputs, new_traj, state
 
