@@ -78,6 +78,9 @@ class CalibrationMetrics(Metric):
         self.edges = edges
         self.curve_half_widths = [laplace_half_width(p) for p in CURVE_LEVELS]
         self.nominal_half_widths = [laplace_half_width(p) for p in NOMINAL_COVERAGES]
+        # Built once, moved with the metric (.to(device)); not part of its state_dict.
+        self.register_buffer("curve_half_width_table", torch.tensor(self.curve_half_widths, dtype=torch.float64), persistent=False)
+        self.register_buffer("depth_inner_edges", torch.tensor(edges[1:-1], dtype=torch.float64), persistent=False)
         zeros = lambda *shape: torch.zeros(*shape, dtype=torch.float64)  # noqa: E731
         self.add_state("count", default=zeros(()), dist_reduce_fx="sum")
         self.add_state("nll_sum", default=zeros(()), dist_reduce_fx="sum")
@@ -116,9 +119,8 @@ class CalibrationMetrics(Metric):
         finite = torch.isfinite(nll)
         self.nll_sum += nll[finite].sum()
         self.nll_count += finite.sum()
-        curve = torch.tensor(self.curve_half_widths, dtype=torch.float64, device=g.device)
-        self.curve_inside += (magnitude[:, None] <= curve[None, :]).sum(0)
-        bins = torch.bucketize(g, torch.tensor(self.edges[1:-1], dtype=torch.float64, device=g.device))
+        self.curve_inside += (magnitude[:, None] <= self.curve_half_width_table.to(g.device)[None, :]).sum(0)
+        bins = torch.bucketize(g, self.depth_inner_edges.to(g.device))
         self.range_count += torch.bincount(bins, minlength=len(self.edges) - 1).double()
         for k, (p, half) in enumerate(zip(NOMINAL_COVERAGES, self.nominal_half_widths)):
             inside = magnitude <= half
