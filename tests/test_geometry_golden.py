@@ -29,6 +29,19 @@ def test_rotation_matrix(g, motion):
     np.testing.assert_allclose(rot.numpy(), g["rotmat"], **REL)
 
 
+def test_geometry_takes_the_rotation_as_quaternion_or_matrix(g, motion):
+    rot, trans, f, c = motion
+    matrix = G.as_rotation_matrix(rot)
+    torch.testing.assert_close(matrix, G.quaternion_to_rotation_matrix(rot), rtol=0, atol=0)
+    assert G.as_rotation_matrix(matrix) is matrix
+    depth = nchw(g["depth"])
+    for a, b in zip(G.virtual_camera(6, 8, rot, trans, f, c), G.virtual_camera(6, 8, matrix, trans, f, c)):
+        assert torch.equal(a, b)
+    assert torch.equal(G.reprojection_flow(depth, rot, trans, f, c), G.reprojection_flow(depth, matrix, trans, f, c))
+    with pytest.raises(ValueError, match=r"\(\.\.\., 4\) quaternions.*got shape \(2, 3\)"):
+        G.as_rotation_matrix(torch.zeros(2, 3))
+
+
 def test_depth_to_parallax(g, motion):
     para = G.depth_to_parallax(nchw(g["depth"]), *motion)
     np.testing.assert_allclose(to_nhwc(para), g["d2p_para"], rtol=1e-5, atol=1e-7)
@@ -108,6 +121,19 @@ def test_legacy_bilinear_upsampling(g):
     np.testing.assert_allclose(to_nhwc(out), g["legacy_bilinear_up_16_to_32"], **REL)
     row = G.upsample_legacy_bilinear(torch.tensor([[[[0.0, 2.0, 4.0]]]]), (1, 6))
     torch.testing.assert_close(row.flatten(), torch.tensor([0.0, 1.0, 2.0, 3.0, 4.0, 4.0]))
+
+
+@pytest.mark.parametrize("shape", [(2, 7, 1, 1), (3, 4, 2, 3), (1, 1, 5, 8), (2, 3, 16, 16)])
+def test_the_x2_legacy_upsampling_equals_the_indexed_formulation_bit_for_bit(shape):
+    """The decoder's x2 case skips the index tensors; its values are those of the general path."""
+    from m4depthu.geometry.resize import _upsample_legacy_indexed
+
+    x = torch.randn(shape, generator=torch.Generator().manual_seed(0)) * 100
+    size = (2 * shape[-2], 2 * shape[-1])
+    assert torch.equal(G.upsample_legacy_bilinear(x, size), _upsample_legacy_indexed(x, size))
+    # other factors take the general path (3 -> 5 is not x2)
+    odd = G.upsample_legacy_bilinear(torch.tensor([[[[0.0, 2.0, 4.0]]]]), (1, 5))
+    torch.testing.assert_close(odd.flatten(), torch.tensor([0.0, 1.2, 2.4, 3.6, 4.0]))
 
 
 def test_tf2_resizes(g):

@@ -86,6 +86,28 @@ def test_state_dict_round_trip_continues_identically():
     torch.testing.assert_close(w.detach(), full[-1], rtol=0, atol=0)
 
 
+def test_parameters_with_different_step_counts_and_dtypes_each_follow_their_own_keras_steps():
+    """The update is bucketed by (device, dtype, step count): a parameter that missed a step (no
+    gradient) must keep its own bias correction, and float32 and float64 tensors their own dtype."""
+    grads_a = [0.5, -0.25, 0.125, 1e-7]
+    grads_b = [2e-7, None, -1e-7, 0.3]  # no gradient at step 2: its step count falls behind
+    a = torch.nn.Parameter(torch.tensor([1.0], dtype=torch.float64))
+    b = torch.nn.Parameter(torch.tensor([-2.0], dtype=torch.float64))
+    c = torch.nn.Parameter(torch.tensor([0.5, 0.25], dtype=torch.float32))
+    opt = KerasAdam([a, b, c], lr=1e-3)
+    for ga, gb in zip(grads_a, grads_b):
+        a.grad = torch.tensor([ga], dtype=torch.float64)
+        b.grad = None if gb is None else torch.tensor([gb], dtype=torch.float64)
+        c.grad = torch.tensor([ga, -ga], dtype=torch.float32)
+        opt.step()
+    assert int(opt.state[a]["step"]) == 4 and int(opt.state[b]["step"]) == 3
+    assert a.item() == pytest.approx(keras_reference(1.0, grads_a, lr=1e-3)[-1], abs=1e-15)
+    assert b.item() == pytest.approx(keras_reference(-2.0, [g for g in grads_b if g is not None], lr=1e-3)[-1], abs=1e-15)
+    assert c.dtype == torch.float32
+    expected_c = [keras_reference(0.5, grads_a, lr=1e-3)[-1], keras_reference(0.25, [-g for g in grads_a], lr=1e-3)[-1]]
+    torch.testing.assert_close(c.detach(), torch.tensor(expected_c, dtype=torch.float32), rtol=1e-6, atol=1e-7)
+
+
 def test_bad_hyperparameters_are_refused():
     w = torch.nn.Parameter(torch.zeros(1))
     with pytest.raises(ValueError, match="lr"):

@@ -19,6 +19,7 @@ from m4depthu.geometry.parallax import (
 )
 from m4depthu.geometry.resize import downscale_sparse, resize_bilinear, resize_nearest, upsample_legacy_bilinear
 from m4depthu.geometry.rotation import (
+    as_rotation_matrix,
     quaternion_conjugate,
     quaternion_from_euler_zyx,
     quaternion_multiply,
@@ -30,6 +31,7 @@ from m4depthu.geometry.warp import bilinear_sample, dense_image_warp, reproject,
 
 __all__ = [
     "UNCERTAINTY_MODES",
+    "as_rotation_matrix",
     "DepthEstimate",
     "ParallaxEstimate",
     "VirtualCamera",

@@ -8,7 +8,8 @@ fy ty - tz j_V)`` and ``s = |delta|``, a point at depth z appears in the previou
 ``(i_V, j_V) + rho * delta / s`` where the parallax is ``rho = s / (z z_V + tz)`` pixels, hence
 ``z = a / rho + c`` with ``a = s / z_V`` and ``c = -tz / z_V``.
 
-Shapes: maps (B, 1, H, W); rotation (B, 4) quaternion (w, x, y, z) current -> previous;
+Shapes: maps (B, 1, H, W); rotation (B, 4) quaternion (w, x, y, z) current -> previous, or its
+(B, 3, 3) matrix (``as_rotation_matrix``);
 translation (B, 3) metres (current centre in the previous camera frame); focal (B, 2) and
 principal (B, 2) in pixels of the map. Depth in metres, parallax in pixels of the map.
 """
@@ -21,7 +22,7 @@ from typing import NamedTuple
 import torch
 
 from m4depthu.geometry.camera import pixel_offsets
-from m4depthu.geometry.rotation import quaternion_to_rotation_matrix
+from m4depthu.geometry.rotation import as_rotation_matrix
 from m4depthu.uncertainty_mode import UNCERTAINTY_MODES, UncertaintyMode  # noqa: F401 - UNCERTAINTY_MODES re-exported
 
 
@@ -50,7 +51,7 @@ def virtual_camera(
     u, v = pixel_offsets(height, width, principal, dtype=focal.dtype)
     fx = focal[:, 0].view(-1, 1, 1, 1)
     fy = focal[:, 1].view(-1, 1, 1, 1)
-    rmat = quaternion_to_rotation_matrix(rotation).view(-1, 3, 3, 1, 1, 1)
+    rmat = as_rotation_matrix(rotation).reshape(-1, 3, 3, 1, 1, 1)
     px, py = u / fx, v / fy
     rx = rmat[:, 0, 0] * px + rmat[:, 0, 1] * py + rmat[:, 0, 2]
     ry = rmat[:, 1, 0] * px + rmat[:, 1, 1] * py + rmat[:, 1, 2]

@@ -33,12 +33,30 @@ def _legacy_axis(in_size: int, out_size: int, device: torch.device, dtype: torch
     return lower, upper, weight
 
 
+def _upsample_legacy_x2(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """The legacy bilinear x2 along ``dim`` without index tensors (the decoder's case, ~3x fewer
+    operators): even outputs are the inputs, odd ones ``a_i + (a_{i+1} - a_i) * 0.5`` with the
+    last input repeated, the values of the general path (whose even weight is exactly 0)."""
+    n = x.shape[dim]
+    following = torch.cat([x.narrow(dim, 1, n - 1), x.narrow(dim, n - 1, 1)], dim) if n > 1 else x
+    odd = x + (following - x) * 0.5
+    dim = dim % x.dim()
+    return torch.stack([x, odd], dim + 1).flatten(dim, dim + 1)
+
+
 def upsample_legacy_bilinear(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """TF1 legacy bilinear resize of (B, C, H, W) to ``size`` (``half_pixel_centers=False``).
 
     Output index j samples the input at ``j * in / out``; the upper neighbour is clamped to the
     last row/column. For x2 along one axis: ``[a0, (a0+a1)/2, a1, ..., a_{n-1}, a_{n-1}]``.
     """
+    if tuple(size) == (2 * x.shape[-2], 2 * x.shape[-1]):
+        return _upsample_legacy_x2(_upsample_legacy_x2(x, -2), -1)
+    return _upsample_legacy_indexed(x, size)
+
+
+def _upsample_legacy_indexed(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """``upsample_legacy_bilinear`` for any size, with gathered neighbours and weights."""
     out_h, out_w = size
     r0, r1, wr = _legacy_axis(x.shape[-2], out_h, x.device, x.dtype)
     c0, c1, wc = _legacy_axis(x.shape[-1], out_w, x.device, x.dtype)

@@ -27,6 +27,17 @@ def quaternion_to_rotation_matrix(quaternion: torch.Tensor) -> torch.Tensor:
     return torch.stack(rows, -2)
 
 
+def as_rotation_matrix(rotation: torch.Tensor) -> torch.Tensor:
+    """A rotation given as a (..., 4) quaternion (w, x, y, z) or already as its (..., 3, 3) matrix,
+    as the (..., 3, 3) matrix. The geometry functions accept both, so that a caller that applies
+    one rotation at several map sizes converts it once."""
+    if rotation.shape[-2:] == (3, 3):
+        return rotation
+    if rotation.shape[-1] != 4:
+        raise ValueError(f"rotation must be (..., 4) quaternions (w, x, y, z) or (..., 3, 3) matrices, got shape {tuple(rotation.shape)}")
+    return quaternion_to_rotation_matrix(rotation)
+
+
 def quaternion_multiply(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
     """Hamilton product ``q1 ⊗ q2`` (apply q2 first, then q1), both (..., 4) as (w, x, y, z)."""
     w1, x1, y1, z1 = q1.unbind(-1)

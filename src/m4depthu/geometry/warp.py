@@ -10,7 +10,7 @@ import torch
 import torch.nn.functional as F
 
 from m4depthu.geometry.camera import pixel_offsets
-from m4depthu.geometry.rotation import quaternion_to_rotation_matrix
+from m4depthu.geometry.rotation import as_rotation_matrix
 
 
 def _normalise(coordinate: torch.Tensor, size: int) -> torch.Tensor:
@@ -66,7 +66,8 @@ def reprojection_flow(
 
     Args:
         depth: (B, 1, H, W) depth of the current pixels in metres.
-        rotation: (B, 4) quaternion (w, x, y, z) current -> previous; translation (B, 3) metres;
+        rotation: (B, 4) quaternion (w, x, y, z) current -> previous, or its (B, 3, 3) matrix;
+            translation (B, 3) metres;
         focal, principal: (B, 2) in pixels of the map. ``X_prev = R X_curr + t``; points behind
         the previous camera are not masked.
     """
@@ -74,7 +75,7 @@ def reprojection_flow(
     fx = focal[:, 0].view(-1, 1, 1, 1)
     fy = focal[:, 1].view(-1, 1, 1, 1)
     x, y = u / fx * depth, v / fy * depth
-    rmat = quaternion_to_rotation_matrix(rotation).view(-1, 3, 3, 1, 1, 1)
+    rmat = as_rotation_matrix(rotation).reshape(-1, 3, 3, 1, 1, 1)
     t = translation.view(-1, 3, 1, 1, 1)
     xp = rmat[:, 0, 0] * x + rmat[:, 0, 1] * y + rmat[:, 0, 2] * depth + t[:, 0]
     yp = rmat[:, 1, 0] * x + rmat[:, 1, 1] * y + rmat[:, 1, 2] * depth + t[:, 1]

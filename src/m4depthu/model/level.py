@@ -94,13 +94,10 @@ class DecoderLevel(nn.Module):
                 "depth": ones * FIRST_FRAME_DEPTH,
                 "other": like.new_zeros(batch, MEMORY_CHANNELS, height, width),
             }
-        size = (height, width)
-        return {
-            "para": upsample_legacy_bilinear(coarser["para"], size) * 2.0,
-            "uncertainty_para": upsample_legacy_bilinear(coarser["uncertainty_para"], size) * 2.0,
-            "depth": upsample_legacy_bilinear(coarser["depth"], size),
-            "other": upsample_legacy_bilinear(coarser["other"], size),
-        }
+        # One resize for the four maps (the resize is per channel, so the values are those of four).
+        stacked = torch.cat([coarser["para"], coarser["uncertainty_para"], coarser["depth"], coarser["other"]], dim=1)
+        para, uncertainty_para, depth, other = upsample_legacy_bilinear(stacked, (height, width)).split([1, 1, 1, MEMORY_CHANNELS], dim=1)
+        return {"para": para * 2.0, "uncertainty_para": uncertainty_para * 2.0, "depth": depth, "other": other}
 
     def _outputs(self, para, uncertainty_para, other, camera, motion) -> dict[str, torch.Tensor]:
         if self.mode == UncertaintyMode.RELATIVE:
@@ -142,7 +139,8 @@ class DecoderLevel(nn.Module):
             coarser: output dict of the coarser level (None at the coarsest level).
             previous_depth, previous_uncertainty: (B, 1, h, w) this level's depth (metres) and
                 recurrent uncertainty (``recurrent_depth_uncertainty``) at t-1, or None.
-            rotation (B, 4), translation (B, 3): motion t-1 -> t; focal, principal (B, 2): this
+            rotation (B, 4) quaternion or (B, 3, 3) matrix, translation (B, 3): motion t-1 -> t;
+                focal, principal (B, 2): this
                 level's intrinsics (f / 2^l, c / 2^l).
         """
         motion = (rotation, translation, focal, principal)

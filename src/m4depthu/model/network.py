@@ -18,6 +18,7 @@ from torch import nn
 
 from m4depthu.geometry.camera import level_intrinsics
 from m4depthu.geometry.resize import resize_nearest
+from m4depthu.geometry.rotation import as_rotation_matrix
 from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.model.encoder import DEFAULT_ENCODER_CHANNELS, FeaturePyramidEncoder
 from m4depthu.model.feature_groups import feature_groups_for_level, normalize_feature_groups
@@ -138,6 +139,7 @@ class M4DepthU(nn.Module):
     ) -> LevelOutputs:
         outputs: list[dict[str, torch.Tensor] | None] = [None] * self.config.levels
         coarser = None
+        rotation = as_rotation_matrix(rotation)  # once per frame, not at every level
         for index in reversed(range(self.config.levels)):
             level_focal, level_principal = level_intrinsics(focal, principal, index + 1)
             state = previous[index] if previous is not None else None

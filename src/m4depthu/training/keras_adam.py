@@ -50,7 +50,10 @@ class KerasAdam(torch.optim.Optimizer):
             with torch.enable_grad():
                 loss = closure()
         for group in self.param_groups:
-            beta1, beta2 = group["betas"]
+            # One update per (device, dtype, step count) bucket with torch's _foreach_ kernels: a
+            # per-parameter loop issues ~7 small operators per tensor (~1,000 per step for M4Depth),
+            # which dominates on a CPU; the per-element arithmetic is the same.
+            buckets: dict[tuple, list[torch.Tensor]] = {}
             for param in group["params"]:
                 if param.grad is None:
                     continue
@@ -62,11 +65,20 @@ class KerasAdam(torch.optim.Optimizer):
                     state["exp_avg"] = torch.zeros_like(param, memory_format=torch.preserve_format)
                     state["exp_avg_sq"] = torch.zeros_like(param, memory_format=torch.preserve_format)
                 state["step"] += 1
-                t = float(state["step"])
-                grad, exp_avg, exp_avg_sq = param.grad, state["exp_avg"], state["exp_avg_sq"]
-                exp_avg.lerp_(grad, 1.0 - beta1)
-                exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1.0 - beta2)
-                step_size = group["lr"] * math.sqrt(1.0 - beta2 ** t) / (1.0 - beta1 ** t)
-                denominator = exp_avg_sq.sqrt().add_(group["eps"])
-                param.addcdiv_(exp_avg, denominator, value=-step_size)
+                buckets.setdefault((param.device, param.dtype, float(state["step"])), []).append(param)
+            for (_, _, t), params in buckets.items():
+                self._update(params, group, t)
         return loss
+
+    def _update(self, params: list[torch.Tensor], group: dict, t: float) -> None:
+        beta1, beta2 = group["betas"]
+        grads = [p.grad for p in params]
+        exp_avgs = [self.state[p]["exp_avg"] for p in params]
+        exp_avg_sqs = [self.state[p]["exp_avg_sq"] for p in params]
+        torch._foreach_lerp_(exp_avgs, grads, 1.0 - beta1)
+        torch._foreach_mul_(exp_avg_sqs, beta2)
+        torch._foreach_addcmul_(exp_avg_sqs, grads, grads, value=1.0 - beta2)
+        step_size = group["lr"] * math.sqrt(1.0 - beta2**t) / (1.0 - beta1**t)
+        denominators = torch._foreach_sqrt(exp_avg_sqs)
+        torch._foreach_add_(denominators, group["eps"])
+        torch._foreach_addcdiv_(params, exp_avgs, denominators, value=-step_size)
