@@ -38,10 +38,13 @@ def test_straight_through_gradient_points_back_into_the_range():
     assert depth.grad.item() > 0  # gradient descent lowers the far prediction
 
 
-def test_only_the_default_run_uses_it():
-    assert compose_config("train").loss.straight_through_clip is True
-    assert compose_config("train", ["experiment=cpu_urho"]).loss.straight_through_clip is False
+def test_only_the_synthetic_recipes_use_it():
+    """The default run and the CPU presets (its recipe, longer) use it; the paper's recipe does not."""
+    for overrides in ([], ["experiment=cpu_urho"], ["experiment=cpu_uz"]):
+        cfg = compose_config("train", overrides)
+        assert cfg.loss.straight_through_clip is True, overrides
+        assert cfg.data.image_size == [64, 64], overrides
+    assert compose_config("train", ["experiment=cpu_uz"]).trainer.max_steps == 3000
+    assert compose_config("train", ["experiment=cpu_uz"]).model.scheduler.total_steps == 3000  # the decay spans the run
     assert compose_config("train", ["experiment=paper_midair_urho"]).loss.straight_through_clip is False
     assert compose_config("train", ["data=midair"]).loss.straight_through_clip is False
-    assert compose_config("train").data.image_size == [64, 64]
-    assert compose_config("train", ["experiment=cpu_uz"]).data.image_size == [128, 128]

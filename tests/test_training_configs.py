@@ -184,6 +184,7 @@ def test_default_run_augments_with_flips_and_colour_only_and_presets_do_not():
     draws = [draw_augmentation(flags, rng, square=True) for _ in range(200)]
     assert 60 < sum(d.horizontal_flip for d in draws) < 140 and all(d.color for d in draws)
     assert not any(d.vertical_flip or d.transpose or d.invert for d in draws)  # the cues a short run needs
-    for preset in ("cpu_urho", "cpu_uz"):  # measured without augmentation (docs/training.md)
-        assert compose_config("train", [f"experiment={preset}"]).data.augment is False
+    for preset in ("cpu_urho", "cpu_uz"):  # the default run's recipe, longer (docs/training.md)
+        preset_cfg = compose_config("train", [f"experiment={preset}"])
+        assert preset_cfg.data.augment is True and dict(preset_cfg.data.augmentations) == dict(cfg.data.augmentations)
     assert compose_config("train", ["experiment=paper_midair_urho"]).data.augmentations is None  # the reference's set

@@ -140,8 +140,7 @@ class DecoderLevel(nn.Module):
             previous_depth, previous_uncertainty: (B, 1, h, w) this level's depth (metres) and
                 recurrent uncertainty (``recurrent_depth_uncertainty``) at t-1, or None.
             rotation (B, 4) quaternion or (B, 3, 3) matrix, translation (B, 3): motion t-1 -> t;
-                focal, principal (B, 2): this
-                level's intrinsics (f / 2^l, c / 2^l).
+                focal, principal (B, 2): this level's intrinsics (f / 2^l, c / 2^l).
         """
         motion = (rotation, translation, focal, principal)
         priors = self._upsampled_priors(coarser, features)

@@ -1,28 +1,18 @@
 # @package _global_
 # The longer CPU recipe on the synthetic flights (base of experiment=cpu_urho / cpu_uz; same data,
-# budget and seed for both strategies). Deviates from the paper like the default run does
-# (peak lr 1e-3, warm-up + cosine decay: docs/training.md), only longer and without augmentation:
-# 800 steps of batch 3 at 128x128 (the default run reads the flights at 64x64), 15-30 min on 2 CPU
-# cores (docs/training.md), validation every 200 steps.
+# budget and seed for both strategies): the default run's recipe (data/synthetic.yaml and
+# schedule/synthetic.yaml: 64x64, horizontal flips + colour, straight-through depth clip, peak lr
+# 1e-3 with warm-up and cosine decay; each deviation from the paper measured in docs/training.md),
+# 2.5x longer: 3000 steps of batch 3, validation every 300 steps.
+# Until 2026-12-15 these presets read the flights at 128x128 without augmentation for 800 steps
+# (about the same CPU time): U_rho's depth stayed at AbsRel 0.40-0.49 (docs/training.md, history).
 defaults:
   - override /data: synthetic
-  - override /model/scheduler: warmup_cosine
 
 task_name: cpu_synthetic
 tags: [cpu, synthetic]
-data:
-  image_size: [128, 128]
-  augment: false  # as these presets were measured (docs/training.md); the default run augments
-loss:
-  straight_through_clip: false  # as these presets were measured (docs/training.md); the default run turns it on
 trainer:
-  max_steps: 800
-  val_check_interval: 200
+  max_steps: 3000
+  val_check_interval: 300
   log_every_n_steps: 10
-model:
-  optimizer:
-    lr: 1.0e-3
-  scheduler:
-    warmup_steps: 30
-    final_factor: 0.05
 test_baselines: true
