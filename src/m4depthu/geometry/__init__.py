@@ -31,10 +31,10 @@ from m4depthu.geometry.warp import bilinear_sample, dense_image_warp, reproject,
 
 __all__ = [
     "UNCERTAINTY_MODES",
-    "as_rotation_matrix",
     "DepthEstimate",
     "ParallaxEstimate",
     "VirtualCamera",
+    "as_rotation_matrix",
     "bilinear_sample",
     "dense_image_warp",
     "depth_to_parallax",
