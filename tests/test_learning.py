@@ -40,7 +40,7 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
     to held-out flights is measured by the default run (README)."""
     # The recipe this test was measured with (the default run's until 2026-12-15): its warm-up +
     # cosine schedule spans 300 steps (of which 200 run below) and the reference's hard depth clip.
-    # The default run's 1200-step schedule would leave the lr near its peak at step 200.
+    # The default run's 800-step schedule would leave the lr near its peak at step 200.
     cfg = compose_train(tmp_path, "data.batch_size=3", "model.optimizer.lr=3e-4", "data.augment=false",
                         "data.val_split=null", "trainer.max_steps=300", "loss.straight_through_clip=false")
     L.seed_everything(0)

@@ -4,8 +4,8 @@
 # 9 flights per climate (sunny, fall): test = traj_0000/0003/0006 (6 flights), validation =
 # traj_0001/0004 held out of train_data (4 flights), training = the other 8 flights.
 # Read at 64x64 (generated at 128x128): the default run learns an informative uncertainty in
-# 1200 steps at 64x64 in 10-14 CPU minutes (the VM's speed varies), where 300 steps at 128x128 did not
-# (docs/training.md). The CPU presets (experiment=cpu_*) read it at 64x64 too, for 3000 steps.
+# 800 steps at 64x64 in about 10 CPU minutes (10.3 on a VM at 0.6 s per step; the VMs' speed
+# varies), where 300 steps at 128x128 did not (docs/training.md). The CPU presets (experiment=cpu_*) read it at 64x64 too, for 3000 steps.
 _target_: m4depthu.data.datamodule.M4DepthDataModule
 kind: midair
 root: ${paths.cache_dir}/synthetic
@@ -24,7 +24,7 @@ batch_size: 3
 num_workers: 0   # on a 2-core CPU, loader workers only compete with the training threads
 # Horizontal flips + colour jitter only (docs/training.md "Augmentation that keeps the cues"): the
 # 8 training flights are fitted far better than the held-out ones are predicted (AbsRel by position,
-# step 1200: training flights 0.13-0.28, validation flights 0.27-0.82), and these two double the data without removing
+# 1200-step recipe: training flights 0.13-0.28, validation flights 0.27-0.82), and these two double the data without removing
 # the cues a short run learns first. The reference's vertical flips, transposes and colour
 # inversion kept a 300-step run from learning.
 augment: true

@@ -1,14 +1,14 @@
 # @package _global_
-# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, 10-12 minutes: docs/training.md). It
+# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, about 10 minutes: docs/training.md). It
 # deviates from the paper's on purpose, each change measured in docs/training.md ("Why it learns slowly"):
-# peak lr 1e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant) and horizontal
+# peak lr 2e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant) and horizontal
 # flips + colour only (data/synthetic.yaml: vertical flips/transposes/colour inversion kept 300 steps
 # from learning).
-# 1200 steps at 64x64 rather than 300 at 128x128 (the same CPU time): the uncertainty is the slow
-# part, and only the longer run made all three AuSE fall below 0.8x a random ordering's.
+# 800 steps at 64x64 with peak lr 2e-3: on 3 seeds better depth and all three AuSE below 0.8x a random
+# ordering's, where 1200 steps at lr 1e-3 (1.5x the time) left seed 1's AuSE_Delta at 0.85x.
 trainer:
-  max_steps: 1200
-  val_check_interval: 300
+  max_steps: 800
+  val_check_interval: 200
   log_every_n_steps: 5
 loss:
   # Straight-through gradient of the depth clip: with the reference's hard clip, 1 of 3 seeds of the
@@ -16,7 +16,7 @@ loss:
   straight_through_clip: true
 model:
   optimizer:
-    lr: 1.0e-3
+    lr: 2.0e-3
   scheduler:  # = model/scheduler/warmup_cosine.yaml (a group override is not possible from here)
     _target_: m4depthu.training.lr_schedule.warmup_cosine
     _partial_: true
