@@ -1,24 +1,28 @@
-"""The bf16 deploy path against the exact float32 path: speed and accuracy cost, e.g.
+"""A reduced-precision deploy path (bf16, int8, fp16) against the exact float32 path: speed and accuracy cost, e.g.
 
     python bench/bench_deploy_bf16.py --checkpoints outputs/.../last.ckpt [more.ckpt ...]
     python bench/bench_deploy_bf16.py --threads 1 --name deploy_bf16_1thread --skip-accuracy
+    python bench/bench_deploy_bf16.py --precision int8 --name deploy_int8 --checkpoints X.ckpt
+    ONEDNN_MAX_CPU_ISA=AVX512_CORE_VNNI python bench/bench_deploy_bf16.py --precision int8 --skip-accuracy ...
     python bench/bench_deploy_bf16.py --device cuda --precision fp16 --skip-accuracy   # GPU
 
 Speed: streaming inference (batch 1) at each --sizes, random weights (seed 0), one float32 and one
-bf16-refiner network (``m4depthu.inference.precision``) fed interleaved frames (each with its own
-state), so a change of machine load hits both alike; median / p10 / p90 ms per continuation frame.
+reduced-precision network (``m4depthu.inference.precision``) fed interleaved frames (each with its
+own state), so a change of machine load hits both alike; median / p10 / p90 ms per continuation
+frame. int8 streams its calibration frames (exact float32) before the timed ones.
 
 Accuracy: for each checkpoint, eval.py's own code (``m4depthu.evaluation.run.evaluate``) streams
 the synthetic test set (data=synthetic, generated on first use) through the float32 network and
-through the same checkpoint with bf16 refiners (``compare_precision=bf16``), on the same frames;
+through the same checkpoint in --precision (``compare_precision=...``), on the same frames;
 the JSON and the table give both metric rows and the relative change of every metric.
-Writes bench/results/<--name>.json.
+Writes bench/results/<--name>.json; prints the CPU model, its flags and oneDNN's ISA cap.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import os
 import time
 from pathlib import Path
 
@@ -28,6 +32,7 @@ from hydra import compose, initialize_config_dir
 import bench_common as bc
 from bench_inference import Streamer, build
 from m4depthu.evaluation.run import evaluate
+from m4depthu.inference.int8 import DEFAULT_CALIBRATION_CALLS
 from m4depthu.inference.precision import set_refiner_precision
 
 REPO = Path(__file__).resolve().parents[1]
@@ -38,9 +43,9 @@ def speed(height: int, width: int, frames: int, device: str = "cpu", precision: 
     exact = build(device)
     reduced = set_refiner_precision(copy.deepcopy(exact), precision)
     streams = {"float32": Streamer(exact, height, width, device), precision: Streamer(reduced, height, width, device)}
-    for s in streams.values():  # warm-up: the first frame (prior only) and one continuation frame
-        s()
-        s()
+    for name, s in streams.items():  # warm-up: the first frame (prior only), one continuation frame
+        for _ in range(2 + (DEFAULT_CALIBRATION_CALLS if name == "int8" else 0)):  # (int8: + its calibration)
+            s()
     samples: dict[str, list[float]] = {name: [] for name in streams}
     for _ in range(frames):
         for name, s in streams.items():
@@ -50,10 +55,10 @@ def speed(height: int, width: int, frames: int, device: str = "cpu", precision: 
             "speedup_median": result["float32"]["median"] / result[precision]["median"], "load_average": bc.load_average()}
 
 
-def accuracy(checkpoint: Path, output_dir: Path) -> dict:
+def accuracy(checkpoint: Path, output_dir: Path, precision: str = "bf16") -> dict:
     overrides = [
         f"paths.cache_dir={REPO / 'data_cache'}", "data=synthetic", f"ckpt_path={checkpoint}", f"compare_ckpt_path={checkpoint}",
-        "compare_precision=bf16", "progress=false", "plots=false", "num_samples=0", f"paths.output_dir={output_dir}",
+        f"compare_precision={precision}", "progress=false", "plots=false", "num_samples=0", f"paths.output_dir={output_dir}",
     ]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = compose("eval", overrides=overrides)
@@ -62,7 +67,7 @@ def accuracy(checkpoint: Path, output_dir: Path) -> dict:
     exact_label, bf16_label = list(results)
     exact, reduced = results[exact_label], results[bf16_label]
     change = {k: (reduced[k] - exact[k]) / abs(exact[k]) if exact[k] else float("nan") for k in exact}
-    return {"checkpoint": str(checkpoint), "float32": exact, "bf16": reduced, "relative_change": change,
+    return {"checkpoint": str(checkpoint), "float32": exact, precision: reduced, "relative_change": change,
             "seconds": time.perf_counter() - t0, "load_average": bc.load_average()}
 
 
@@ -73,7 +78,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=10, help="timed frames per variant and size")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--device", default="cpu", help="speed part only; the accuracy part runs eval on the CPU")
-    parser.add_argument("--precision", default="bf16", choices=["bf16", "fp16"], help="speed part (fp16: CUDA)")
+    parser.add_argument("--precision", default="bf16", choices=["bf16", "fp16", "int8"], help="fp16: CUDA; int8: CPU")
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
     parser.add_argument("--name", default="deploy_bf16")
@@ -81,7 +86,8 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     report = {"machine": bc.machine_info(args.device), "speed": [], "accuracy": []}
-    print(f"machine: {bc.describe_cpu(report['machine'])}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
+    report["onednn_max_cpu_isa"] = os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL")
+    print(f"machine: {bc.describe_cpu(report['machine'])}, ONEDNN_MAX_CPU_ISA={report['onednn_max_cpu_isa']}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
     if not args.skip_speed:
         for size in args.sizes:
             r = speed(*bc.parse_size(size), args.frames, args.device, args.precision)
@@ -92,12 +98,12 @@ def main() -> None:
                   f"x{r['speedup_median']:.2f}, load {r['load_average']}")
     if not args.skip_accuracy:
         for k, checkpoint in enumerate(args.checkpoints):
-            r = accuracy(Path(checkpoint), REPO / "outputs" / "bench_deploy_bf16" / f"ckpt{k}")
+            r = accuracy(Path(checkpoint), REPO / "outputs" / "bench_deploy_bf16" / f"ckpt{k}", args.precision)
             report["accuracy"].append(r)
             print(f"\n{checkpoint} ({r['seconds']:.0f} s, load {r['load_average']}):")
-            print(f"  {'metric':<14} {'float32':>9} {'bf16':>9} {'change':>8}")
+            print(f"  {'metric':<14} {'float32':>9} {args.precision:>9} {'change':>8}")
             for key in REPORTED:
-                print(f"  {key:<14} {r['float32'][key]:9.4f} {r['bf16'][key]:9.4f} {100 * r['relative_change'][key]:+7.2f}%")
+                print(f"  {key:<14} {r['float32'][key]:9.4f} {r[args.precision][key]:9.4f} {100 * r['relative_change'][key]:+7.2f}%")
     path = bc.write_json(args.name, report)
     print(f"\nwrote {path}")
 

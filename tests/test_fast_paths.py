@@ -115,7 +115,7 @@ def test_precision_names_and_errors():
     assert precision_dtype("float32") is torch.float32 and precision_dtype("bf16") is torch.bfloat16
     assert precision_dtype("fp16") is torch.float16
     net = M4DepthU(levels=3, encoder_channels=(8, 8, 8))
-    with pytest.raises(ValueError, match=r"precision='int4'; expected one of \['float32', 'bf16', 'fp16', 'auto'\]"):
+    with pytest.raises(ValueError, match=r"precision='int4'; expected one of \['float32', 'bf16', 'fp16', 'int8', 'auto'\]"):
         set_refiner_precision(net, "int4")
     with pytest.raises(ValueError, match="'fp16' is for CUDA"):
         set_refiner_precision(net, "fp16")
@@ -145,18 +145,33 @@ def test_bf16_support_is_read_from_cpuinfo_and_a_missing_unit_warns(tmp_path, mo
 def test_auto_precision_is_bf16_only_where_the_cpu_has_bf16_units(monkeypatch):
     import m4depthu.inference.precision as precision
 
-    for native, convolution, expected in ((True, True, "bf16"), (False, True, "float32"), (True, False, "float32"),
-                                          (None, True, "float32")):
+    for native, convolution, avx2, int8, expected in (
+        (True, True, True, True, "bf16"), (False, True, False, True, "float32"), (True, False, False, True, "float32"),
+        (None, True, None, True, "float32"), (False, True, True, True, "int8"), (True, False, True, True, "int8"),
+        (False, True, True, False, "float32"),  # no oneDNN int8 convolutions in this torch
+    ):
         monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda native=native: native)
         monkeypatch.setattr(precision, "onednn_has_bf16_convolution", lambda convolution=convolution: convolution)
-        assert resolve_precision("auto") == expected, (native, convolution)
+        monkeypatch.setattr(precision, "cpu_has_flag", lambda flag, avx2=avx2: avx2 if flag == "avx2" else None)
+        monkeypatch.setattr(precision, "onednn_int8_available", lambda int8=int8: int8)
+        assert resolve_precision("auto") == expected, (native, convolution, avx2, int8)
         assert resolve_precision("auto", "cuda") == "float32"  # GPU deploy path not measured yet
     assert resolve_precision("fp16") == "fp16"
     with pytest.raises(ValueError, match="int4"):
         resolve_precision("int4")
     net = M4DepthU(levels=3, encoder_channels=(8, 8, 8))
     monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: False)
+    monkeypatch.setattr(precision, "cpu_has_flag", lambda flag: False)
     assert refiner_precision(set_refiner_precision(net, "auto")) == "float32"
+
+
+def test_cpu_flags_are_read_from_cpuinfo(tmp_path):
+    from m4depthu.inference.precision import cpu_has_flag
+
+    (tmp_path / "cpuinfo").write_text("flags\t\t: fpu sse2 avx2 fma\n")
+    assert cpu_has_flag("avx2", tmp_path / "cpuinfo") is True
+    assert cpu_has_flag("avx512f", tmp_path / "cpuinfo") is False
+    assert cpu_has_flag("avx2", tmp_path / "missing") is None
 
 
 def test_an_avx2_only_cpu_is_seen_and_bf16_refused(tmp_path):
@@ -167,7 +182,8 @@ def test_an_avx2_only_cpu_is_seen_and_bf16_refused(tmp_path):
     code = ("from m4depthu.inference.precision import onednn_has_bf16_convolution, resolve_precision, set_refiner_precision\n"
             "from m4depthu.model import M4DepthU\n"
             "assert not onednn_has_bf16_convolution()\n"
-            "assert resolve_precision('auto') == 'float32'\n"
+            "from m4depthu.inference.precision import cpu_has_flag\n"
+            "assert resolve_precision('auto') == ('int8' if cpu_has_flag('avx2') else 'float32')  # no bf16: int8\n"
             "try:\n    set_refiner_precision(M4DepthU(levels=3, encoder_channels=(8, 8, 8)), 'bf16')\n"
             "except ValueError as error:\n    print('refused:', error)\n")
     env = {**__import__("os").environ, "ONEDNN_MAX_CPU_ISA": "AVX2"}

@@ -16,8 +16,9 @@ tags: [eval]
 ckpt_path: ???            # m4depthu checkpoint (training .ckpt, save_network, converted TF weights)
 compare_ckpt_path: null   # optional second checkpoint evaluated on the same frames (U_rho vs U_z)
 # Refiner precision (m4depthu.inference.precision): float32 = the exact network; bf16 = the CPU
-# deploy path (AMX), fp16 = CUDA half, auto = bf16 where the CPU has AMX/AVX512-BF16 else float32
-# (metrics.json records which). compare_precision (null = precision) applies to
+# deploy path (AMX), int8 = the CPU deploy path without AMX (calibrates on the first 8 frames,
+# run in float32), fp16 = CUDA half, auto = bf16 where the CPU has AMX/AVX512-BF16, else int8 on
+# x86 with AVX2, else float32 (metrics.json records which). compare_precision (null = precision) applies to
 # compare_ckpt_path: compare_ckpt_path=<same file> compare_precision=bf16 measures the deploy
 # path's accuracy cost on the same frames.
 precision: float32
@@ -65,7 +66,7 @@ hydra:
       data=<set>                   the test set: midair (default), midair_<climate>, kitti,
                                    tartanair_<scene>, synthetic (conf/data/)
       paths.<set>_root=<folder>    dataset roots (also M4DEPTHU_MIDAIR_ROOT, ..._KITTI_ROOT, ..._TARTANAIR_ROOT)
-      device=auto|cpu|cuda|cuda:N  precision=float32|bf16|fp16|auto  compare_precision=...
+      device=auto|cpu|cuda|cuda:N  precision=float32|bf16|int8|fp16|auto  compare_precision=...
       cpu_threads=auto|N|torch     CPU threads (auto: adapted to the load, docs/performance.md)
       max_frames=N  num_samples=N  plots=true|false  per_frame_metrics=true|false
       +protocol.<option>=...       EvaluationProtocol options, e.g. +protocol.random_ause=true

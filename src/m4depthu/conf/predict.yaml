@@ -11,7 +11,7 @@ ckpt_path: ???        # m4depthu checkpoint (training checkpoint or save_network
 input_size: null      # [H, W] fed to the network (multiples of 2^levels); null = checkpoint's, else 384x384
 device: auto          # auto (cuda if available, else cpu) | cpu | cuda | cuda:1 ... (as eval.py)
 cpu_threads: auto     # auto (adapted to the load, frame by frame) | N (fixed) | torch (torch's default); docs/performance.md
-precision: float32    # float32 (exact) | bf16 (refiners in bfloat16: ~2x faster on AMX CPUs) | fp16 (CUDA) | auto (bf16 where the CPU has bf16 units, else float32; recorded); docs/performance.md
+precision: float32    # float32 (exact) | bf16 (refiners in bfloat16: ~2x faster on AMX CPUs) | int8 (CPU; the first 8 frames run in float32 and calibrate) | fp16 (CUDA) | auto (bf16 where the CPU has bf16 units, else int8 on x86 with AVX2, else float32; recorded); docs/performance.md
 output_interpolation: nearest  # network size -> image size: nearest | bilinear
 output_dir: ${hydra:runtime.output_dir}
 overwrite: false      # true: delete predict.py's previous outputs in output_dir first (else a non-empty output_dir is refused)
@@ -46,7 +46,7 @@ hydra:
       intrinsics=[fx,fy,cx,cy]     pixels of the input images (required)
       ckpt_path=<file>             m4depthu checkpoint (required)
       output_dir=<folder>          overwrite=true to replace predict.py's previous outputs there
-      input_size=[H,W]  device=auto|cpu|cuda  precision=float32|bf16|fp16|auto  min_translation=<m>
+      input_size=[H,W]  device=auto|cpu|cuda  precision=float32|bf16|int8|fp16|auto  min_translation=<m>
       cpu_threads=auto|N|torch     CPU threads (auto: adapted to the load, docs/performance.md)
       interval_coverage=0.9        coverage of the depth interval written to depth_lower/ depth_upper/
       save_npy / save_png / save_preview / video=true|false

@@ -16,9 +16,20 @@ tensor cores. Measured speed and accuracy cost: docs/performance.md ("Deploy pat
   float32: a warning says so; on AVX2-only CPUs oneDNN has no bfloat16 convolution at all and it
   is refused with an error), or a GPU with bfloat16 support.
 * ``fp16``: CUDA only (float16 convolutions on CPU are not accelerated).
+* ``int8``: CPU only (oneDNN's u8 x s8 convolutions: VNNI / AMX-INT8 where the CPU has them). The
+  refiners' trunk convolutions but the first and the last become
+  :class:`~m4depthu.inference.int8.Int8Conv2d` (about 80 % of the trunk's FLOPs): the first
+  ``DEFAULT_CALIBRATION_CALLS`` frames of the stream run exactly in float32 and calibrate the
+  input ranges, later frames run in int8 (per-channel weights, per-tensor uint8 activations). The
+  first trunk convolution stays float32 because its input concatenates quantities of unlike
+  ranges (cost volumes, features, priors): quantised per tensor it moved a trained network's
+  AuSE(AbsRel) by +8 %, against +0.9 % without it (docs/performance.md); the last (32 -> 16 channels) costs ~1 % of the FLOPs and
+  feeds the heads directly. Everything else stays float32.
 * ``auto`` (opt-in, never the default: it changes the outputs): ``bf16`` on a CPU with AMX or
-  AVX512-BF16 (where it was measured to pay), ``float32`` elsewhere, GPUs included until the GPU
-  deploy path is measured. :func:`resolve_precision` says which; eval.py and predict.py record it.
+  AVX512-BF16 (where it was measured to pay), else ``int8`` on an x86 CPU with AVX2 whose oneDNN
+  has int8 convolutions (faster than float32 with every oneDNN ISA measured, AVX2 to AMX),
+  ``float32`` elsewhere, GPUs included until the GPU deploy path is measured.
+  :func:`resolve_precision` says which; eval.py and predict.py record it.
 """
 
 from __future__ import annotations
@@ -28,15 +39,19 @@ from pathlib import Path
 
 import torch
 
+from m4depthu.inference.int8 import Int8Conv2d, onednn_int8_available
 from m4depthu.model.network import M4DepthU
 
-PRECISIONS = ("float32", "bf16", "fp16", "auto")
+PRECISIONS = ("float32", "bf16", "fp16", "int8", "auto")
 _DTYPES = {"float32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 def precision_dtype(precision: str) -> torch.dtype:
-    """``"float32" | "bf16" | "fp16"`` -> the refiners' dtype; anything else raises ValueError
-    (resolve ``"auto"`` first with :func:`resolve_precision`)."""
+    """``"float32" | "bf16" | "fp16"`` -> the refiners' dtype (``"int8"``: the float32 the int8
+    convolutions take and return); anything else raises ValueError (resolve ``"auto"`` first with
+    :func:`resolve_precision`)."""
+    if precision == "int8":
+        return torch.float32
     if precision not in _DTYPES:
         raise ValueError(f"precision={precision!r}; expected one of {list(PRECISIONS)}")
     return _DTYPES[precision]
@@ -53,13 +68,26 @@ def onednn_has_bf16_convolution() -> bool:
 
 def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str:
     """``"auto"`` -> ``"bf16"`` on a CPU with AMX or AVX512-BF16 whose oneDNN has bfloat16
-    convolutions, else ``"float32"``; any other precision is returned checked."""
+    convolutions, else ``"int8"`` on an x86 CPU with AVX2 whose torch has oneDNN int8 convolutions,
+    else ``"float32"``; any other precision is returned checked."""
     if precision != "auto":
         precision_dtype(precision)
         return precision
-    if torch.device(device).type == "cpu" and cpu_has_native_bf16() and onednn_has_bf16_convolution():
+    if torch.device(device).type != "cpu":
+        return "float32"
+    if cpu_has_native_bf16() and onednn_has_bf16_convolution():
         return "bf16"
+    if cpu_has_flag("avx2") and onednn_int8_available():
+        return "int8"
     return "float32"
+
+
+def cpu_has_flag(flag: str, cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
+    """Whether the CPU reports ``flag`` in Linux's ``/proc/cpuinfo``; None if unknown (no such file)."""
+    try:
+        return flag in Path(cpuinfo).read_text().split()
+    except OSError:
+        return None
 
 
 def cpu_has_native_bf16(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
@@ -94,15 +122,30 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
             RuntimeWarning,
             stacklevel=2,
         )
+    if precision == "int8":
+        if device.type != "cpu":
+            raise ValueError("precision='int8' is for CPUs (oneDNN int8 convolutions); on a GPU use 'fp16' or 'bf16'")
+        if not onednn_int8_available():
+            raise ValueError("precision='int8' needs a torch built with oneDNN int8 convolutions "
+                             "(torch.ops.onednn.qconv2d_pointwise); use precision=float32")
     for level in net.levels:
         refiner = level.refiner
-        output_convs = (refiner.parallax_head[-1], refiner.uncertainty_head[-1])
-        for conv in (*refiner.trunk, *refiner.parallax_head, *refiner.uncertainty_head):
-            conv.to(torch.float32 if conv in output_convs else dtype)
+        for layers in (refiner.trunk, refiner.parallax_head, refiner.uncertainty_head):
+            for index, conv in enumerate(layers):
+                if isinstance(conv, Int8Conv2d):
+                    conv = layers[index] = conv.to_float()
+                if index == len(layers) - 1 and layers is not refiner.trunk:
+                    continue  # the heads' output convolutions stay float32 (module docstring)
+                conv.to(dtype)
+                if precision == "int8" and layers is refiner.trunk and 0 < index < len(layers) - 1:
+                    layers[index] = Int8Conv2d(conv)
     return net
 
 
 def refiner_precision(net: M4DepthU) -> str:
     """The precision the refiners of ``net`` currently run in."""
-    dtype = net.levels[0].refiner.trunk[0].weight.dtype
+    first = net.levels[0].refiner.trunk[0]
+    if any(isinstance(conv, Int8Conv2d) for conv in net.levels[0].refiner.trunk):
+        return "int8"
+    dtype = first.weight.dtype
     return next((name for name, d in _DTYPES.items() if d == dtype), str(dtype))

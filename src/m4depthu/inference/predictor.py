@@ -136,7 +136,8 @@ class Predictor:
         output_interpolation: "nearest" (default) or "bilinear", from the network size back to the
             image size.
         precision: "float32" (exact, default), "bf16" (refiners in bfloat16: ~2x faster on CPUs
-            with AMX, see docs/performance.md for its accuracy cost) or "fp16" (CUDA);
+            with AMX, see docs/performance.md for its accuracy cost), "int8" (CPU: most refiner convs
+            in int8 after the first 8 frames, which run in float32 and calibrate) or "fp16" (CUDA);
             ``m4depthu.inference.precision``.
         min_translation: metres; a frame whose camera centre moved less than this since the last
             estimated frame gets no estimate (``status="no_translation"``): without translation

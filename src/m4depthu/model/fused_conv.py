@@ -73,7 +73,17 @@ def can_fuse(conv: nn.Conv2d, x: torch.Tensor) -> bool:
 
 def conv_leaky_relu(conv: nn.Conv2d, x: torch.Tensor, negative_slope: float = 0.1) -> torch.Tensor:
     """``leaky_relu(conv(x), negative_slope)``; x: (B, C_in, H, W) -> (B, C_out, H', W'), the
-    memory format of ``x`` is kept (channels-last in, channels-last out)."""
+    memory format of ``x`` is kept (channels-last in, channels-last out). A convolution with its own
+    ``conv_leaky_relu(x, negative_slope)`` method (a deploy path's, ``m4depthu.inference.int8``)
+    runs that instead."""
+    custom = getattr(conv, "conv_leaky_relu", None)
+    if custom is not None:
+        return custom(x, negative_slope)
+    return float_conv_leaky_relu(conv, x, negative_slope)
+
+
+def float_conv_leaky_relu(conv: nn.Conv2d, x: torch.Tensor, negative_slope: float = 0.1) -> torch.Tensor:
+    """:func:`conv_leaky_relu` of a float convolution: fused on CPU at inference (:func:`can_fuse`)."""
     if can_fuse(conv, x):
         return torch.ops.mkldnn._convolution_pointwise(
             x, conv.weight, conv.bias, list(conv.padding), list(conv.stride), list(conv.dilation), conv.groups,

@@ -1,0 +1,156 @@
+"""int8 refiner convolutions for CPU deployment (oneDNN, VNNI / AMX), calibrated on the stream itself.
+
+:class:`Int8Conv2d` replaces one ``nn.Conv2d`` of a refiner. For its first ``calibration_calls``
+calls it runs the exact float32 convolution and records the range of its input; then it freezes
+an asymmetric per-tensor uint8 scale for the input (the observed min / max), quantises its
+weights per output channel (symmetric int8) and from then on runs oneDNN's int8 convolution
+(``torch.ops.onednn.qconv2d_pointwise``: u8 x s8 products accumulated in int32, the float32 bias
+and the dequantisation applied on the way out, float32 output). The LeakyReLU that follows stays
+a float32 operation (oneDNN's int8 convolution has no LeakyReLU post-op in torch).
+
+Each refiner conv is called once per frame, so a network converted by
+``set_refiner_precision(net, "int8")`` streams its first ``calibration_calls`` frames exactly in
+float32 and calibrates on them: no calibration data set, and the scales fit the user's own scenes.
+Inference only: with gradients enabled it raises.
+
+Why per-tensor activations and per-channel weights: oneDNN's int8 convolution takes one input
+scale and zero point (per tensor) and one weight scale per output channel; the weights of the
+refiners differ by orders of magnitude between output channels.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from m4depthu.model.fused_conv import float_conv_leaky_relu
+
+#: Frames streamed in float32 before the refiners switch to int8 (ranges recorded on them).
+DEFAULT_CALIBRATION_CALLS = 8
+
+
+def onednn_int8_available() -> bool:
+    """Whether this torch has oneDNN's int8 convolution (``torch.ops.onednn.qconv2d_pointwise``)."""
+    try:
+        return torch.backends.mkldnn.is_available() and hasattr(torch.ops.onednn, "qconv2d_pointwise")
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def input_quantization(low: float, high: float) -> tuple[float, int]:
+    """Asymmetric uint8 quantisation of the range [low, high] (0 always inside it, exactly
+    representable): ``(scale, zero_point)`` with q = round(x / scale) + zero_point in [0, 255]."""
+    low, high = min(float(low), 0.0), max(float(high), 0.0)
+    scale = (high - low) / 255.0
+    if not scale > 0.0:  # a constant-zero input: any scale works
+        return 1.0, 0
+    return scale, int(min(max(round(-low / scale), 0), 255))
+
+
+def quantize_weight_per_channel(weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(C_out, C_in, k, k) float -> (int8 weight, float32 scale per output channel), symmetric:
+    w ~= q * scale[c], q in [-127, 127]."""
+    scale = weight.detach().abs().amax(dim=(1, 2, 3)).to(torch.float32) / 127.0
+    scale = torch.where(scale > 0, scale, torch.ones_like(scale))
+    q = torch.clamp(torch.round(weight.detach() / scale[:, None, None, None]), -127, 127).to(torch.int8)
+    return q, scale
+
+
+class Int8Conv2d(nn.Conv2d):
+    """An ``nn.Conv2d`` that calibrates, then runs in int8; x (B, C_in, H, W) float32 ->
+    (B, C_out, H, W) float32, channels-last kept.
+
+    It shares the float32 ``weight`` and ``bias`` of the convolution it replaces (unchanged: the
+    state dict has the same keys and values, :meth:`to_float` gives the exact convolution back);
+    the int8 weights are derived from them when calibration ends, and loading a state dict
+    restarts the calibration.
+    """
+
+    def __init__(self, conv: nn.Conv2d, calibration_calls: int = DEFAULT_CALIBRATION_CALLS) -> None:
+        if conv.groups != 1 or conv.padding_mode != "zeros" or isinstance(conv.padding, str):
+            raise ValueError("Int8Conv2d supports groups=1 and numeric zero padding only")
+        if calibration_calls < 1:
+            raise ValueError(f"calibration_calls={calibration_calls} must be >= 1")
+        super().__init__(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
+                         conv.dilation, conv.groups, conv.bias is not None, device="meta")
+        self.weight, self.bias = conv.weight, conv.bias
+        self.calibration_calls = int(calibration_calls)
+        self._restart_calibration()
+
+    def _restart_calibration(self) -> None:
+        self.calls = 0
+        self.low = float("inf")  # of the input, over the calibration calls
+        self.high = float("-inf")
+        self.input_scale: float | None = None
+        self.input_zero_point: int | None = None
+        self._packed: torch.Tensor | None = None
+        self._weight_scale: torch.Tensor | None = None
+        self._weight_zero_point: torch.Tensor | None = None
+
+    def _load_from_state_dict(self, *args, **kwargs) -> None:
+        super()._load_from_state_dict(*args, **kwargs)
+        self._restart_calibration()  # new weights: the int8 ones and the ranges are stale
+
+    def to_float(self) -> nn.Conv2d:
+        """The float32 convolution, sharing this one's parameters."""
+        conv = nn.Conv2d(self.in_channels, self.out_channels, self.kernel_size, self.stride, self.padding,
+                         self.dilation, self.groups, self.bias is not None, device="meta")
+        conv.weight, conv.bias = self.weight, self.bias
+        return conv
+
+    @property
+    def calibrated(self) -> bool:
+        return self._packed is not None
+
+    def extra_repr(self) -> str:
+        state = f"input scale {self.input_scale:.3g}, zero point {self.input_zero_point}" if self.calibrated else (
+            f"calibrating ({self.calls}/{self.calibration_calls} calls)")
+        return f"{super().extra_repr()}, int8: {state}"
+
+    def _freeze(self, input_shape: torch.Size) -> None:
+        conv = self
+        self.input_scale, self.input_zero_point = input_quantization(self.low, self.high)
+        weight, self._weight_scale = quantize_weight_per_channel(conv.weight)
+        self._weight_zero_point = torch.zeros(weight.shape[0], dtype=torch.int64)
+        self._packed = torch.ops.onednn.qconv_prepack(
+            weight, self._weight_scale, self.input_scale, self.input_zero_point,
+            list(conv.stride), list(conv.padding), list(conv.dilation), conv.groups, tuple(input_shape),
+        )
+
+    def conv_leaky_relu(self, x: torch.Tensor, negative_slope: float) -> torch.Tensor:
+        """``leaky_relu(self(x))``; while calibrating, the float32 path's own (fused) kernel, so
+        that the calibration frames equal the float32 network's exactly."""
+        if not self.calibrated:
+            self._observe(x)
+            return float_conv_leaky_relu(self, x, negative_slope)
+        return F.leaky_relu(self._int8_forward(x), negative_slope, inplace=True)
+
+    def _observe(self, x: torch.Tensor) -> None:
+        if torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
+            raise RuntimeError("Int8Conv2d is inference-only: run it under torch.no_grad() / inference_mode()")
+        self.low = min(self.low, float(x.min()))
+        self.high = max(self.high, float(x.max()))
+        self.calls += 1
+        if self.calls >= self.calibration_calls:
+            self._freeze(x.shape)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.calibrated:
+            self._observe(x)
+            return super().forward(x)
+        return self._int8_forward(x)
+
+    def _int8_forward(self, x: torch.Tensor) -> torch.Tensor:
+        if torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
+            raise RuntimeError("Int8Conv2d is inference-only: run it under torch.no_grad() / inference_mode()")
+        conv = self
+        # round(x / s) + zp = round(x / s + zp): zp is an integer
+        q = x.mul(1.0 / self.input_scale).add_(self.input_zero_point).round_().clamp_(0, 255).to(torch.uint8)
+        bias = None if conv.bias is None else conv.bias.detach().to(torch.float32)
+        return torch.ops.onednn.qconv2d_pointwise(
+            q, self.input_scale, self.input_zero_point, self._packed, self._weight_scale, self._weight_zero_point,
+            bias, list(conv.stride), list(conv.padding), list(conv.dilation), conv.groups,
+            1.0, 0, torch.float32, "none", [], "",
+        )
+

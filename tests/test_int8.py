@@ -1,0 +1,153 @@
+"""The int8 deploy path: quantisation arithmetic, calibration on the stream, what is converted."""
+
+import copy
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+import m4depthu.inference.precision as precision
+from m4depthu.inference import Predictor
+from m4depthu.inference.int8 import (DEFAULT_CALIBRATION_CALLS, Int8Conv2d, input_quantization, onednn_int8_available,
+                                     quantize_weight_per_channel)
+from m4depthu.inference.precision import refiner_precision, set_refiner_precision
+from tests import helpers
+from tests.test_fast_paths import _stream
+
+needs_int8 = pytest.mark.skipif(not onednn_int8_available(), reason="PyTorch built without oneDNN int8 convolutions")
+
+
+def test_input_quantization_by_hand():
+    scale, zero_point = input_quantization(-1.0, 3.0)
+    assert scale == pytest.approx(4.0 / 255) and zero_point == 64  # round(1 / (4 / 255)) = round(63.75)
+    assert input_quantization(2.0, 5.0) == (pytest.approx(5.0 / 255), 0)  # 0 is always representable
+    assert input_quantization(-6.0, -1.0) == (pytest.approx(6.0 / 255), 255)
+    assert input_quantization(0.0, 0.0) == (1.0, 0)  # constant zero: any scale
+
+
+def test_weight_quantization_per_output_channel():
+    weight = torch.zeros(3, 2, 3, 3)
+    weight[0] = torch.linspace(-0.5, 0.25, 18).view(2, 3, 3)
+    weight[1] = torch.linspace(-1e-4, 3e-4, 18).view(2, 3, 3)  # 3 orders of magnitude smaller: own scale
+    q, scale = quantize_weight_per_channel(weight)
+    assert q.dtype is torch.int8 and scale.shape == (3,)
+    assert scale.tolist() == pytest.approx([0.5 / 127, 3e-4 / 127, 1.0])  # zero channel: scale 1
+    assert q[0].min() == -127 and q[1].max() == 127 and q[2].abs().max() == 0
+    error = (q.float() * scale[:, None, None, None] - weight).abs()
+    assert torch.all(error <= scale[:, None, None, None] / 2 + 1e-12)
+
+
+@needs_int8
+def test_int8_conv_calibrates_then_computes_the_quantised_convolution():
+    torch.manual_seed(0)
+    conv = torch.nn.Conv2d(16, 24, 3, padding=1)
+    calibration = [torch.randn(1, 16, 12, 10) * s for s in (1.0, 2.0, 0.5)]
+    layer = Int8Conv2d(conv, calibration_calls=3)
+    with torch.inference_mode():
+        for x in calibration:  # calibrating: the float32 convolution itself
+            assert not layer.calibrated
+            assert torch.equal(layer(x), conv(x))
+        assert layer.calibrated and layer.calls == 3
+        low = min(float(x.min()) for x in calibration)
+        high = max(float(x.max()) for x in calibration)
+        assert (layer.input_scale, layer.input_zero_point) == input_quantization(low, high)
+        x = (torch.randn(2, 16, 12, 10) * 1.5).contiguous(memory_format=torch.channels_last)
+        out = layer(x)
+        # The same arithmetic by hand in float64: dequantised input and weights, float bias.
+        s, z = layer.input_scale, layer.input_zero_point
+        x_q = (torch.clamp(torch.round(x.double() / s) + z, 0, 255) - z) * s
+        q, w_scale = quantize_weight_per_channel(conv.weight)
+        expected = F.conv2d(x_q, q.double() * w_scale.double()[:, None, None, None], conv.bias.double(), padding=1)
+        exact = conv(x)
+    assert out.dtype is torch.float32 and out.shape == (2, 24, 12, 10)
+    assert torch.allclose(out.double(), expected, rtol=1e-4, atol=1e-4 * expected.abs().max().item())
+    relative = ((out - exact).norm() / exact.norm()).item()
+    assert 1e-4 < relative < 3e-2  # int8 ran (not the float path), and quantisation costs ~1 %
+    with pytest.raises(RuntimeError, match="inference-only"):
+        layer(torch.randn(1, 16, 12, 10, requires_grad=True))
+
+
+@needs_int8
+def test_int8_conv_leaky_relu_is_exact_while_calibrating():
+    torch.manual_seed(1)
+    conv = torch.nn.Conv2d(8, 8, 3, padding=1)
+    layer = Int8Conv2d(conv, calibration_calls=2)
+    x = torch.randn(1, 8, 9, 9)
+    with torch.inference_mode():
+        from m4depthu.model.fused_conv import conv_leaky_relu
+
+        assert torch.equal(conv_leaky_relu(layer, x, 0.1), conv_leaky_relu(conv, x, 0.1))
+        conv_leaky_relu(layer, x, 0.1)
+        assert layer.calibrated
+        out = conv_leaky_relu(layer, x, 0.1)
+        assert torch.allclose(out, F.leaky_relu(layer(x), 0.1))
+        assert (out < 0).any()  # the negative side keeps its slope
+
+
+@needs_int8
+def test_int8_network_streams_calibration_frames_exactly_then_int8():
+    exact = helpers.tiny_net()
+    reduced = set_refiner_precision(copy.deepcopy(exact), "int8")
+    assert refiner_precision(reduced) == "int8"
+    for level in reduced.levels:
+        kinds = [type(conv).__name__ for conv in level.refiner.trunk]
+        assert kinds == ["Conv2d"] + ["Int8Conv2d"] * (len(kinds) - 2) + ["Conv2d"]
+        assert isinstance(level.refiner.parallax_head[-1], torch.nn.Conv2d)
+        assert isinstance(level.refiner.uncertainty_head[-1], torch.nn.Conv2d)
+    frames = DEFAULT_CALIBRATION_CALLS + 4  # frame 0 runs no refiner: frames 1..8 calibrate
+    a, b = _stream(exact, frames=frames), _stream(reduced, frames=frames)
+    for t, (x, y) in enumerate(zip(a, b)):
+        if t <= DEFAULT_CALIBRATION_CALLS:
+            assert torch.equal(x, y), t
+        else:
+            relative = ((y - x).abs() / x.abs().clamp_min(0.1)).flatten()
+            assert torch.isfinite(y).all() and relative.max() > 0, t  # int8 ran
+            assert relative.median() < 0.1, (t, relative.median())
+    assert list(reduced.state_dict()) == list(exact.state_dict())  # same keys: a checkpoint loads either way
+    assert all(torch.equal(v, exact.state_dict()[k]) for k, v in reduced.state_dict().items())
+    reduced.load_state_dict(exact.state_dict())  # new weights: calibration starts again
+    assert not any(conv.calibrated for level in reduced.levels for conv in level.refiner.trunk[1:-1])
+    assert all(torch.equal(x, y) for x, y in zip(a[:4], _stream(reduced, frames=4)))
+    back = set_refiner_precision(reduced, "float32")  # the float32 convolutions were kept untouched
+    assert refiner_precision(back) == "float32"
+    assert all(torch.equal(x, y) for x, y in zip(_stream(exact), _stream(back)))
+
+
+def test_int8_is_refused_where_it_cannot_run(monkeypatch):
+    monkeypatch.setattr(precision, "onednn_int8_available", lambda: False)
+    with pytest.raises(ValueError, match="oneDNN int8 convolutions"):
+        set_refiner_precision(helpers.tiny_net(), "int8")
+    with pytest.raises(ValueError, match="calibration_calls=0"):
+        Int8Conv2d(torch.nn.Conv2d(2, 2, 3, padding=1), calibration_calls=0)
+    with pytest.raises(ValueError, match="groups=1"):
+        Int8Conv2d(torch.nn.Conv2d(4, 4, 3, padding=1, groups=2))
+
+
+@needs_int8
+def test_predictor_int8():
+    net = helpers.tiny_net()
+    predictor = Predictor(copy.deepcopy(net), input_size=(64, 64), precision="int8", cpu_threads="torch")
+    assert predictor.precision == "int8"
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 255, (64, 64, 3), dtype=np.uint8)
+    motion = {"rotation": [1.0, 0.0, 0.0, 0.0], "translation": [0.0, 0.0, 0.5]}
+    for t in range(DEFAULT_CALIBRATION_CALLS + 2):
+        result = predictor.step(image, (40.0, 40.0, 32.0, 32.0), **({} if t == 0 else motion))
+        assert result.depth.dtype == np.float32 and np.isfinite(result.depth).all()
+    assert all(conv.calibrated for level in predictor.net.levels for conv in level.refiner.trunk[1:-1])
+
+
+@needs_int8
+@pytest.mark.parametrize("isa", ["AVX512_CORE_VNNI", "AVX2"])
+def test_int8_runs_on_cpus_without_amx(isa):
+    # oneDNN capped to an ISA stands for a CPU without AMX (VNNI) or without VNNI (AVX2 only).
+    code = ("import torch\nfrom m4depthu.inference.precision import set_refiner_precision\n"
+            "from tests import helpers\nfrom tests.test_fast_paths import _stream\n"
+            "d = _stream(set_refiner_precision(helpers.tiny_net(), 'int8'), frames=11)\n"
+            "assert all(torch.isfinite(x).all() for x in d)\nprint('ok')\n")
+    env = {**__import__("os").environ, "ONEDNN_MAX_CPU_ISA": isa}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=180, check=False)
+    assert done.returncode == 0 and "ok" in done.stdout, done.stderr[-2000:]
