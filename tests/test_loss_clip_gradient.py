@@ -45,7 +45,7 @@ def test_only_the_synthetic_recipes_use_it():
         assert cfg.loss.straight_through_clip is True, overrides
         assert cfg.data.image_size == [64, 64], overrides
     default = compose_config("train")
-    assert default.trainer.max_steps == 800 and default.trainer.val_check_interval == 200
+    assert default.trainer.max_steps == 800 and default.trainer.val_check_interval == 400
     assert default.model.optimizer.lr == 2e-3 and default.model.scheduler.total_steps == 800
     assert compose_config("train", ["experiment=cpu_uz"]).model.optimizer.lr == 1e-3  # the presets' measured lr
     assert compose_config("train", ["experiment=cpu_uz"]).trainer.max_steps == 3000

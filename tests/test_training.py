@@ -39,7 +39,7 @@ class RecordLosses(Callback):
         self.losses.append(float(outputs["loss"] if isinstance(outputs, dict) else outputs))
 
 
-def _fit(cfg, max_steps, ckpt_path=None, callbacks=()):
+def _fit(cfg, max_steps, ckpt_path=None, callbacks=(), limit_val_batches=12):
     L.seed_everything(cfg.seed, workers=True)
     import hydra
 
@@ -47,12 +47,24 @@ def _fit(cfg, max_steps, ckpt_path=None, callbacks=()):
     module = build_module(cfg)
     checkpoint = hydra.utils.instantiate(cfg.callbacks.model_checkpoint)
     trainer = L.Trainer(
-        accelerator="cpu", max_steps=max_steps, limit_train_batches=2, limit_val_batches=12, val_check_interval=1.0,
+        accelerator="cpu", max_steps=max_steps, limit_train_batches=2, limit_val_batches=limit_val_batches, val_check_interval=1.0,
         check_val_every_n_epoch=1, logger=False, enable_progress_bar=False, enable_model_summary=False,
         callbacks=[checkpoint, *callbacks], default_root_dir=cfg.paths.output_dir, num_sanity_val_steps=0,
     )
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
     return trainer, module
+
+
+@pytest.mark.slow
+def test_validation_does_not_change_the_training(tmp_path):
+    """How often a run validates only changes which checkpoints are candidates, never the weights
+    (schedule/synthetic.yaml validates every 400 steps on the strength of runs validated every 200)."""
+    with_validation, without = RecordLosses(), RecordLosses()
+    _, module_a = _fit(compose_train(tmp_path / "a"), 4, callbacks=[with_validation])
+    _, module_b = _fit(compose_train(tmp_path / "b"), 4, callbacks=[without], limit_val_batches=0)
+    assert len(with_validation.losses) == 4 and with_validation.losses == without.losses
+    for (name, a), (_, b) in zip(module_a.net.state_dict().items(), module_b.net.state_dict().items()):
+        assert torch.equal(a, b), name
 
 
 @pytest.mark.slow

@@ -1,14 +1,15 @@
 # @package _global_
-# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, about 10 minutes: docs/training.md). It
+# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, 10-11 minutes measured: docs/training.md). It
 # deviates from the paper's on purpose, each change measured in docs/training.md ("Why it learns slowly"):
 # peak lr 2e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant) and horizontal
 # flips + colour only (data/synthetic.yaml: vertical flips/transposes/colour inversion kept 300 steps
 # from learning).
 # 800 steps at 64x64 with peak lr 2e-3: on 3 seeds better depth and all three AuSE below 0.8x a random
-# ordering's, where 1200 steps at lr 1e-3 (1.5x the time) left seed 1's AuSE_Delta at 0.85x.
+# ordering's, where 1200 steps at lr 1e-3 (1.5x the time) left seed 1's AuSE_Delta at 0.85x and
+# 700 steps left two seeds' at 0.84-0.85x. Validation every 400 steps: it never changes the weights.
 trainer:
   max_steps: 800
-  val_check_interval: 200
+  val_check_interval: 400
   log_every_n_steps: 5
 loss:
   # Straight-through gradient of the depth clip: with the reference's hard clip, 1 of 3 seeds of the
