@@ -1,6 +1,7 @@
 """The int8 deploy path: quantisation arithmetic, calibration on the stream, what is converted."""
 
 import copy
+import io
 import subprocess
 import sys
 
@@ -66,6 +67,13 @@ def test_int8_conv_calibrates_then_computes_the_quantised_convolution():
     assert torch.allclose(out.double(), expected, rtol=1e-4, atol=1e-4 * expected.abs().max().item())
     relative = ((out - exact).norm() / exact.norm()).item()
     assert 1e-4 < relative < 3e-2  # int8 ran (not the float path), and quantisation costs ~1 %
+    copied = copy.deepcopy(layer)  # oneDNN's opaque packed weight is packed again, not copied
+    buffer = io.BytesIO()
+    torch.save(layer, buffer)
+    buffer.seek(0)
+    with torch.inference_mode():
+        assert torch.equal(copied(x), out)
+        assert torch.equal(torch.load(buffer, weights_only=False)(x), out)
     with pytest.raises(RuntimeError, match="inference-only"):
         layer(torch.randn(1, 16, 12, 10, requires_grad=True))
 

@@ -87,6 +87,7 @@ class Int8Conv2d(nn.Conv2d):
         self._packed: torch.Tensor | None = None
         self._weight_scale: torch.Tensor | None = None
         self._weight_zero_point: torch.Tensor | None = None
+        self._pack_shape: tuple[int, ...] | None = None
 
     def _load_from_state_dict(self, *args, **kwargs) -> None:
         super()._load_from_state_dict(*args, **kwargs)
@@ -101,7 +102,14 @@ class Int8Conv2d(nn.Conv2d):
 
     @property
     def calibrated(self) -> bool:
-        return self._packed is not None
+        return self.input_scale is not None
+
+    def __getstate__(self) -> dict:
+        # oneDNN's packed weight is an opaque tensor that copy and pickle cannot read: it is dropped
+        # and packed again from the weights and the frozen scales on first use.
+        state = self.__dict__.copy()
+        state["_packed"] = None
+        return state
 
     def extra_repr(self) -> str:
         state = f"input scale {self.input_scale:.3g}, zero point {self.input_zero_point}" if self.calibrated else (
@@ -109,13 +117,16 @@ class Int8Conv2d(nn.Conv2d):
         return f"{super().extra_repr()}, int8: {state}"
 
     def _freeze(self, input_shape: torch.Size) -> None:
-        conv = self
         self.input_scale, self.input_zero_point = input_quantization(self.low, self.high)
-        weight, self._weight_scale = quantize_weight_per_channel(conv.weight)
-        self._weight_zero_point = torch.zeros(weight.shape[0], dtype=torch.int64)
+        self._weight_zero_point = torch.zeros(self.out_channels, dtype=torch.int64)
+        self._pack_shape = tuple(input_shape)
+        self._pack()
+
+    def _pack(self) -> None:
+        weight, self._weight_scale = quantize_weight_per_channel(self.weight)
         self._packed = torch.ops.onednn.qconv_prepack(
             weight, self._weight_scale, self.input_scale, self.input_zero_point,
-            list(conv.stride), list(conv.padding), list(conv.dilation), conv.groups, tuple(input_shape),
+            list(self.stride), list(self.padding), list(self.dilation), self.groups, self._pack_shape,
         )
 
     def conv_leaky_relu(self, x: torch.Tensor, negative_slope: float) -> torch.Tensor:
@@ -144,6 +155,8 @@ class Int8Conv2d(nn.Conv2d):
     def _int8_forward(self, x: torch.Tensor) -> torch.Tensor:
         if torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
             raise RuntimeError("Int8Conv2d is inference-only: run it under torch.no_grad() / inference_mode()")
+        if self._packed is None:
+            self._pack()
         conv = self
         # round(x / s) + zp = round(x / s + zp): zp is an integer
         q = x.mul(1.0 / self.input_scale).add_(self.input_zero_point).round_().clamp_(0, 255).to(torch.uint8)

@@ -23,8 +23,8 @@ tensor cores. Measured speed and accuracy cost: docs/performance.md ("Deploy pat
   input ranges, later frames run in int8 (per-channel weights, per-tensor uint8 activations). The
   first trunk convolution stays float32 because its input concatenates quantities of unlike
   ranges (cost volumes, features, priors): quantised per tensor it moved a trained network's
-  AuSE(AbsRel) by +8 %, against +0.9 % without it (docs/performance.md); the last (32 -> 16 channels) costs ~1 % of the FLOPs and
-  feeds the heads directly. Everything else stays float32.
+  AuSE(AbsRel) by +8 %, against +0.9 % without it (docs/performance.md); the last (32 -> 16
+  channels) costs ~1 % of the FLOPs and feeds the heads directly. Everything else stays float32.
 * ``auto`` (opt-in, never the default: it changes the outputs): ``bf16`` on a CPU with AMX or
   AVX512-BF16 (where it was measured to pay), else ``int8`` on an x86 CPU with AVX2 whose oneDNN
   has int8 convolutions (faster than float32 with every oneDNN ISA measured, AVX2 to AMX),
@@ -144,8 +144,8 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
 
 def refiner_precision(net: M4DepthU) -> str:
     """The precision the refiners of ``net`` currently run in."""
-    first = net.levels[0].refiner.trunk[0]
-    if any(isinstance(conv, Int8Conv2d) for conv in net.levels[0].refiner.trunk):
+    trunk = net.levels[0].refiner.trunk
+    if any(isinstance(conv, Int8Conv2d) for conv in trunk):
         return "int8"
-    dtype = first.weight.dtype
+    dtype = trunk[0].weight.dtype
     return next((name for name, d in _DTYPES.items() if d == dtype), str(dtype))
