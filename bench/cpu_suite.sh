@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Every CPU benchmark of docs/performance.md in one go (about 15 minutes on 2 idle cores):
+# Every CPU benchmark of docs/performance.md in one go (about 15 minutes on 2 idle cores, plus ~5 for
+# the int8 benches added 2026-12-15, timed one by one):
 #
 #   bash bench/cpu_suite.sh [trained checkpoint ...]     # from the repository root
 #
-# Checkpoints (optional) feed the accuracy part of the bf16 deploy bench (eval.py's code on the
+# Checkpoints (optional) feed the accuracy part of the bf16 and int8 deploy benches (eval.py's code on the
 # synthetic test set). Run it on an otherwise idle machine: with 2 threads, a second CPU-bound
 # process on a 2-core machine slows every frame 25-50x (docs/performance.md, "Machine").
 set -eu
@@ -16,6 +17,10 @@ uptime
 "$PY" bench_inference.py --threads 1 --sizes 384x384 --frames 10 --ab --name inference_cpu_1thread
 "$PY" bench_deploy_bf16.py --frames 10 ${CKPTS[@]+--checkpoints "${CKPTS[@]}"}  # -> results/deploy_bf16.json
 "$PY" bench_deploy_bf16.py --threads 1 --frames 8 --skip-accuracy --name deploy_bf16_1thread
+"$PY" bench_deploy_bf16.py --precision int8 --sizes 384x384 256x768 --frames 10 ${CKPTS[@]+--checkpoints "${CKPTS[@]}"} --name deploy_int8
+for isa in AVX512_CORE_VNNI AVX2_VNNI AVX2; do  # CPUs without AMX, as oneDNN capped to their ISA
+  ONEDNN_MAX_CPU_ISA=$isa "$PY" bench_deploy_bf16.py --precision int8 --skip-accuracy --sizes 384x384 --frames 10 --name "deploy_int8_isa_$isa"
+done
 "$PY" bench_training.py --iterations 3 --warmup 1 --ab                          # -> results/training_cpu.json
 "$PY" bench_training.py --threads 1 --batches 1 --iterations 3 --warmup 1 --ab --name training_cpu_1thread
 uptime
