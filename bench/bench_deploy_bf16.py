@@ -64,8 +64,8 @@ def accuracy(checkpoint: Path, output_dir: Path, precision: str = "bf16") -> dic
         cfg = compose("eval", overrides=overrides)
     t0 = time.perf_counter()
     results = evaluate(cfg)
-    exact_label, bf16_label = list(results)
-    exact, reduced = results[exact_label], results[bf16_label]
+    exact_label, reduced_label = list(results)
+    exact, reduced = results[exact_label], results[reduced_label]
     change = {k: (reduced[k] - exact[k]) / abs(exact[k]) if exact[k] else float("nan") for k in exact}
     return {"checkpoint": str(checkpoint), "float32": exact, precision: reduced, "relative_change": change,
             "seconds": time.perf_counter() - t0, "load_average": bc.load_average()}

@@ -137,9 +137,12 @@ class Int8Conv2d(nn.Conv2d):
             return float_conv_leaky_relu(self, x, negative_slope)
         return F.leaky_relu(self._int8_forward(x), negative_slope, inplace=True)
 
-    def _observe(self, x: torch.Tensor) -> None:
+    def _check_inference(self, x: torch.Tensor) -> None:
         if torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
             raise RuntimeError("Int8Conv2d is inference-only: run it under torch.no_grad() / inference_mode()")
+
+    def _observe(self, x: torch.Tensor) -> None:
+        self._check_inference(x)
         self.low = min(self.low, float(x.min()))
         self.high = max(self.high, float(x.max()))
         self.calls += 1
@@ -153,17 +156,14 @@ class Int8Conv2d(nn.Conv2d):
         return self._int8_forward(x)
 
     def _int8_forward(self, x: torch.Tensor) -> torch.Tensor:
-        if torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
-            raise RuntimeError("Int8Conv2d is inference-only: run it under torch.no_grad() / inference_mode()")
+        self._check_inference(x)
         if self._packed is None:
             self._pack()
-        conv = self
         # round(x / s) + zp = round(x / s + zp): zp is an integer
         q = x.mul(1.0 / self.input_scale).add_(self.input_zero_point).round_().clamp_(0, 255).to(torch.uint8)
-        bias = None if conv.bias is None else conv.bias.detach().to(torch.float32)
         return torch.ops.onednn.qconv2d_pointwise(
             q, self.input_scale, self.input_zero_point, self._packed, self._weight_scale, self._weight_zero_point,
-            bias, list(conv.stride), list(conv.padding), list(conv.dilation), conv.groups,
-            1.0, 0, torch.float32, "none", [], "",
+            None if self.bias is None else self.bias.detach(), list(self.stride), list(self.padding),
+            list(self.dilation), self.groups, 1.0, 0, torch.float32, "none", [], "",
         )
 

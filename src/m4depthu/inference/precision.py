@@ -84,8 +84,13 @@ def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str
 
 def cpu_has_flag(flag: str, cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
     """Whether the CPU reports ``flag`` in Linux's ``/proc/cpuinfo``; None if unknown (no such file)."""
+    flags = _cpu_flags(cpuinfo)
+    return None if flags is None else flag in flags
+
+
+def _cpu_flags(cpuinfo: str | Path) -> set[str] | None:
     try:
-        return flag in Path(cpuinfo).read_text().split()
+        return set(Path(cpuinfo).read_text().split())
     except OSError:
         return None
 
@@ -93,11 +98,8 @@ def cpu_has_flag(flag: str, cpuinfo: str | Path = "/proc/cpuinfo") -> bool | Non
 def cpu_has_native_bf16(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
     """True if the CPU reports AMX-BF16 or AVX512-BF16 (Linux ``/proc/cpuinfo`` flags), False if
     it does not, None if unknown (no such file)."""
-    try:
-        flags = Path(cpuinfo).read_text().split()
-    except OSError:
-        return None
-    return "amx_bf16" in flags or "avx512_bf16" in flags
+    flags = _cpu_flags(cpuinfo)
+    return None if flags is None else ("amx_bf16" in flags or "avx512_bf16" in flags)
 
 
 def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
