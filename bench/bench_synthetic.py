@@ -1,6 +1,11 @@
-"""Time the generation of the default synthetic Mid-Air set (and one frame), e.g.
+"""Time the generation of a synthetic Mid-Air set (and one frame), e.g.
 
     python bench/bench_synthetic.py [--root /tmp/synthetic_bench] [--workers 2]
+    python bench/bench_synthetic.py --train-set --skip-frame   # the set train.py generates (128x128, 18 flights)
+
+``--train-set``: the parameters of conf/data/synthetic.yaml (the default run's first minute)
+instead of the API's defaults (256x256, 8 flights). bench/ab_synthetic_generation.sh compares two
+trees with it.
 """
 
 from __future__ import annotations
@@ -21,25 +26,29 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--root", type=Path, default=None, help="output folder (default: a temp dir, removed)")
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--train-set", action="store_true", help="the set of conf/data/synthetic.yaml (128x128, 9 flights per climate)")
+    parser.add_argument("--skip-frame", action="store_true", help="do not time a single 256x256 frame first")
     args = parser.parse_args()
+    print(f"machine: {bc.describe_cpu(bc.machine_info())}, {os.cpu_count()} CPUs visible", flush=True)
 
-    scene, flight = trajectory_scene(0, CLIMATES["sunny"], 0, 1000)
-    render(scene, flight.position[0], flight.attitude[0], 256)
-    t0 = time.perf_counter()
-    for g in range(0, 1000, 100):
-        render(scene, flight.position[g], flight.attitude[g], 256)
-    per_frame = (time.perf_counter() - t0) / 10
+    if not args.skip_frame:
+        scene, flight = trajectory_scene(0, CLIMATES["sunny"], 0, 1000)
+        render(scene, flight.position[0], flight.attitude[0], 256)
+        t0 = time.perf_counter()
+        for g in range(0, 1000, 100):
+            render(scene, flight.position[g], flight.attitude[g], 256)
+        print(f"one 256x256 frame (render only, 1 process): {(time.perf_counter() - t0) / 10:.3f} s")
 
+    options = {"seed": 0, "resolution": 128, "trajectories_per_climate": 9} if args.train_set else {}
     root = args.root or Path(tempfile.mkdtemp(prefix="synthetic_bench_"))
     t0 = time.perf_counter()
-    generate_synthetic_midair(root, workers=args.workers, overwrite=True)
+    generate_synthetic_midair(root, workers=args.workers, overwrite=True, **options)
     total = time.perf_counter() - t0
     files = [p for p in root.rglob("*") if p.is_file()]
     n_frames = sum(p.suffix == ".JPEG" for p in files)
     size_mb = sum(p.stat().st_size for p in files) / 1e6
-    print(f"machine: {bc.describe_cpu(bc.machine_info())}, {os.cpu_count()} CPUs visible")
-    print(f"one 256x256 frame (render only, 1 process): {per_frame:.3f} s")
-    print(f"default set: {n_frames} frames (+ disparity PNGs), {size_mb:.1f} MB, {total:.1f} s wall")
+    name = "train.py's set" if args.train_set else "default set"
+    print(f"{name}: {n_frames} frames (+ disparity PNGs), {size_mb:.1f} MB, {total:.1f} s wall, load {bc.load_average()}")
     if args.root is None:
         shutil.rmtree(root)
 

@@ -139,3 +139,19 @@ def test_refuses_to_overwrite_foreign_midair_folder(tmp_path: Path) -> None:
     with pytest.raises(FileExistsError):
         generate_synthetic_midair(tmp_path, resolution=32, trajectories_per_climate=1, duration_s=0.5,
                                   climates=("sunny",), workers=1)
+
+
+def test_generator_workers_do_not_import_lightning() -> None:
+    """Each spawned render worker imports m4depthu.data.synthetic; with m4depthu.data importing its
+    data module eagerly, every worker paid ~7 s of Lightning import before its first frame."""
+    import subprocess
+    import sys
+
+    code = ("import sys, m4depthu.data.synthetic.generate; "
+            "print(sorted(m for m in ('lightning', 'pandas', 'm4depthu.data.datamodule') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+    from m4depthu.data import M4DepthDataModule, SplitError  # the package's names still resolve, lazily
+    from m4depthu.data.datamodule import M4DepthDataModule as direct
+
+    assert M4DepthDataModule is direct and issubclass(SplitError, Exception)

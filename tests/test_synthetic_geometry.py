@@ -121,3 +121,49 @@ def test_flights_keep_clear_of_the_terrain() -> None:
     assert agl.max() < 60.0
     yaw_rate = np.diff(np.unwrap(2 * np.arctan2(flight.attitude[:, 3], flight.attitude[:, 0])))
     assert np.abs(yaw_rate).max() < 0.05  # smooth at 100 Hz (< 5 rad/s)
+
+
+def test_per_ray_objects_give_the_values_of_one_call_per_object() -> None:
+    """The renderer intersects all trees in one call (one cylinder / cone per ray): the same bits
+    as a call per tree."""
+    from m4depthu.data.synthetic.objects import hit_vertical_cone, hit_vertical_cylinder
+
+    rng = np.random.default_rng(3)
+    origin = np.array([0.0, 0.0, -8.0])  # NED: 8 m up, looking north, objects ahead
+    rays = np.c_[np.ones(400), rng.uniform(-0.3, 0.3, 400), rng.uniform(-0.2, 0.6, 400)]
+    centres = np.c_[rng.uniform(15, 25, 4), rng.uniform(-4, 4, 4)]
+    radius, low, high = rng.uniform(1.5, 3, 4), rng.uniform(-1, 1, 4), rng.uniform(6, 12, 4)
+    owner = np.repeat(np.arange(4), 100)
+    for hit in (hit_vertical_cylinder, hit_vertical_cone):
+        t_all, n_all = hit(origin, rays, centres[owner], radius[owner], low[owner], high[owner])
+        assert np.isfinite(t_all).sum() > 20  # the rays do hit the objects
+        for i in range(4):
+            t, n = hit(origin, rays[owner == i], centres[i], radius[i], low[i], high[i])
+            np.testing.assert_array_equal(t_all[owner == i], t)
+            np.testing.assert_array_equal(n_all[owner == i], n)
+
+
+def test_nearest_hit_is_the_painters_choice_ties_included() -> None:
+    """``keep_nearest`` on all candidates = offering them object after object in rank order, each
+    replacing only what it is strictly nearer than (the terrain first)."""
+    from m4depthu.data.synthetic.render import _Surfaces
+
+    rng = np.random.default_rng(0)
+    terrain = rng.choice([5.0, 9.0, np.inf], 50)
+    pixels = rng.integers(0, 50, 300)
+    rank = rng.integers(0, 12, 300)
+    depth = rng.choice([4.0, 5.0, 7.0, 9.0, np.inf], 300)  # many ties, with each other and the terrain
+    normal, tint, wall_u = rng.normal(size=(300, 3)), rng.uniform(size=(300, 3)), rng.uniform(size=300)
+    material = rng.integers(1, 5, 300)
+    batched = _Surfaces(terrain.copy())
+    batched.keep_nearest(pixels, rank, depth, normal, material, tint, wall_u)
+    painter = _Surfaces(terrain.copy())
+    for r in range(12):  # one object per rank; an object covers each pixel at most once
+        for j in np.nonzero(rank == r)[0]:
+            p = pixels[j]
+            if depth[j] < painter.depth[p] and not ((pixels[:j] == p) & (rank[:j] == r) & (depth[:j] <= depth[j])).any():
+                painter.depth[p], painter.normal[p], painter.material[p] = depth[j], normal[j], material[j]
+                painter.tint[p], painter.wall_u[p] = tint[j], wall_u[j]
+    assert (batched.depth != terrain).any() and (batched.depth == terrain).any()
+    for name in ("depth", "normal", "material", "tint", "wall_u"):
+        np.testing.assert_array_equal(getattr(batched, name), getattr(painter, name), err_msg=name)

@@ -3,14 +3,31 @@
 See docs/data.md for the datasets, on-disk layouts and conventions.
 """
 
-from m4depthu.data.base import AugmentationFlags, DatasetRootError, FrameSource
-from m4depthu.data.csv_split import SplitError, list_split_files, read_split, read_split_csv, resolve_split
-from m4depthu.data.datamodule import M4DepthDataModule, make_source, prepare_synthetic_midair
-from m4depthu.data.decode import DecodeError
-from m4depthu.data.kitti import KittiSource
-from m4depthu.data.midair import MidAirSource
-from m4depthu.data.tartanair import TartanAirSource
-from m4depthu.data.windows import StreamingDataset, TrainingWindowDataset, WindowSampler
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# Imported on first use (PEP 562): the synthetic generator's worker processes import
+# m4depthu.data.synthetic, and an eager import of the data module here would make each of them
+# import Lightning first (~7 s per worker, more than a flight takes to render).
+_WHERE = {
+    "AugmentationFlags": "base", "DatasetRootError": "base", "FrameSource": "base",
+    "SplitError": "csv_split", "list_split_files": "csv_split", "read_split": "csv_split",
+    "read_split_csv": "csv_split", "resolve_split": "csv_split",
+    "M4DepthDataModule": "datamodule", "make_source": "datamodule", "prepare_synthetic_midair": "datamodule",
+    "DecodeError": "decode", "KittiSource": "kitti", "MidAirSource": "midair", "TartanAirSource": "tartanair",
+    "StreamingDataset": "windows", "TrainingWindowDataset": "windows", "WindowSampler": "windows",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "AugmentationFlags",

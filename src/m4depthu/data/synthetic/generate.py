@@ -125,7 +125,7 @@ def generate_synthetic_midair(root: Path, *, seed: int = 0, resolution: int = 25
     jobs = [(str(root), seed, name, CLIMATES[name].first_traj + i, n_gt, resolution, frame_stride)
             for name in climates for i in range(trajectories_per_climate)]
     workers = min(2, os.cpu_count() or 1) if workers is None else workers
-    # Said before the minute of silence a first run would otherwise show.
+    # Said before the half minute of silence a first run would otherwise show.
     log.info("Generating the synthetic Mid-Air-format set once: %d flights at %dx%d into %s (%d worker%s)",
              len(jobs), resolution, resolution, root, min(workers, len(jobs)), "" if workers == 1 else "s")
     if workers > 1 and len(jobs) > 1:

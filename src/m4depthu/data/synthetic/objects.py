@@ -115,13 +115,16 @@ def _smallest_positive(t1: np.ndarray, ok1: np.ndarray, t2: np.ndarray, ok2: np.
     return np.minimum(a, b)
 
 
-def hit_vertical_cylinder(o: np.ndarray, d: np.ndarray, c: np.ndarray, r: float, a0: float,
-                          a1: float) -> tuple[np.ndarray, np.ndarray]:
+def hit_vertical_cylinder(o: np.ndarray, d: np.ndarray, c: np.ndarray, r: float | np.ndarray, a0: float | np.ndarray,
+                          a1: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ray / vertical cylinder (side + top cap). o: (3,) NED, d: (n, 3) NED, c: (2,) north/east.
+
+    One cylinder for all rays, or one per ray: ``c`` (n, 2) and ``r``, ``a0``, ``a1`` (n,) (the
+    same arithmetic element by element, so the same values as one call per cylinder).
 
     Returns (t (n,), normal (n, 3) NED); ``t = inf`` where missed.
     """
-    ox, oy = o[0] - c[0], o[1] - c[1]
+    ox, oy = o[0] - c[..., 0], o[1] - c[..., 1]
     dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
     A = dx * dx + dy * dy
     B = 2 * (ox * dx + oy * dy)
@@ -138,16 +141,17 @@ def hit_vertical_cylinder(o: np.ndarray, d: np.ndarray, c: np.ndarray, r: float,
     t = np.minimum(side, cap)
     tf = np.where(np.isfinite(t), t, 0.0)
     nx, ny = ox + tf * dx, oy + tf * dy
-    n = np.stack([nx, ny, np.zeros_like(nx)], -1) / r
+    n = np.stack([nx, ny, np.zeros_like(nx)], -1) / np.asarray(r)[..., None]
     n[cap < side] = (0.0, 0.0, -1.0)
     return t, n
 
 
-def hit_vertical_cone(o: np.ndarray, d: np.ndarray, c: np.ndarray, R: float, a_base: float,
-                      a_top: float) -> tuple[np.ndarray, np.ndarray]:
-    """Ray / upright cone (apex at altitude ``a_top``, base disc of radius ``R`` at ``a_base``)."""
+def hit_vertical_cone(o: np.ndarray, d: np.ndarray, c: np.ndarray, R: float | np.ndarray, a_base: float | np.ndarray,
+                      a_top: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ray / upright cone (apex at altitude ``a_top``, base disc of radius ``R`` at ``a_base``);
+    one cone for all rays or one per ray, as :func:`hit_vertical_cylinder`."""
     k = R / (a_top - a_base)
-    ox, oy = o[0] - c[0], o[1] - c[1]
+    ox, oy = o[0] - c[..., 0], o[1] - c[..., 1]
     m = a_top + o[2]  # a_top - altitude(origin)
     dx, dy = d[:, 0], d[:, 1]
     da = -d[:, 2]
@@ -173,7 +177,7 @@ def hit_vertical_cone(o: np.ndarray, d: np.ndarray, c: np.ndarray, R: float, a_b
     px, py = ox + tf * dx, oy + tf * dy
     rad = np.sqrt(px * px + py * py) + 1e-9
     # Outward cone normal: radial component 1, upward component k (i.e. down = -k).
-    n = np.stack([px / rad, py / rad, -np.full_like(px, k)], -1) / np.sqrt(1 + k * k)
+    n = np.stack([px / rad, py / rad, -np.full_like(px, k)], -1) / np.sqrt(1 + k * k)[..., None]
     n[base < side] = (0.0, 0.0, 1.0)
     return t, n
 

@@ -119,7 +119,7 @@ def _object_boxes(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _Surfaces:
-    """What each ray hit so far: z-depth (inf = nothing), material, normal, tint, wall coordinate."""
+    """What each ray hit: z-depth (inf = nothing), material, normal, tint, wall coordinate."""
 
     def __init__(self, depth: np.ndarray) -> None:
         n_pix = len(depth)
@@ -129,17 +129,23 @@ class _Surfaces:
         self.tint = np.zeros((n_pix, 3))
         self.wall_u = np.zeros(n_pix)
 
-    def keep_closer(self, pixels, depth, normal, material, tint, wall_u) -> None:
-        """Overwrite the pixels where the new hit is nearer than what they hold."""
-        closer = depth < self.depth[pixels]
-        if not closer.any():
+    def keep_nearest(self, pixels, rank, depth, normal, material, tint, wall_u) -> None:
+        """Write, per pixel, the nearest of the candidate hits if it is nearer than what the pixel
+        holds; equal depths go to the lowest ``rank``. The same as offering the candidates one
+        object after the other in rank order, each replacing only what it is strictly nearer than."""
+        if not len(pixels):
             return
-        p = pixels[closer]
-        self.depth[p] = depth[closer]
-        self.normal[p] = normal[closer]
-        self.material[p] = material[closer]
-        self.tint[p] = tint[closer]
-        self.wall_u[p] = wall_u[closer]
+        order = np.lexsort((rank, depth, pixels))  # by pixel, then depth, then rank
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = pixels[order[1:]] != pixels[order[:-1]]
+        best = order[first]
+        best = best[depth[best] < self.depth[pixels[best]]]
+        p = pixels[best]
+        self.depth[p] = depth[best]
+        self.normal[p] = normal[best]
+        self.material[p] = material[best]
+        self.tint[p] = tint[best]
+        self.wall_u[p] = wall_u[best]
 
 
 def _projected_boxes(boxes: np.ndarray, origin: np.ndarray, cam_to_world: np.ndarray, focal: float):
@@ -167,17 +173,19 @@ def _projected_boxes(boxes: np.ndarray, origin: np.ndarray, cam_to_world: np.nda
     return u, v, z_min, in_view
 
 
-def _hit_tree(objects, i: int, origin: np.ndarray, rays: np.ndarray):
-    """Depth, normal, material, tint and wall coordinate of rays against tree ``i`` (trunk + crown)."""
-    centre = objects.tree_ne[i]
-    trunk_depth, trunk_normal = hit_vertical_cylinder(origin, rays, centre, objects.trunk_r[i], objects.ground[i] - 1.0,
-                                                      objects.crown_base[i])
-    crown_depth, crown_normal = hit_vertical_cone(origin, rays, centre, objects.crown_r[i], objects.crown_base[i], objects.top[i])
+def _hit_trees(objects, trees: np.ndarray, origin: np.ndarray, rays: np.ndarray):
+    """Depth, normal, material, tint and wall coordinate of each ray against its tree ``trees[i]``
+    (trunk + crown)."""
+    centre = objects.tree_ne[trees]
+    trunk_depth, trunk_normal = hit_vertical_cylinder(origin, rays, centre, objects.trunk_r[trees], objects.ground[trees] - 1.0,
+                                                      objects.crown_base[trees])
+    crown_depth, crown_normal = hit_vertical_cone(origin, rays, centre, objects.crown_r[trees], objects.crown_base[trees],
+                                                  objects.top[trees])
     crown = crown_depth < trunk_depth
     depth = np.where(crown, crown_depth, trunk_depth)
     normal = np.where(crown[:, None], crown_normal, trunk_normal)
     material = np.where(crown, MAT_FOLIAGE, MAT_TRUNK)
-    tint = np.where(crown[:, None], objects.tree_tint[i], np.array([0.30, 0.20, 0.12]))
+    tint = np.where(crown[:, None], objects.tree_tint[trees], np.array([0.30, 0.20, 0.12]))
     return depth, normal, material, tint, np.zeros(len(rays))
 
 
@@ -194,29 +202,46 @@ def _hit_building(scene: Scene, i: int, origin: np.ndarray, rays: np.ndarray):
 
 def _intersect_objects(scene: Scene, origin: np.ndarray, rays: np.ndarray, cam_to_world: np.ndarray, focal: float,
                        resolution: int, surfaces: _Surfaces) -> None:
-    """Trees and buildings, each tested only on the pixels inside its projected bounding box,
-    front to back so that pixels already covered by something nearer are skipped."""
+    """Trees and buildings, each tested only on the pixels inside its projected bounding box where
+    the terrain is farther than the box's nearest point; the nearest hit of each pixel is kept,
+    ties going to the object whose box is nearest (the order of a front-to-back painter). All
+    trees are intersected in one vectorised call (per-tree calls cost more in overhead than in
+    arithmetic); buildings are few and each has its own call."""
     boxes, kind = _object_boxes(scene)
     if not len(boxes):
         return
     u, v, z_min, in_view = _projected_boxes(boxes, origin, cam_to_world, focal)
+    order = np.nonzero(in_view)[0][np.argsort(z_min[in_view], kind="stable")]
+    if not len(order):
+        return
+    # Pixel windows of the boxes in view (the clips to [0, resolution] keep every empty window empty).
+    u0 = np.clip(np.floor(np.nanmin(u[order], axis=1)), 0, resolution).astype(np.int64)
+    u1 = np.clip(np.ceil(np.nanmax(u[order], axis=1)) + 1, 0, resolution).astype(np.int64)
+    v0 = np.clip(np.floor(np.nanmin(v[order], axis=1)), 0, resolution).astype(np.int64)
+    v1 = np.clip(np.ceil(np.nanmax(v[order], axis=1)) + 1, 0, resolution).astype(np.int64)
     n_trees = len(scene.objects.tree_ne)
-    for k in np.nonzero(in_view)[0][np.argsort(z_min[in_view], kind="stable")]:
-        u0 = max(int(np.floor(np.nanmin(u[k]))), 0)
-        u1 = min(int(np.ceil(np.nanmax(u[k]))) + 1, resolution)
-        v0 = max(int(np.floor(np.nanmin(v[k]))), 0)
-        v1 = min(int(np.ceil(np.nanmax(v[k]))) + 1, resolution)
-        if u0 >= u1 or v0 >= v1:
+    terrain_depth = surfaces.depth.copy()
+    tree_pixels, tree_ids, tree_ranks, building_hits = [], [], [], []
+    for rank, k in enumerate(order):
+        if u0[rank] >= u1[rank] or v0[rank] >= v1[rank]:
             continue
-        pixels = (np.arange(v0, v1)[:, None] * resolution + np.arange(u0, u1)[None, :]).ravel()
-        pixels = pixels[surfaces.depth[pixels] > z_min[k]]
+        pixels = (np.arange(v0[rank], v1[rank])[:, None] * resolution + np.arange(u0[rank], u1[rank])[None, :]).ravel()
+        pixels = pixels[terrain_depth[pixels] > z_min[k]]
         if len(pixels) == 0:
             continue
         if kind[k] == 0:
-            hit = _hit_tree(scene.objects, k, origin, rays[pixels])
+            tree_pixels.append(pixels)
+            tree_ids.append(np.full(len(pixels), k))
+            tree_ranks.append(np.full(len(pixels), rank))
         else:
             hit = _hit_building(scene, k - n_trees, origin, rays[pixels])
-        surfaces.keep_closer(pixels, *hit)
+            building_hits.append((pixels, np.full(len(pixels), rank), *hit))
+    candidates = list(building_hits)
+    if tree_pixels:
+        pixels = np.concatenate(tree_pixels)
+        candidates.append((pixels, np.concatenate(tree_ranks), *_hit_trees(scene.objects, np.concatenate(tree_ids), origin, rays[pixels])))
+    if candidates:
+        surfaces.keep_nearest(*(np.concatenate(parts) for parts in zip(*candidates)))
 
 
 def render(scene: Scene, position: np.ndarray, attitude: np.ndarray,
