@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from m4depthu.model.fused_conv import float_conv_leaky_relu
+from m4depthu.model.fused_conv import can_fuse, float_conv_leaky_relu
 
 #: Frames streamed in float32 before the refiners switch to int8 (ranges recorded on them).
 DEFAULT_CALIBRATION_CALLS = 8
@@ -130,11 +130,13 @@ class Int8Conv2d(nn.Conv2d):
         )
 
     def conv_leaky_relu(self, x: torch.Tensor, negative_slope: float) -> torch.Tensor:
-        """``leaky_relu(self(x))``; while calibrating, the float32 path's own (fused) kernel, so
-        that the calibration frames equal the float32 network's exactly."""
+        """``leaky_relu(self(x))``; while calibrating, the float32 path's own kernel (fused or not,
+        as the float32 network takes it), so that the calibration frames equal its exactly."""
         if not self.calibrated:
             self._observe(x)
-            return float_conv_leaky_relu(self, x, negative_slope)
+            if can_fuse(self, x):
+                return float_conv_leaky_relu(self, x, negative_slope)
+            return F.leaky_relu(super().forward(x), negative_slope)  # not self(x): it would observe x twice
         return F.leaky_relu(self._int8_forward(x), negative_slope, inplace=True)
 
     def _check_inference(self, x: torch.Tensor) -> None:
