@@ -213,3 +213,37 @@ def test_synthetic_config_default_path(tmp_path, monkeypatch):
     batch = next(iter(dm.train_dataloader()))
     assert batch["image"].shape == (3, 4, 3, 64, 64) and torch.isfinite(batch["depth"]).all()
     assert (tmp_path / "synthetic" / "splits" / "train_data").is_dir()
+
+
+def test_frame_cache_gives_the_same_batches_and_keeps_to_its_budget(midair):
+    plain = _module(midair)
+    cached = _module(midair, frame_cache_mb=1)
+    plain.setup("fit")
+    cached.setup("fit")
+    source = cached.train_dataset.source
+    assert source.frame_cache_bytes == 2**20 and plain.train_dataset.source.frame_cache_bytes == 0
+    decodes = []
+    decode = source.load_frame
+    source.load_frame = lambda *a, **k: decodes.append(a) or decode(*a, **k)
+    per_epoch = []
+    for epoch in range(2):  # the second epoch is read from memory, with other windows and augmentations
+        for a, b in zip(plain.train_dataloader(), cached.train_dataloader()):
+            assert a["sample_id"] == b["sample_id"]
+            for key in ("image", "depth", "rotation", "translation", "focal", "principal", "new_traj"):
+                assert torch.equal(a[key], b[key]), (epoch, key)
+        per_epoch.append(len(decodes))
+    # all frames fit in 1 MiB: each is decoded once, however often the two epochs' windows read it
+    assert per_epoch[0] > 0 and len(set(decodes)) == len(decodes)
+    image, depth = source.frame(*decodes[0])
+    assert source.frame(*decodes[0])[0] is image  # from memory
+    assert not image.flags.writeable and not depth.flags.writeable  # a caller cannot alter the cache
+    with pytest.raises(ValueError, match="read-only"):
+        depth[0, 0] = 1.0
+    # a budget of one 16x16 frame (colour + depth, float32): the first frame is kept, no other
+    one = _module(midair, frame_cache_mb=(16 * 16 * 4 * 4) / 2**20)
+    one.setup("fit")
+    small = one.train_dataset.source
+    first = small.frame(0, 0)
+    assert small.frame(0, 0)[0] is first[0] and small.frame(0, 1)[0] is not small.frame(0, 1)[0]
+    with pytest.raises(ValueError, match="frame_cache_mb must be >= 0"):
+        _module(midair, frame_cache_mb=-1)

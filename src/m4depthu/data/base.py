@@ -108,6 +108,33 @@ class FrameSource:
         """Colour (H, W, 3) float32 [0, 1] and depth (H, W) float32 metres (0 = invalid)."""
         raise NotImplementedError
 
+    #: Bytes of decoded frames :meth:`frame` may keep in memory (0 = none); the data module sets it
+    #: from ``data.frame_cache_mb``.
+    frame_cache_bytes: int = 0
+
+    def frame(self, trajectory: int, row: int, *, evaluation: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`load_frame`, kept in memory while the cached frames fit in ``frame_cache_bytes``.
+
+        What is cached is the decoded, resized frame (augmentations come after it), so a cached
+        frame is the same array a new decode would give. Cached arrays are read-only: callers copy
+        before they modify. For small data sets read many times (the synthetic default's 8 training
+        flights are read ~44 times in 800 steps); frames beyond the budget are decoded every time.
+        """
+        if self.frame_cache_bytes <= 0:
+            return self.load_frame(trajectory, row, evaluation=evaluation)
+        cache: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray]] = self.__dict__.setdefault("_frame_cache", {})
+        key = (trajectory, row, evaluation)
+        if key in cache:
+            return cache[key]
+        image, depth = self.load_frame(trajectory, row, evaluation=evaluation)
+        used = self.__dict__.get("_frame_cache_used", 0)
+        if used + image.nbytes + depth.nbytes <= self.frame_cache_bytes:
+            image.flags.writeable = False
+            depth.flags.writeable = False
+            cache[key] = (image, depth)
+            self._frame_cache_used = used + image.nbytes + depth.nbytes
+        return image, depth
+
     def camera(self, trajectory: int, row: int) -> tuple[np.ndarray, np.ndarray]:
         """Focal (fx, fy) and principal point (cx, cy) in pixels at ``self.size``, float32 (2,)."""
         raise NotImplementedError

@@ -119,6 +119,8 @@ class M4DepthDataModule(L.LightningDataModule):
         synthetic: kwargs for the synthetic generator (see module docstring), or None.
         split_hint: text appended to a "split not found" error (e.g. how to generate the split).
         pin_memory, persistent_workers: DataLoader options.
+        frame_cache_mb: decoded frames each split's source keeps in memory (MiB, 0 = none; see
+            :meth:`~m4depthu.data.base.FrameSource.frame`); per process, so per loader worker too.
     """
 
     def __init__(
@@ -145,8 +147,12 @@ class M4DepthDataModule(L.LightningDataModule):
         split_hint: str | None = None,
         pin_memory: bool = False,
         persistent_workers: bool = False,
+        frame_cache_mb: float = 0,
     ) -> None:
         super().__init__()
+        if frame_cache_mb < 0:
+            raise ValueError(f"M4DepthDataModule: data.frame_cache_mb must be >= 0, got {frame_cache_mb}")
+        self.frame_cache_bytes = int(frame_cache_mb * 2**20)
         if kind not in SOURCES:
             raise ValueError(f"unknown dataset kind {kind!r}; expected one of {sorted(SOURCES)}")
         self.kind = kind
@@ -195,11 +201,13 @@ class M4DepthDataModule(L.LightningDataModule):
 
     def _source(self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None, **select: Any) -> FrameSource:
         try:
-            return make_source(kind, root, split, size, **select)
+            source = make_source(kind, root, split, size, **select)
         except SplitError as exc:
             if self.split_hint and "split folder not found" in str(exc):
                 raise SplitError(f"{exc}; {self.split_hint}") from exc
             raise
+        source.frame_cache_bytes = self.frame_cache_bytes
+        return source
 
     def setup(self, stage: str | None = None) -> None:
         """Build the datasets of ``stage`` ("fit", "validate", "test", "predict" or None = all)."""

@@ -40,10 +40,10 @@ def _assemble(
 ) -> dict[str, torch.Tensor | str]:
     images, depths, rotations, translations = [], [], [], []
     for row in rows:
-        image, depth = source.load_frame(trajectory, row, evaluation=evaluation)
+        image, depth = source.frame(trajectory, row, evaluation=evaluation)
         quat, trans = source.motion(trajectory, row)
-        images.append(torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))))
-        depths.append(torch.from_numpy(np.ascontiguousarray(depth))[None])
+        images.append(torch.from_numpy(image.transpose(2, 0, 1).copy()))
+        depths.append(torch.from_numpy(depth.copy())[None])
         rotations.append(torch.from_numpy(quat.copy()))
         translations.append(torch.from_numpy(trans.copy()))
     focal, principal = source.camera(trajectory, rows[0])
