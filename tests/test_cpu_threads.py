@@ -132,3 +132,34 @@ def test_depth_stream_reports_continuation_frames_only():
         for t in range(5):
             stream.step({**frame, "new_traj": t in (0, 3)})
     assert len(recorder.seconds) == 3 and all(s > 0 for s in recorder.seconds)  # frames 1, 2 and 4
+
+
+@pytest.mark.parametrize("switch_margin", [0.1, 0.0])
+def test_a_quiet_but_noisy_machine_stays_on_all_cpus(switch_margin):
+    """Unit times drawn as measured for 64x64 training steps on a quiet 2-vCPU VM (2 threads
+    0.47-0.62 s, 1 thread 0.53-0.81 s): without a margin a lucky window of one thread wins a
+    periodic probe and keeps it for the next 150 units."""
+    import random
+
+    rng = random.Random(1)
+    applied: list[int] = []
+    governor = ThreadGovernor((2, 1), set_threads=applied.append, switch_margin=switch_margin).start()
+    used = []
+    for _ in range(3000):
+        used.append(applied[-1])
+        governor.observe(rng.uniform(0.47, 0.62) if applied[-1] == 2 else rng.uniform(0.53, 0.81))
+    share_one = used.count(1) / len(used)
+    if switch_margin:
+        assert share_one < 0.03, share_one  # the probes only
+        assert not [h for h in governor.history if h[2] == "fastest in probe" and h[1] == 1]
+    else:
+        assert share_one > 0.05, share_one  # what the margin prevents
+
+
+def test_the_margin_does_not_hold_back_a_real_load():
+    governor, applied = make()
+    run(governor, QUIET, 30, applied)
+    used = run(governor, {2: 1.7, 1: 1.45}, 60, applied)  # a load: two threads 1.7x slower, one thread now 15 % faster
+    assert governor.current == 1 and used[-40:].count(1) >= 39
+    with pytest.raises(ValueError, match="switch_margin"):
+        ThreadGovernor((2, 1), switch_margin=1.0)

@@ -44,7 +44,12 @@ class ThreadGovernor:
     beyond ``slowdown`` x the reference (the load came), and every ``probe_every`` units (the load
     may have gone). A probed count whose first unit takes
     over ``abort_ratio`` x the settled median is dropped at once, so that trying a collapsing count
-    costs one unit, not ``window``. After a probe it settles at the count with the lowest median.
+    costs one unit, not ``window``. After a probe it settles at the count with the lowest median,
+    but leaves the count it probed from only for one at least ``switch_margin`` faster: on a quiet
+    VM the unit times of two counts overlap (64x64 training steps: 2 threads 0.47-0.62 s, 1 thread
+    0.53-0.81 s), and a lucky window of the slower count kept it for the next ``probe_every``
+    units (a default run lost 3 minutes so); a load that makes fewer threads worth it makes them
+    far faster than that.
 
     Args:
         counts: thread counts to choose from (default: torch's current count, half of it, one; so an
@@ -54,19 +59,22 @@ class ThreadGovernor:
         probe_every: settled units between two periodic probes.
         slowdown: median / reference ratio that starts a probe at once.
         abort_ratio: see above.
+        switch_margin: relative gain a probed count needs to replace the current one (0.1 = 10 %).
         set_threads: how to apply a count (default ``torch.set_num_threads``; tests pass a recorder).
     """
 
     def __init__(self, counts: tuple[int, ...] | None = None, *, warmup: int = 2, window: int = 3,
                  probe_every: int = 150, slowdown: float = 1.6, abort_ratio: float = 2.0,
-                 set_threads: Callable[[int], None] = torch.set_num_threads) -> None:
+                 switch_margin: float = 0.1, set_threads: Callable[[int], None] = torch.set_num_threads) -> None:
         self.counts = tuple(int(c) for c in counts) if counts else candidate_counts(torch.get_num_threads())
         if not self.counts or any(c < 1 for c in self.counts):
             raise ValueError(f"thread counts must be positive integers, got {counts!r}")
         if warmup < 0 or window < 1 or probe_every < 1 or slowdown <= 1.0 or abort_ratio <= 1.0:
             raise ValueError("need warmup >= 0, window >= 1, probe_every >= 1, slowdown > 1 and abort_ratio > 1")
+        if not 0.0 <= switch_margin < 1.0:
+            raise ValueError(f"switch_margin must lie in [0, 1), got {switch_margin}")
         self.warmup, self.window, self.probe_every = warmup, window, probe_every
-        self.slowdown, self.abort_ratio = slowdown, abort_ratio
+        self.slowdown, self.abort_ratio, self.switch_margin = slowdown, abort_ratio, switch_margin
         self._set_threads = set_threads
         self.current = self.counts[0]
         self._recent: dict[int, deque[float]] = {c: deque(maxlen=window) for c in self.counts}
@@ -115,6 +123,9 @@ class ThreadGovernor:
     def _settle(self) -> None:
         medians = {c: m for c in self.counts if (m := self._median(c)) is not None}
         best = min(medians, key=medians.__getitem__) if medians else self._home
+        home = self._home
+        if home in medians and best != home and medians[best] > (1.0 - self.switch_margin) * medians[home]:
+            best = home  # not clearly faster: the counts' noise, not a load
         self._home = None
         self._apply(best, "fastest in probe")
         self._reference = medians.get(best)
