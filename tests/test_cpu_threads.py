@@ -161,5 +161,8 @@ def test_the_margin_does_not_hold_back_a_real_load():
     run(governor, QUIET, 30, applied)
     used = run(governor, {2: 1.7, 1: 1.45}, 60, applied)  # a load: two threads 1.7x slower, one thread now 15 % faster
     assert governor.current == 1 and used[-40:].count(1) >= 39
+    # the load eases until one thread is only 5 % faster: the next periodic probe returns to two
+    back = run(governor, {2: 1.05, 1: 1.0}, 160, applied)
+    assert governor.current == 2 and back[-5:] == [2] * 5
     with pytest.raises(ValueError, match="switch_margin"):
         ThreadGovernor((2, 1), switch_margin=1.0)

@@ -45,11 +45,12 @@ class ThreadGovernor:
     may have gone). A probed count whose first unit takes
     over ``abort_ratio`` x the settled median is dropped at once, so that trying a collapsing count
     costs one unit, not ``window``. After a probe it settles at the count with the lowest median,
-    but leaves the count it probed from only for one at least ``switch_margin`` faster: on a quiet
-    VM the unit times of two counts overlap (64x64 training steps: 2 threads 0.47-0.62 s, 1 thread
-    0.53-0.81 s), and a lucky window of the slower count kept it for the next ``probe_every``
-    units (a default run lost 3 minutes so); a load that makes fewer threads worth it makes them
-    far faster than that.
+    except that a count below the largest must be at least ``switch_margin`` faster than the
+    largest: on a quiet VM the unit times of two counts overlap (64x64 training steps: 2 threads
+    0.47-0.62 s, 1 thread 0.53-0.81 s), and a lucky window of the slower count kept it for the
+    next ``probe_every`` units (a default run lost 3 minutes so); a load that makes fewer threads
+    worth it makes them far faster than that, and once it has gone the largest count is back at
+    the next probe even where the two are about equal.
 
     Args:
         counts: thread counts to choose from (default: torch's current count, half of it, one; so an
@@ -59,7 +60,7 @@ class ThreadGovernor:
         probe_every: settled units between two periodic probes.
         slowdown: median / reference ratio that starts a probe at once.
         abort_ratio: see above.
-        switch_margin: relative gain a probed count needs to replace the current one (0.1 = 10 %).
+        switch_margin: relative gain over the largest count a smaller one needs (0.1 = 10 %).
         set_threads: how to apply a count (default ``torch.set_num_threads``; tests pass a recorder).
     """
 
@@ -123,9 +124,9 @@ class ThreadGovernor:
     def _settle(self) -> None:
         medians = {c: m for c in self.counts if (m := self._median(c)) is not None}
         best = min(medians, key=medians.__getitem__) if medians else self._home
-        home = self._home
-        if home in medians and best != home and medians[best] > (1.0 - self.switch_margin) * medians[home]:
-            best = home  # not clearly faster: the counts' noise, not a load
+        largest = max(self.counts)
+        if largest in medians and best != largest and medians[best] > (1.0 - self.switch_margin) * medians[largest]:
+            best = largest  # not clearly faster: the counts' noise, not a load
         self._home = None
         self._apply(best, "fastest in probe")
         self._reference = medians.get(best)
