@@ -47,14 +47,14 @@ def _stream(net, frames=3, size=64, seed=1):
 def test_fused_conv_equals_conv_then_leaky_relu(channels_last, stride, padding):
     torch.manual_seed(0)
     conv = torch.nn.Conv2d(12, 20, 3, stride=stride, padding=padding)
-    x = torch.randn(2, 12, 33, 32) * 3
+    x = torch.randn(2, 12, 17, 16) * 3
     if channels_last:
         x = x.contiguous(memory_format=torch.channels_last)
     with torch.inference_mode():
         assert can_fuse(conv, x)
         fused = conv_leaky_relu(conv, x, 0.1)
         reference = F.leaky_relu(conv(x), 0.1)
-    assert fused.shape == reference.shape == ((2, 20, 33, 32) if stride == 1 else (2, 20, 16, 15))
+    assert fused.shape == reference.shape == ((2, 20, 17, 16) if stride == 1 else (2, 20, 8, 7))
     if channels_last:  # the layout is kept: no re-layout between the refiner's convs
         assert fused.is_contiguous(memory_format=torch.channels_last)
     assert torch.allclose(fused, reference, rtol=1e-5, atol=1e-5)
@@ -64,7 +64,7 @@ def test_fused_conv_equals_conv_then_leaky_relu(channels_last, stride, padding):
 
 def test_fused_path_is_not_taken_where_it_cannot_be():
     conv = torch.nn.Conv2d(4, 4, 3, padding=1)
-    x = torch.randn(1, 4, 32, 32)
+    x = torch.randn(1, 4, 8, 8)
     assert not can_fuse(conv, x)  # gradients recorded: the fused kernel has no autograd formula
     with torch.no_grad():
         assert can_fuse(conv, x) == fused_conv._AVAILABLE
@@ -78,26 +78,13 @@ def test_fused_path_is_not_taken_where_it_cannot_be():
         with counter:
             assert not can_fuse(conv, x)
             conv_leaky_relu(conv, x)
-        assert counter.get_total_flops() == 2 * 4 * 4 * 9 * 32 * 32  # FLOPs of the plain conv, counted
+        assert counter.get_total_flops() == 2 * 4 * 4 * 9 * 64  # FLOPs of the plain conv, counted
         with fast_paths(fuse_on_cpu=False):
             assert not can_fuse(conv, x)
     # training: the unfused path, and gradients flow
     y = conv_leaky_relu(conv, x.requires_grad_())
     y.sum().backward()
     assert x.grad is not None and conv.weight.grad is not None
-
-
-@needs_fused_kernel
-def test_small_float32_maps_are_not_fused():
-    conv = torch.nn.Conv2d(4, 4, 3, padding=1)
-    with torch.no_grad():
-        for height, width in ((1, 1), (8, 8), (16, 16), (31, 33)):  # below FUSE_MIN_AREA = 32 x 32
-            assert height * width < fused_conv.FUSE_MIN_AREA
-            assert not can_fuse(conv, torch.randn(1, 4, height, width))
-        assert can_fuse(conv, torch.randn(1, 4, 32, 32))
-        assert can_fuse(conv, torch.randn(1, 4, 16, 64))  # the area counts, not the side
-        # bfloat16 (the bf16 deploy path) stays fused at every size
-        assert can_fuse(conv.to(torch.bfloat16), torch.randn(1, 4, 4, 4, dtype=torch.bfloat16))
 
 
 @needs_fused_kernel
@@ -113,7 +100,7 @@ def test_network_outputs_do_not_depend_on_the_fusion():
 def test_encoder_and_refiner_fused_equal_unfused():
     torch.manual_seed(0)
     encoder, refiner = FeaturePyramidEncoder((8, 16)), ParallaxRefiner(30)
-    image, x = torch.rand(1, 3, 64, 64), torch.randn(1, 30, 32, 32)  # maps of >= FUSE_MIN_AREA: fused
+    image, x = torch.rand(1, 3, 32, 32), torch.randn(1, 30, 16, 16)
     with torch.inference_mode():
         fast = encoder(image), refiner(x)
     with torch.no_grad(), torch.enable_grad():  # grad mode on: the unfused path
@@ -321,3 +308,20 @@ def test_the_plain_sncv_formulation_gives_the_same_values_and_gradients():
             got[fast] = (out.detach(), torch.autograd.grad(out, features, upstream)[0])
     torch.testing.assert_close(got[True][0], got[False][0], rtol=1e-12, atol=1e-12)
     torch.testing.assert_close(got[True][1], got[False][1], rtol=1e-10, atol=1e-12)
+
+
+@needs_fused_kernel
+def test_inference_does_not_depend_on_the_thread_count():
+    """cpu_threads=auto changes the thread count while a stream runs: the fused path gives the
+    same bits at 1 and 2 threads. (Unfused 3x3 convs on maps below 32x32, faster by 13 % at
+    64x64, did not: up to 0.03 m apart; docs/performance.md.)"""
+    net = M4DepthU().eval()
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = _stream(net, frames=3, size=64)
+        torch.set_num_threads(2)
+        two = _stream(net, frames=3, size=64)
+    finally:
+        torch.set_num_threads(before)
+    assert all(torch.equal(a, b) for a, b in zip(one, two))

@@ -159,3 +159,17 @@ def test_int8_runs_on_cpus_without_amx(isa):
     env = {**__import__("os").environ, "ONEDNN_MAX_CPU_ISA": isa}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=180, check=False)
     assert done.returncode == 0 and "ok" in done.stdout, done.stderr[-2000:]
+
+
+@needs_int8
+def test_int8_calibration_frames_equal_the_unfused_float32_path():
+    # Where the float path is not fused (fuse_on_cpu off, autocast, dispatch modes) a calibrating
+    # Int8Conv2d must still observe each input once: calibration ends after its 8 frames, not 4.
+    from m4depthu.model.fast_paths import fast_paths
+
+    exact = helpers.tiny_net()
+    reduced = set_refiner_precision(copy.deepcopy(exact), "int8")
+    with fast_paths(fuse_on_cpu=False):
+        a, b = _stream(exact, frames=DEFAULT_CALIBRATION_CALLS + 2), _stream(reduced, frames=DEFAULT_CALIBRATION_CALLS + 2)
+    assert all(torch.equal(x, y) for x, y in zip(a[:DEFAULT_CALIBRATION_CALLS + 1], b[:DEFAULT_CALIBRATION_CALLS + 1]))
+    assert not torch.equal(a[-1], b[-1])  # then int8

@@ -3,13 +3,7 @@
 A separate LeakyReLU reads and writes every activation once more: at level 1 (128 x 192 x 192
 floats per layer) that pass costs as much as a fifth of the convolution itself on this CPU
 (docs/performance.md). oneDNN applies the activation as a post-op while the output is still in
-registers, with the same float32 arithmetic; the two results are equal up to float rounding (the
-unfused convolution may take another oneDNN kernel, whose summation order differs).
-
-On small maps the fused call costs more than it saves: it has a larger fixed cost per call (a 3x3
-conv on a 1x1 to 8x8 map, batch 1: 0.1-0.34 ms fused against 0.02-0.28 ms unfused on a Xeon VM,
-``python bench/bench_fused_conv_sizes.py``), and below 32x32 there is little activation traffic to
-save. float32 maps smaller than ``FUSE_MIN_AREA`` pixels therefore take the unfused path.
+registers, with the same float32 arithmetic, so the fused and the unfused results are equal.
 
 The fused kernel (``torch.ops.mkldnn._convolution_pointwise``, the one Inductor's CPU backend
 uses) has no autograd formula, no ONNX symbolic, no autocast rule and no FLOP formula: it is used
@@ -29,9 +23,6 @@ from m4depthu.model.fast_paths import FAST_PATHS
 #: Global switch (benchmarks A/B it; tests compare both paths).
 
 _FUSABLE_DTYPES = (torch.float32, torch.bfloat16)
-#: Smallest float32 input map (H * W pixels) that takes the fused kernel: 32x32 (see the module
-#: docstring). bfloat16 (the bf16 deploy path, measured fused everywhere) is fused at every size.
-FUSE_MIN_AREA = 1024
 
 
 def autocast_enabled(device_type: str) -> bool:
@@ -69,7 +60,6 @@ def can_fuse(conv: nn.Conv2d, x: torch.Tensor) -> bool:
         and x.device.type == "cpu"
         and x.dtype in _FUSABLE_DTYPES
         and conv.weight.dtype == x.dtype
-        and (x.dtype != torch.float32 or x.shape[-2] * x.shape[-1] >= FUSE_MIN_AREA)
         and not torch.is_grad_enabled()
         and conv.padding_mode == "zeros"
         and not isinstance(conv.padding, str)
