@@ -4,8 +4,8 @@
 # 9 flights per climate (sunny, fall): test = traj_0000/0003/0006 (6 flights), validation =
 # traj_0001/0004 held out of train_data (4 flights), training = the other 8 flights.
 # Read at 64x64 (generated at 128x128): the default run learns an informative uncertainty in
-# 800 steps at 64x64 in about 10 CPU minutes (10.3-11.2 measured on a VM at 0.59-0.67 s per
-# step; the VMs' speed varies), where 300 steps at 128x128 did not (docs/training.md). The CPU presets (experiment=cpu_*) read it at 64x64 too, for 3000 steps.
+# 800 steps at 64x64 in about 10 CPU minutes (8.5-9.7 measured from an empty cache, 10.3-11.2 in
+# slower hours of the same shared VM), where 300 steps at 128x128 did not (docs/training.md). The CPU presets (experiment=cpu_*) read it at 64x64 too, for 3000 steps.
 _target_: m4depthu.data.datamodule.M4DepthDataModule
 kind: midair
 root: ${paths.cache_dir}/synthetic

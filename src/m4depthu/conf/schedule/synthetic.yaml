@@ -1,5 +1,5 @@
 # @package _global_
-# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, 10-11 minutes measured: docs/training.md). It
+# The default run's recipe (data=synthetic: 64x64, 2 CPU cores, about 10 minutes measured: docs/training.md). It
 # deviates from the paper's on purpose, each change measured in docs/training.md ("Why it learns slowly"):
 # peak lr 2e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant) and horizontal
 # flips + colour only (data/synthetic.yaml: vertical flips/transposes/colour inversion kept 300 steps
