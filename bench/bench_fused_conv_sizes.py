@@ -5,8 +5,8 @@
 For every ``conv_leaky_relu`` call of one streamed frame (batch 1, float32, the memory format the
 network gives it), the median microseconds of both formulations over alternated rounds and
 whether their outputs are bitwise equal; then per map area the summed time of one frame's calls.
-This is what ``m4depthu.model.fused_conv.FUSE_MIN_AREA`` was chosen from (docs/performance.md).
-Nothing is asserted.
+A threshold (fuse only maps of at least 32x32) chosen from it was measured and reverted: unfused
+small convs change the bits with the thread count (docs/performance.md). Nothing is asserted.
 """
 
 from __future__ import annotations

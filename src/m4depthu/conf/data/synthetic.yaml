@@ -37,6 +37,6 @@ synthetic:              # keyword arguments of generate_synthetic_midair
   trajectories_per_climate: 9
 pin_memory: false
 # Decoded 64x64 frames kept in memory (MiB per split): the 8 training flights (~31 MB) are read ~44
-# times in 800 steps, and decoding was 18 of the loader's 29 ms per batch (docs/performance.md).
+# times in 800 steps, and decoding was 18 of the loader's 29 ms per batch (docs/data.md).
 frame_cache_mb: 256
 persistent_workers: false

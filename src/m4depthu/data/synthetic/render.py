@@ -220,13 +220,12 @@ def _intersect_objects(scene: Scene, origin: np.ndarray, rays: np.ndarray, cam_t
     v0 = np.clip(np.floor(np.nanmin(v[order], axis=1)), 0, resolution).astype(np.int64)
     v1 = np.clip(np.ceil(np.nanmax(v[order], axis=1)) + 1, 0, resolution).astype(np.int64)
     n_trees = len(scene.objects.tree_ne)
-    terrain_depth = surfaces.depth.copy()
     tree_pixels, tree_ids, tree_ranks, building_hits = [], [], [], []
     for rank, k in enumerate(order):
         if u0[rank] >= u1[rank] or v0[rank] >= v1[rank]:
             continue
         pixels = (np.arange(v0[rank], v1[rank])[:, None] * resolution + np.arange(u0[rank], u1[rank])[None, :]).ravel()
-        pixels = pixels[terrain_depth[pixels] > z_min[k]]
+        pixels = pixels[surfaces.depth[pixels] > z_min[k]]  # the terrain's depth: no object is written before keep_nearest
         if len(pixels) == 0:
             continue
         if kind[k] == 0:
