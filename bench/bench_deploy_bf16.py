@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import copy
 import os
+import shutil
 import time
 from pathlib import Path
 
@@ -33,6 +34,8 @@ import bench_common as bc
 from bench_inference import Streamer, build
 from m4depthu.evaluation.run import evaluate
 from m4depthu.inference.int8 import DEFAULT_CALIBRATION_CALLS
+import m4depthu.inference.int8 as int8_module
+import m4depthu.inference.precision as precision_module
 from m4depthu.inference.precision import set_refiner_precision
 
 REPO = Path(__file__).resolve().parents[1]
@@ -55,19 +58,36 @@ def speed(height: int, width: int, frames: int, device: str = "cpu", precision: 
             "speedup_median": result["float32"]["median"] / result[precision]["median"], "load_average": bc.load_average()}
 
 
-def accuracy(checkpoint: Path, output_dir: Path, precision: str = "bf16") -> dict:
+def validation_split(cfg, directory: Path) -> Path:
+    """A split directory holding only the validation flights' CSVs (``data.val_trajectories`` of
+    ``data.val_split``), for choosing deploy settings without looking at the test flights."""
+    source = Path(cfg.data.val_split)
+    wanted = {f"{name}.csv" for name in cfg.data.val_trajectories}
+    csvs = sorted(p for p in source.rglob("*.csv") if p.name in wanted)
+    if not csvs:
+        raise SystemExit(f"no CSV of the validation flights {sorted(wanted)} under {source}")
+    for csv in csvs:
+        target = directory / csv.relative_to(source)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(csv, target)
+    return directory
+
+
+def accuracy(checkpoint: Path, output_dir: Path, precision: str = "bf16", split: str = "test") -> dict:
     overrides = [
         f"paths.cache_dir={REPO / 'data_cache'}", "data=synthetic", f"ckpt_path={checkpoint}", f"compare_ckpt_path={checkpoint}",
         f"compare_precision={precision}", "progress=false", "plots=false", "num_samples=0", f"paths.output_dir={output_dir}",
     ]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = compose("eval", overrides=overrides)
+        if split == "validation":
+            cfg = compose("eval", overrides=[*overrides, f"data.test_split={validation_split(cfg, output_dir / 'validation_split')}"])
     t0 = time.perf_counter()
     results = evaluate(cfg)
     exact_label, reduced_label = list(results)
     exact, reduced = results[exact_label], results[reduced_label]
     change = {k: (reduced[k] - exact[k]) / abs(exact[k]) if exact[k] else float("nan") for k in exact}
-    return {"checkpoint": str(checkpoint), "float32": exact, precision: reduced, "relative_change": change,
+    return {"checkpoint": str(checkpoint), "split": split, "float32": exact, precision: reduced, "relative_change": change,
             "seconds": time.perf_counter() - t0, "load_average": bc.load_average()}
 
 
@@ -79,14 +99,26 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--device", default="cpu", help="speed part only; the accuracy part runs eval on the CPU")
     parser.add_argument("--precision", default="bf16", choices=["bf16", "fp16", "int8"], help="fp16: CUDA; int8: CPU")
+    parser.add_argument("--accuracy-split", default="test", choices=["test", "validation"],
+                        help="validation: the validation flights of data=synthetic (choose settings there, report test)")
+    parser.add_argument("--int8-elementwise-quantization", action="store_true",
+                        help="int8 inputs quantised by five elementwise operations (the fallback) instead of one pass")
+    parser.add_argument("--int8-first-conv-float32", action="store_true",
+                        help="int8 as before the first trunk convolution joined it (that convolution in float32)")
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
     parser.add_argument("--name", default="deploy_bf16")
     args = parser.parse_args()
+    if args.int8_first_conv_float32:
+        precision_module.INT8_FIRST_CONV_EQUALIZATION = None
+    if args.int8_elementwise_quantization:
+        int8_module._one_pass_quantization = lambda: False
     if args.threads:
         torch.set_num_threads(args.threads)
     report = {"machine": bc.machine_info(args.device), "speed": [], "accuracy": []}
     report["onednn_max_cpu_isa"] = os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL")
+    report["int8_first_conv_equalization"] = precision_module.INT8_FIRST_CONV_EQUALIZATION  # None: float32
+    report["int8_one_pass_quantization"] = int8_module._one_pass_quantization()
     print(f"machine: {bc.describe_cpu(report['machine'])}, ONEDNN_MAX_CPU_ISA={report['onednn_max_cpu_isa']}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
     if not args.skip_speed:
         for size in args.sizes:
@@ -98,9 +130,9 @@ def main() -> None:
                   f"x{r['speedup_median']:.2f}, load {r['load_average']}")
     if not args.skip_accuracy:
         for k, checkpoint in enumerate(args.checkpoints):
-            r = accuracy(Path(checkpoint), REPO / "outputs" / "bench_deploy_bf16" / f"ckpt{k}", args.precision)
+            r = accuracy(Path(checkpoint), REPO / "outputs" / "bench_deploy_bf16" / f"ckpt{k}", args.precision, args.accuracy_split)
             report["accuracy"].append(r)
-            print(f"\n{checkpoint} ({r['seconds']:.0f} s, load {r['load_average']}):")
+            print(f"\n{checkpoint}, {args.accuracy_split} split ({r['seconds']:.0f} s, load {r['load_average']}):")
             print(f"  {'metric':<14} {'float32':>9} {args.precision:>9} {'change':>8}")
             for key in REPORTED:
                 print(f"  {key:<14} {r['float32'][key]:9.4f} {r[args.precision][key]:9.4f} {100 * r['relative_change'][key]:+7.2f}%")

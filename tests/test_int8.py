@@ -10,10 +10,11 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+import m4depthu.inference.int8 as int8
 import m4depthu.inference.precision as precision
 from m4depthu.inference import Predictor
-from m4depthu.inference.int8 import (DEFAULT_CALIBRATION_CALLS, Int8Conv2d, input_quantization, onednn_int8_available,
-                                     quantize_weight_per_channel)
+from m4depthu.inference.int8 import (DEFAULT_CALIBRATION_CALLS, Int8Conv2d, equalization_divisor, input_quantization,
+                                     onednn_int8_available, quantize_weight_per_channel)
 from m4depthu.inference.precision import refiner_precision, set_refiner_precision
 from tests import helpers
 from tests.test_fast_paths import _stream
@@ -27,6 +28,27 @@ def test_input_quantization_by_hand():
     assert input_quantization(2.0, 5.0) == (pytest.approx(5.0 / 255), 0)  # 0 is always representable
     assert input_quantization(-6.0, -1.0) == (pytest.approx(6.0 / 255), 255)
     assert input_quantization(0.0, 0.0) == (1.0, 0)  # constant zero: any scale
+
+
+@pytest.mark.parametrize("per_channel", [False, True])
+def test_one_pass_input_quantization_equals_the_elementwise_fallback(monkeypatch, per_channel):
+    torch.manual_seed(0)
+    x = (torch.randn(2, 16, 9, 7) * 3).contiguous(memory_format=torch.channels_last)
+    multiplier = (torch.rand(1, 16, 1, 1) + 0.5) * (255 / 6) if per_channel else 255 / 6
+    first = float(multiplier[0, 0, 0, 0]) if per_channel else multiplier
+    x[0, 0, 0, :3] = torch.tensor([-1e6, 1e6, -120 / first])  # clamped low, high; code 0 (the zero point's value)
+    assert int8._one_pass_quantization() is hasattr(torch, "quantize_per_tensor")  # the probe, before it is patched
+    one_pass = int8.quantize_input(x, multiplier, 120)
+    monkeypatch.setattr(int8, "_one_pass_quantization", lambda: False)
+    fallback = int8.quantize_input(x, multiplier, 120)
+    by_hand = torch.clamp(torch.round(x.double() * (multiplier.double() if per_channel else multiplier)) + 120, 0, 255)
+    for q in (one_pass, fallback):
+        assert q.dtype is torch.uint8 and q.shape == x.shape and q.is_contiguous(memory_format=torch.channels_last)
+        assert (q.double() - by_hand).abs().max() <= 1  # float32 products may round a tie the other way
+        assert (q.double() != by_hand).float().mean() < 1e-3
+        assert q[0, 0, 0, :3].tolist() == [0, 255, 0]
+    assert torch.equal(one_pass, fallback)
+    assert torch.equal(one_pass + 0, one_pass) and int(one_pass.sum()) == int(fallback.sum())  # a plain uint8 tensor
 
 
 def test_weight_quantization_per_output_channel():
@@ -78,6 +100,59 @@ def test_int8_conv_calibrates_then_computes_the_quantised_convolution():
         layer(torch.randn(1, 16, 12, 10, requires_grad=True))
 
 
+def test_equalization_divisor_by_hand():
+    low = torch.tensor([-4.0, 0.0, -0.5, 0.0])
+    high = torch.tensor([2.0, 9.0, 0.25, 0.0])  # the last channel is dead
+    weight = torch.zeros(2, 4, 3, 3)
+    weight[0, :, 1, 1] = torch.tensor([0.5, -1.0, 2.0, 3.0])
+    weight[1, :, 0, 0] = torch.tensor([-0.25, 0.5, 8.0, 1.0])
+    reach, weight_reach = torch.tensor([4.0, 9.0, 0.5, 0.0]), torch.tensor([0.5, 1.0, 8.0, 3.0])
+    full = equalization_divisor(low, high, weight, 1.0)
+    assert full.tolist() == pytest.approx([4.0, 9.0, 0.5, 1.0])  # every live channel's range becomes [-1, 1]
+    half = equalization_divisor(low, high, weight, 0.5)
+    expected = (reach.sqrt() / weight_reach.sqrt()).tolist()
+    assert half.tolist()[:3] == pytest.approx(expected[:3]) and half[3] == 1.0
+    weight[:, 0] = 0.0  # a channel no output reads: left alone
+    assert equalization_divisor(low, high, weight, 0.5)[0] == 1.0
+
+
+@needs_int8
+def test_channel_equalization_computes_the_same_convolution_and_serves_unlike_ranges():
+    torch.manual_seed(0)
+    conv = torch.nn.Conv2d(8, 16, 3, padding=1)
+    ranges = torch.tensor([50.0, 0.02, 1.0, 0.05, 3.0, 0.01, 8.0, 0.5]).view(1, 8, 1, 1)  # unlike channels
+    with torch.no_grad():  # ... that all matter: small inputs, large weights (as a trained network has them)
+        conv.weight /= ranges.view(1, 8, 1, 1)
+    calibration = [torch.randn(1, 8, 10, 12) * ranges for _ in range(3)]
+    x = (torch.randn(2, 8, 10, 12) * ranges).contiguous(memory_format=torch.channels_last)
+    plain = Int8Conv2d(conv, calibration_calls=3)
+    equalized = Int8Conv2d(conv, calibration_calls=3, channel_equalization=0.5)
+    with pytest.raises(ValueError, match="channel_equalization"):
+        Int8Conv2d(conv, channel_equalization=1.5)
+    with torch.inference_mode():
+        for c in calibration:
+            assert torch.equal(equalized(c), conv(c))  # calibration frames: the float32 convolution
+            plain(c)
+        exact, out, out_plain = conv(x), equalized(x), plain(x)
+        # By hand in float64: x[:, c] / d[c] quantised per tensor, w[:, c] * d[c] per output channel.
+        low = torch.stack([c.amin(dim=(0, 2, 3)) for c in calibration]).amin(0)
+        high = torch.stack([c.amax(dim=(0, 2, 3)) for c in calibration]).amax(0)
+        divisor = equalization_divisor(low, high, conv.weight, 0.5)
+        assert torch.equal(equalized.channel_divisor, divisor)
+        s, z = input_quantization(float((low / divisor).min()), float((high / divisor).max()))
+        assert (equalized.input_scale, equalized.input_zero_point) == (s, z)
+        x_eq = x.double() / divisor.double().view(1, -1, 1, 1)
+        x_q = (torch.clamp(torch.round(x_eq / s) + z, 0, 255) - z) * s
+        q, w_scale = quantize_weight_per_channel(conv.weight * divisor.view(1, -1, 1, 1))
+        expected = F.conv2d(x_q, q.double() * w_scale.double()[:, None, None, None], conv.bias.double(), padding=1)
+    assert torch.allclose(out.double(), expected, rtol=1e-4, atol=1e-4 * expected.abs().max().item())
+    assert out.is_contiguous(memory_format=torch.channels_last)
+    # The small channels vanish under one per-tensor scale set by the 50-wide one; equalised they count.
+    error = ((out - exact).norm() / exact.norm()).item()
+    error_plain = ((out_plain - exact).norm() / exact.norm()).item()
+    assert error < 0.2 * error_plain and error < 0.05, (error, error_plain)
+
+
 @needs_int8
 def test_int8_conv_leaky_relu_is_exact_while_calibrating():
     torch.manual_seed(1)
@@ -102,7 +177,10 @@ def test_int8_network_streams_calibration_frames_exactly_then_int8():
     assert refiner_precision(reduced) == "int8"
     for level in reduced.levels:
         kinds = [type(conv).__name__ for conv in level.refiner.trunk]
-        assert kinds == ["Conv2d"] + ["Int8Conv2d"] * (len(kinds) - 2) + ["Conv2d"]
+        assert kinds == ["Int8Conv2d"] * (len(kinds) - 1) + ["Conv2d"]
+        equalization = [conv.channel_equalization for conv in level.refiner.trunk[:-1]]
+        assert equalization == [precision.INT8_FIRST_CONV_EQUALIZATION] + [0.0] * (len(kinds) - 2)
+        assert 0.0 < precision.INT8_FIRST_CONV_EQUALIZATION <= 1.0
         assert isinstance(level.refiner.parallax_head[-1], torch.nn.Conv2d)
         assert isinstance(level.refiner.uncertainty_head[-1], torch.nn.Conv2d)
     frames = DEFAULT_CALIBRATION_CALLS + 4  # frame 0 runs no refiner: frames 1..8 calibrate
@@ -117,7 +195,7 @@ def test_int8_network_streams_calibration_frames_exactly_then_int8():
     assert list(reduced.state_dict()) == list(exact.state_dict())  # same keys: a checkpoint loads either way
     assert all(torch.equal(v, exact.state_dict()[k]) for k, v in reduced.state_dict().items())
     reduced.load_state_dict(exact.state_dict())  # new weights: calibration starts again
-    assert not any(conv.calibrated for level in reduced.levels for conv in level.refiner.trunk[1:-1])
+    assert not any(conv.calibrated for level in reduced.levels for conv in level.refiner.trunk[:-1])
     assert all(torch.equal(x, y) for x, y in zip(a[:4], _stream(reduced, frames=4)))
     back = set_refiner_precision(reduced, "float32")  # the float32 convolutions were kept untouched
     assert refiner_precision(back) == "float32"

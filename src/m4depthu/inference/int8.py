@@ -15,10 +15,16 @@ Inference only: with gradients enabled it raises.
 
 Why per-tensor activations and per-channel weights: oneDNN's int8 convolution takes one input
 scale and zero point (per tensor) and one weight scale per output channel; the weights of the
-refiners differ by orders of magnitude between output channels.
+refiners differ by orders of magnitude between output channels. Where the input channels differ
+by orders of magnitude too (the first trunk convolution: cost volumes, features and priors side by
+side), ``channel_equalization`` divides each input channel by a factor that the weights take over
+(:func:`equalization_divisor`), in the same pass that quantises the input.
 """
 
 from __future__ import annotations
+
+import functools
+import warnings
 
 import torch
 import torch.nn.functional as F
@@ -36,6 +42,40 @@ def onednn_int8_available() -> bool:
         return torch.backends.mkldnn.is_available() and hasattr(torch.ops.onednn, "qconv2d_pointwise")
     except (AttributeError, RuntimeError):
         return False
+
+
+def _codes(quantized: torch.Tensor) -> torch.Tensor:
+    """The uint8 codes of a quint8 tensor as a plain uint8 tensor on the same memory (no copy:
+    ``int_repr`` would copy; ``view(torch.uint8)`` keeps the quantised dispatch key)."""
+    return torch.empty(0, dtype=torch.uint8).set_(quantized.untyped_storage(), quantized.storage_offset(),
+                                                  quantized.shape, quantized.stride())
+
+
+@functools.cache
+def _one_pass_quantization() -> bool:
+    """Whether ``torch.quantize_per_tensor`` to quint8 and a uint8 view of it work in this torch.
+    The first call also consumes torch's one-time deprecation warning of that function (the
+    quantised tensor type is deprecated; this module only borrows its fused rounding kernel and
+    falls back to plain tensor operations where it is gone)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            probe = torch.quantize_per_tensor(torch.tensor([-1.0, 0.26, 300.0]), 0.5, 3, torch.quint8)
+            return _codes(probe).tolist() == [1, 4, 255]  # round(0.52) = 1: + 3
+    except (AttributeError, RuntimeError, TypeError):
+        return False
+
+
+def quantize_input(x: torch.Tensor, multiplier: float | torch.Tensor, zero_point: int) -> torch.Tensor:
+    """uint8 codes clamp(round(x * multiplier) + zero_point, 0, 255) of a float tensor, layout kept;
+    ``multiplier`` is 1 / scale, or a (1, C, 1, 1) tensor of per-channel ones. One vectorised pass
+    (quantize_per_tensor's kernel: 6x faster than the five elementwise operations it replaces at
+    128 x 192 x 192) where torch has it."""
+    if _one_pass_quantization():
+        if isinstance(multiplier, torch.Tensor):
+            x, multiplier = x * multiplier, 1.0
+        return _codes(torch.quantize_per_tensor(x, 1.0 / multiplier, zero_point, torch.quint8))
+    return x.mul(multiplier).add_(zero_point).round_().clamp_(0, 255).to(torch.uint8)
 
 
 def input_quantization(low: float, high: float) -> tuple[float, int]:
@@ -57,6 +97,21 @@ def quantize_weight_per_channel(weight: torch.Tensor) -> tuple[torch.Tensor, tor
     return q, scale
 
 
+def equalization_divisor(low: torch.Tensor, high: torch.Tensor, weight: torch.Tensor, strength: float) -> torch.Tensor:
+    """Per input channel divisors d (C_in,) that even out unlike input ranges before one per-tensor
+    quantisation: the convolution of x[:, c] / d[c] with w[:, c] * d[c] is the same convolution.
+    d[c] = r[c]^strength / m[c]^(1 - strength), r[c] the channel's largest input magnitude, m[c]
+    its largest weight magnitude ("SmoothQuant", Xiao et al. 2023): strength 1 gives every input
+    channel the same range, lower values leave part of the spread in the inputs so that the
+    weights' per-output-channel scales are not dominated by a few columns. Dead channels (r or m
+    zero) keep d = 1."""
+    reach = torch.maximum(low.abs(), high.abs()).double()
+    weight_reach = weight.detach().abs().amax(dim=(0, 2, 3)).double()
+    divisor = reach.pow(strength) / weight_reach.pow(1.0 - strength)
+    alive = (reach > 0) & (weight_reach > 0) & torch.isfinite(divisor)
+    return torch.where(alive, divisor, torch.ones_like(divisor)).float()
+
+
 class Int8Conv2d(nn.Conv2d):
     """An ``nn.Conv2d`` that calibrates, then runs in int8; x (B, C_in, H, W) float32 ->
     (B, C_out, H, W) float32, channels-last kept.
@@ -67,21 +122,29 @@ class Int8Conv2d(nn.Conv2d):
     restarts the calibration.
     """
 
-    def __init__(self, conv: nn.Conv2d, calibration_calls: int = DEFAULT_CALIBRATION_CALLS) -> None:
+    def __init__(self, conv: nn.Conv2d, calibration_calls: int = DEFAULT_CALIBRATION_CALLS,
+                 channel_equalization: float = 0.0) -> None:
         if conv.groups != 1 or conv.padding_mode != "zeros" or isinstance(conv.padding, str):
             raise ValueError("Int8Conv2d supports groups=1 and numeric zero padding only")
         if calibration_calls < 1:
             raise ValueError(f"calibration_calls={calibration_calls} must be >= 1")
+        if not 0.0 <= channel_equalization <= 1.0:
+            raise ValueError(f"channel_equalization={channel_equalization} must be in [0, 1]")
         super().__init__(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
                          conv.dilation, conv.groups, conv.bias is not None, device="meta")
         self.weight, self.bias = conv.weight, conv.bias
         self.calibration_calls = int(calibration_calls)
+        self.channel_equalization = float(channel_equalization)
         self._restart_calibration()
 
     def _restart_calibration(self) -> None:
         self.calls = 0
         self.low = float("inf")  # of the input, over the calibration calls
         self.high = float("-inf")
+        self.channel_low: torch.Tensor | None = None  # per input channel (channel equalisation only)
+        self.channel_high: torch.Tensor | None = None
+        self.channel_divisor: torch.Tensor | None = None  # (C_in,): x[:, c] / d[c] is quantised, w[:, c] * d[c]
+        self._input_multiplier: torch.Tensor | None = None
         self.input_scale: float | None = None
         self.input_zero_point: int | None = None
         self._packed: torch.Tensor | None = None
@@ -117,13 +180,24 @@ class Int8Conv2d(nn.Conv2d):
         return f"{super().extra_repr()}, int8: {state}"
 
     def _freeze(self, input_shape: torch.Size) -> None:
-        self.input_scale, self.input_zero_point = input_quantization(self.low, self.high)
+        if self.channel_equalization > 0.0:
+            self.channel_divisor = equalization_divisor(self.channel_low, self.channel_high, self.weight,
+                                                        self.channel_equalization)
+            low = float((self.channel_low / self.channel_divisor).min())
+            high = float((self.channel_high / self.channel_divisor).max())
+            self.input_scale, self.input_zero_point = input_quantization(low, high)
+            self._input_multiplier = (1.0 / (self.channel_divisor * self.input_scale)).view(1, -1, 1, 1)
+        else:
+            self.input_scale, self.input_zero_point = input_quantization(self.low, self.high)
         self._weight_zero_point = torch.zeros(self.out_channels, dtype=torch.int64)
         self._pack_shape = tuple(input_shape)
         self._pack()
 
     def _pack(self) -> None:
-        weight, self._weight_scale = quantize_weight_per_channel(self.weight)
+        weight = self.weight.detach()
+        if self.channel_divisor is not None:
+            weight = weight * self.channel_divisor.to(weight.dtype).view(1, -1, 1, 1)
+        weight, self._weight_scale = quantize_weight_per_channel(weight)
         self._packed = torch.ops.onednn.qconv_prepack(
             weight, self._weight_scale, self.input_scale, self.input_zero_point,
             list(self.stride), list(self.padding), list(self.dilation), self.groups, self._pack_shape,
@@ -145,8 +219,13 @@ class Int8Conv2d(nn.Conv2d):
 
     def _observe(self, x: torch.Tensor) -> None:
         self._check_inference(x)
-        self.low = min(self.low, float(x.min()))
-        self.high = max(self.high, float(x.max()))
+        if self.channel_equalization > 0.0:
+            low, high = x.detach().amin(dim=(0, 2, 3)).float(), x.detach().amax(dim=(0, 2, 3)).float()
+            self.channel_low = low if self.channel_low is None else torch.minimum(self.channel_low, low)
+            self.channel_high = high if self.channel_high is None else torch.maximum(self.channel_high, high)
+        else:
+            self.low = min(self.low, float(x.min()))
+            self.high = max(self.high, float(x.max()))
         self.calls += 1
         if self.calls >= self.calibration_calls:
             self._freeze(x.shape)
@@ -161,8 +240,9 @@ class Int8Conv2d(nn.Conv2d):
         self._check_inference(x)
         if self._packed is None:
             self._pack()
-        # round(x / s) + zp = round(x / s + zp): zp is an integer
-        q = x.mul(1.0 / self.input_scale).add_(self.input_zero_point).round_().clamp_(0, 255).to(torch.uint8)
+        # equalised: x[:, c] / (d[c] s) is rounded
+        multiplier = 1.0 / self.input_scale if self._input_multiplier is None else self._input_multiplier
+        q = quantize_input(x, multiplier, self.input_zero_point)
         return torch.ops.onednn.qconv2d_pointwise(
             q, self.input_scale, self.input_zero_point, self._packed, self._weight_scale, self._weight_zero_point,
             None if self.bias is None else self.bias.detach(), list(self.stride), list(self.padding),

@@ -17,14 +17,15 @@ tensor cores. Measured speed and accuracy cost: docs/performance.md ("Deploy pat
   is refused with an error), or a GPU with bfloat16 support.
 * ``fp16``: CUDA only (float16 convolutions on CPU are not accelerated).
 * ``int8``: CPU only (oneDNN's u8 x s8 convolutions: VNNI / AMX-INT8 where the CPU has them). The
-  refiners' trunk convolutions but the first and the last become
-  :class:`~m4depthu.inference.int8.Int8Conv2d` (about 80 % of the trunk's FLOPs): the first
-  ``DEFAULT_CALIBRATION_CALLS`` frames of the stream run exactly in float32 and calibrate the
-  input ranges, later frames run in int8 (per-channel weights, per-tensor uint8 activations). The
-  first trunk convolution stays float32 because its input concatenates quantities of unlike
-  ranges (cost volumes, features, priors): quantised per tensor it moved a trained network's
-  AuSE(AbsRel) by +8 %, against +0.9 % without it (docs/performance.md); the last (32 -> 16
-  channels) costs ~1 % of the FLOPs and feeds the heads directly. Everything else stays float32.
+  refiners' trunk convolutions but the last become :class:`~m4depthu.inference.int8.Int8Conv2d`
+  (99 % of the trunk's FLOPs): the first ``DEFAULT_CALIBRATION_CALLS`` frames of the stream run
+  exactly in float32 and calibrate the input ranges, later frames run in int8 (per-channel
+  weights, per-tensor uint8 activations). The first trunk convolution's input concatenates
+  quantities of unlike ranges (cost volumes, features, priors): quantised per tensor it moved a
+  trained network's AuSE(AbsRel) by +6 %, so its input channels are first evened out against its
+  weights (channel equalisation, :data:`INT8_FIRST_CONV_EQUALIZATION`, chosen on validation
+  flights). The last (32 -> 16 channels) costs ~1 % of the FLOPs and feeds the heads directly.
+  Everything else stays float32.
 * ``auto`` (opt-in, never the default: it changes the outputs): ``bf16`` on a CPU with AMX or
   AVX512-BF16 (where it was measured to pay), else ``int8`` on an x86 CPU with AVX2 whose oneDNN
   has int8 convolutions (faster than float32 with every oneDNN ISA measured, AVX2 to AMX),
@@ -102,6 +103,14 @@ def cpu_has_native_bf16(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
     return None if flags is None else ("amx_bf16" in flags or "avx512_bf16" in flags)
 
 
+#: Channel equalisation strength of the first trunk convolution in int8 (``Int8Conv2d``): its input
+#: concatenates cost volumes, features and priors of unlike ranges, which one per-tensor scale
+#: cannot serve (AuSE(AbsRel) +6 % without equalisation). 0.25 was chosen on the synthetic
+#: *validation* flights among 0.25 / 0.5 / 0.75 / 1 (docs/performance.md, "precision=int8").
+#: None keeps that convolution in float32 (the benches' ``--int8-first-conv-float32``).
+INT8_FIRST_CONV_EQUALIZATION: float | None = 0.25
+
+
 def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
     """Convert the refiners of ``net`` (in place) to ``precision``; returns ``net``.
 
@@ -139,8 +148,11 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
                 if index == len(layers) - 1 and layers is not refiner.trunk:
                     continue  # the heads' output convolutions stay float32 (module docstring)
                 conv.to(dtype)
-                if precision == "int8" and layers is refiner.trunk and 0 < index < len(layers) - 1:
-                    layers[index] = Int8Conv2d(conv)
+                if precision == "int8" and layers is refiner.trunk and index < len(layers) - 1:
+                    if index > 0:
+                        layers[index] = Int8Conv2d(conv)
+                    elif INT8_FIRST_CONV_EQUALIZATION is not None:
+                        layers[index] = Int8Conv2d(conv, channel_equalization=INT8_FIRST_CONV_EQUALIZATION)
     return net
 
 

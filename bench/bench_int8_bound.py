@@ -1,0 +1,154 @@
+"""How far can precision=int8 go on this CPU? The int8 speed-up with its quantisation passes free, e.g.
+
+    python bench/bench_int8_bound.py                                    # 384x384, 2 threads
+    ONEDNN_MAX_CPU_ISA=AVX2 python bench/bench_int8_bound.py --name int8_bound_isa_AVX2
+
+Streams a float32 and an int8 network (``set_refiner_precision(net, "int8")``, random weights,
+calibrated on their first frames) with interleaved frames, then captures the input of every int8
+convolution of one frame and replays each convolution alone, interleaved, three ways:
+
+* ``float32``: as the float32 network runs it (oneDNN conv with its LeakyReLU fused);
+* ``int8 as run``: ``Int8Conv2d.conv_leaky_relu`` (quantise the input, int8 conv, LeakyReLU);
+* ``int8 kernel``: oneDNN's int8 convolution alone on an already quantised input.
+
+With F the float32 frame, A the covered convolutions in float32 and K their int8 kernels, the
+speed-up precision=int8 could reach with its coverage if quantising and activating cost nothing
+(a perfectly fused kernel) is F / (F - A + K), and F / (F - A) if the covered convolutions cost
+nothing at all. Prints the CPU, oneDNN's ISA cap and both bounds; writes bench/results/<--name>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+
+import torch
+
+import bench_common as bc
+from bench_inference import Streamer, build
+from m4depthu.inference.int8 import DEFAULT_CALIBRATION_CALLS, Int8Conv2d
+import m4depthu.inference.int8 as int8_module
+import m4depthu.inference.precision as precision_module
+from m4depthu.inference.precision import set_refiner_precision
+from m4depthu.model.fused_conv import float_conv_leaky_relu
+
+NEGATIVE_SLOPE = 0.1  # the refiners' LeakyReLU
+
+
+def capture_int8_inputs(stream: Streamer) -> list[tuple[Int8Conv2d, torch.Tensor]]:
+    """(module, input) of every calibrated int8 convolution call of one streamed frame."""
+    captured: list[tuple[Int8Conv2d, torch.Tensor]] = []
+    original = Int8Conv2d._int8_forward
+
+    def recording(self, x):
+        captured.append((self, x.clone()))
+        return original(self, x)
+
+    Int8Conv2d._int8_forward = recording
+    try:
+        stream()
+    finally:
+        Int8Conv2d._int8_forward = original
+    return captured
+
+
+def kernel_call(module: Int8Conv2d, x: torch.Tensor):
+    """oneDNN's int8 convolution of ``module`` on ``x`` quantised beforehand (the kernel alone)."""
+    multiplier = 1.0 / module.input_scale if module._input_multiplier is None else module._input_multiplier
+    q = int8_module.quantize_input(x, multiplier, module.input_zero_point)
+    bias = None if module.bias is None else module.bias.detach()
+
+    def call():
+        return torch.ops.onednn.qconv2d_pointwise(
+            q, module.input_scale, module.input_zero_point, module._packed, module._weight_scale,
+            module._weight_zero_point, bias, list(module.stride), list(module.padding), list(module.dilation),
+            module.groups, 1.0, 0, torch.float32, "none", [], "")
+    return call
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--size", default="384x384")
+    parser.add_argument("--rounds", type=int, default=8, help="interleaved rounds (one frame of each network, every replay once)")
+    parser.add_argument("--int8-elementwise-quantization", action="store_true",
+                        help="int8 inputs quantised by five elementwise operations (the fallback) instead of one pass")
+    parser.add_argument("--int8-first-conv-float32", action="store_true",
+                        help="int8 as before the first trunk convolution joined it (that convolution in float32)")
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--name", default="int8_bound")
+    args = parser.parse_args()
+    if args.int8_first_conv_float32:
+        precision_module.INT8_FIRST_CONV_EQUALIZATION = None
+    if args.int8_elementwise_quantization:
+        int8_module._one_pass_quantization = lambda: False
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    height, width = bc.parse_size(args.size)
+    info = bc.machine_info()
+    isa = os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL")
+    print(f"# {bc.describe_cpu(info)}, ONEDNN_MAX_CPU_ISA={isa}, {torch.get_num_threads()} threads, "
+          f"load {info['load_average_start']}")
+
+    exact = build("cpu")
+    reduced = set_refiner_precision(copy.deepcopy(exact), "int8")
+    streams = {"float32": Streamer(exact, height, width, "cpu"), "int8": Streamer(reduced, height, width, "cpu")}
+    for name, stream in streams.items():  # first frame, one continuation frame (int8: + its calibration)
+        for _ in range(2 + (DEFAULT_CALIBRATION_CALLS if name == "int8" else 0)):
+            stream()
+    captured = capture_int8_inputs(streams["int8"])
+    if not captured:
+        raise SystemExit("no int8 convolution ran: is oneDNN's int8 convolution available in this torch?")
+    replays = []
+    with torch.inference_mode():
+        for module, x in captured:
+            float_conv = module.to_float()
+            replays.append({
+                "float32": lambda c=float_conv, x=x: float_conv_leaky_relu(c, x, NEGATIVE_SLOPE),
+                "int8 as run": lambda m=module, x=x: m.conv_leaky_relu(x, NEGATIVE_SLOPE),
+                "int8 kernel": kernel_call(module, x),
+                "shape": list(x.shape), "weight": list(module.weight.shape),
+            })
+
+    kinds = ("float32", "int8 as run", "int8 kernel")
+    frames = {name: [] for name in streams}
+    replay_times = [{k: [] for k in kinds} for _ in replays]
+    for _ in range(args.rounds):
+        for name, stream in streams.items():
+            frames[name] += bc.time_calls(stream, 1, warmup=0)
+        with torch.inference_mode():
+            for replay, times in zip(replays, replay_times):
+                for kind in kinds:
+                    times[kind] += bc.time_calls(lambda _: replay[kind](), 1, warmup=1)
+
+    frame = {name: bc.quantiles(v)["median"] for name, v in frames.items()}
+    covered = {k: sum(bc.quantiles(t[k])["median"] for t in replay_times) for k in kinds}
+    rest = frame["float32"] - covered["float32"]
+    result = {
+        "machine": info, "onednn_max_cpu_isa": isa, "size": args.size, "rounds": args.rounds,
+        "int8_first_conv_equalization": precision_module.INT8_FIRST_CONV_EQUALIZATION,  # None: float32
+        "int8_one_pass_quantization": int8_module._one_pass_quantization(),
+        "frame_seconds": {name: bc.quantiles(v) for name, v in frames.items()},
+        "int8_convolutions_per_frame": len(replays),
+        "covered_seconds": covered,
+        "float32_rest_seconds": rest,
+        "speedup_measured": frame["float32"] / frame["int8"],
+        "speedup_bound_free_quantisation": frame["float32"] / (rest + covered["int8 kernel"]),
+        "speedup_bound_free_convolutions": frame["float32"] / rest,
+        "convolutions": [{"input": r["shape"], "weight": r["weight"],
+                          **{k: bc.quantiles(t[k])["median"] for k in kinds}} for r, t in zip(replays, replay_times)],
+        "load_average_end": bc.load_average(),
+    }
+    ms = {k: 1e3 * v for k, v in covered.items()}
+    print(f"frame: float32 {1e3 * frame['float32']:.0f} ms, int8 {1e3 * frame['int8']:.0f} ms "
+          f"(x{result['speedup_measured']:.2f}); {len(replays)} int8 convolutions per frame")
+    print(f"those convolutions alone: float32 {ms['float32']:.0f} ms, int8 as run {ms['int8 as run']:.0f} ms, "
+          f"int8 kernel {ms['int8 kernel']:.0f} ms (x{covered['float32'] / covered['int8 kernel']:.2f}); "
+          f"the float32 rest of the frame {1e3 * rest:.0f} ms")
+    print(f"bound with quantisation and LeakyReLU free: x{result['speedup_bound_free_quantisation']:.2f}; "
+          f"with the covered convolutions free: x{result['speedup_bound_free_convolutions']:.2f}")
+    print(f"wrote {bc.write_json(args.name, result)}")
+
+
+if __name__ == "__main__":
+    main()
