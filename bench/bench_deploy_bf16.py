@@ -103,12 +103,16 @@ def main() -> None:
                         help="validation: the validation flights of data=synthetic (choose settings there, report test)")
     parser.add_argument("--int8-elementwise-quantization", action="store_true",
                         help="int8 inputs quantised by five elementwise operations (the fallback) instead of one pass")
+    parser.add_argument("--int8-first-conv-equalization", type=float, default=None, metavar="ALPHA",
+                        help="channel equalisation strength of the first trunk convolution in int8 (default: the module's)")
     parser.add_argument("--int8-first-conv-float32", action="store_true",
                         help="int8 as before the first trunk convolution joined it (that convolution in float32)")
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
     parser.add_argument("--name", default="deploy_bf16")
     args = parser.parse_args()
+    if args.int8_first_conv_equalization is not None:
+        precision_module.INT8_FIRST_CONV_EQUALIZATION = args.int8_first_conv_equalization
     if args.int8_first_conv_float32:
         precision_module.INT8_FIRST_CONV_EQUALIZATION = None
     if args.int8_elementwise_quantization:

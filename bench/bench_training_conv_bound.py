@@ -12,8 +12,9 @@ Its FLOP rate against the matmul ceiling of the same run is therefore an upper b
 fraction of the ceiling that this network's training step can reach with these kernels.
 
 Prints the bound, the measured step (same process, interleaved with the replays' rounds) and the
-ten most expensive convolution calls with their own efficiency; writes
-bench/results/<--name>.json.
+ten most expensive convolution calls with their own efficiency; each round also measures the
+ceiling (the host's speed drifts within minutes), and the fractions are given round by round
+against it. Writes bench/results/<--name>.json.
 """
 
 from __future__ import annotations
@@ -117,11 +118,20 @@ def main() -> None:
 
     ceiling_start = bc.matmul_ceiling()
     step_times, conv_times = [], {sig: [] for sig, *_ in replays}
+    # The host's speed drifts within minutes: each round measures its own ceiling (best of 3
+    # products) next to its step and its replays, and the fractions are taken round by round.
+    round_ceilings, round_conv_seconds = [], []
     for _ in range(args.rounds):
+        round_ceilings.append(bc.matmul_ceiling(repeats=3)["gflops_best"])
         step_times += bc.time_calls(lambda _: trainer.step(batch), 1, warmup=0)
-        for sig, _, call, _ in replays:
+        seconds = 0.0
+        for sig, count, call, _ in replays:
             conv_times[sig] += bc.time_calls(lambda _: call(), 1, warmup=1)
+            seconds += count * conv_times[sig][-1]
+        round_conv_seconds.append(seconds)
     ceiling_end = bc.matmul_ceiling()
+    round_bound = [step_flops / t / 1e9 / c for t, c in zip(round_conv_seconds, round_ceilings)]
+    round_step = [step_flops / t / 1e9 / c for t, c in zip(step_times, round_ceilings)]
     ceiling = max(ceiling_start["gflops_median"], ceiling_end["gflops_median"])
     best = max(ceiling_start["gflops_best"], ceiling_end["gflops_best"])
 
@@ -144,6 +154,8 @@ def main() -> None:
         "machine": info, "keep_freed_memory": kept, "size": args.size, "frames": args.frames, "batch": args.batch,
         "ceiling_start": ceiling_start, "ceiling_end": ceiling_end,
         "step_gflop": step_flops / 1e9, "step_seconds_median": step, "step_seconds": step_times,
+        "round_ceilings_gflops": round_ceilings, "round_convolutions_only_seconds": round_conv_seconds,
+        "round_bound_fraction": round_bound, "round_step_fraction": round_step,
         "convolutions_only_seconds": conv_seconds, "convolutions_only_fastest_seconds": conv_fastest,
         "bound_fastest_fraction_of_best_ceiling": bound_fastest / best,
         "bound_fraction_of_median_ceiling": bound / ceiling, "bound_fraction_of_best_ceiling": bound / best,
@@ -157,6 +169,9 @@ def main() -> None:
           f"(the bound: everything else free)")
     print(f"each convolution at its fastest round: {conv_fastest:.3f} s/step = {100 * bound_fastest / best:.0f} % of "
           f"the best ceiling (the generous bound)")
+    print(f"round by round, against that round's own ceiling ({', '.join(f'{c:.0f}' for c in round_ceilings)} GFLOP/s): "
+          f"convolutions alone {', '.join(f'{100 * b:.0f}' for b in round_bound)} %; "
+          f"the step {', '.join(f'{100 * b:.0f}' for b in round_step)} %")
     print("kind        calls  input               weight              ms each  GFLOP/s  ms/step")
     for r in result["convolutions"][:10]:
         print(f"{r['kind']:<11} {r['calls']:>5}  {str(r['input']):<19} {str(r['weight']):<19} "

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every CPU benchmark of docs/performance.md in one go (about 15 minutes on 2 idle cores, plus ~5 for
-# the int8 benches added 2026-12-15, timed one by one):
+# the int8 benches added 2026-12-15, timed one by one, and ~5 for the two bound benches):
 #
 #   bash bench/cpu_suite.sh [trained checkpoint ...]     # from the repository root
 #
@@ -21,6 +21,10 @@ uptime
 for isa in AVX512_CORE_VNNI AVX2_VNNI AVX2; do  # CPUs without AMX, as oneDNN capped to their ISA
   ONEDNN_MAX_CPU_ISA=$isa "$PY" bench_deploy_bf16.py --precision int8 --skip-accuracy --sizes 384x384 --frames 10 --name "deploy_int8_isa_$isa"
 done
+for isa in ALL AVX512_CORE_VNNI AVX2_VNNI AVX2; do  # how far int8 could go with quantisation free
+  ONEDNN_MAX_CPU_ISA=$isa "$PY" bench_int8_bound.py --rounds 6 --name "int8_bound_isa_$isa"
+done
 "$PY" bench_training.py --iterations 3 --warmup 1 --ab                          # -> results/training_cpu.json
+"$PY" bench_training_conv_bound.py --rounds 5 --name training_conv_bound_384_xeon  # the step's convolutions alone
 "$PY" bench_training.py --threads 1 --batches 1 --iterations 3 --warmup 1 --ab --name training_cpu_1thread
 uptime
