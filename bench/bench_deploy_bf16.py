@@ -91,6 +91,25 @@ def accuracy(checkpoint: Path, output_dir: Path, precision: str = "bf16", split:
             "seconds": time.perf_counter() - t0, "load_average": bc.load_average()}
 
 
+def add_int8_variant_options(parser: argparse.ArgumentParser) -> None:
+    """Options that rerun precision=int8 as it was before, or with another equalisation strength."""
+    parser.add_argument("--int8-elementwise-quantization", action="store_true",
+                        help="int8 inputs quantised by five elementwise operations (the fallback) instead of one pass")
+    parser.add_argument("--int8-first-conv-equalization", type=float, default=None, metavar="ALPHA",
+                        help="channel equalisation strength of the first trunk convolution in int8 (default: the module's)")
+    parser.add_argument("--int8-first-conv-float32", action="store_true",
+                        help="int8 as before the first trunk convolution joined it (that convolution in float32)")
+
+
+def apply_int8_variant_options(args: argparse.Namespace) -> None:
+    if args.int8_first_conv_equalization is not None:
+        precision_module.INT8_FIRST_CONV_EQUALIZATION = args.int8_first_conv_equalization
+    if args.int8_first_conv_float32:
+        precision_module.INT8_FIRST_CONV_EQUALIZATION = None
+    if args.int8_elementwise_quantization:
+        int8_module._one_pass_quantization = lambda: False
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoints", nargs="*", default=[], help="trained checkpoints for the accuracy part")
@@ -101,22 +120,12 @@ def main() -> None:
     parser.add_argument("--precision", default="bf16", choices=["bf16", "fp16", "int8"], help="fp16: CUDA; int8: CPU")
     parser.add_argument("--accuracy-split", default="test", choices=["test", "validation"],
                         help="validation: the validation flights of data=synthetic (choose settings there, report test)")
-    parser.add_argument("--int8-elementwise-quantization", action="store_true",
-                        help="int8 inputs quantised by five elementwise operations (the fallback) instead of one pass")
-    parser.add_argument("--int8-first-conv-equalization", type=float, default=None, metavar="ALPHA",
-                        help="channel equalisation strength of the first trunk convolution in int8 (default: the module's)")
-    parser.add_argument("--int8-first-conv-float32", action="store_true",
-                        help="int8 as before the first trunk convolution joined it (that convolution in float32)")
+    add_int8_variant_options(parser)
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
     parser.add_argument("--name", default="deploy_bf16")
     args = parser.parse_args()
-    if args.int8_first_conv_equalization is not None:
-        precision_module.INT8_FIRST_CONV_EQUALIZATION = args.int8_first_conv_equalization
-    if args.int8_first_conv_float32:
-        precision_module.INT8_FIRST_CONV_EQUALIZATION = None
-    if args.int8_elementwise_quantization:
-        int8_module._one_pass_quantization = lambda: False
+    apply_int8_variant_options(args)
     if args.threads:
         torch.set_num_threads(args.threads)
     report = {"machine": bc.machine_info(args.device), "speed": [], "accuracy": []}

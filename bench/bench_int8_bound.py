@@ -26,6 +26,7 @@ import os
 import torch
 
 import bench_common as bc
+from bench_deploy_bf16 import add_int8_variant_options, apply_int8_variant_options
 from bench_inference import Streamer, build
 from m4depthu.inference.int8 import DEFAULT_CALIBRATION_CALLS, Int8Conv2d
 import m4depthu.inference.int8 as int8_module
@@ -71,17 +72,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--size", default="384x384")
     parser.add_argument("--rounds", type=int, default=8, help="interleaved rounds (one frame of each network, every replay once)")
-    parser.add_argument("--int8-elementwise-quantization", action="store_true",
-                        help="int8 inputs quantised by five elementwise operations (the fallback) instead of one pass")
-    parser.add_argument("--int8-first-conv-float32", action="store_true",
-                        help="int8 as before the first trunk convolution joined it (that convolution in float32)")
+    add_int8_variant_options(parser)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--name", default="int8_bound")
     args = parser.parse_args()
-    if args.int8_first_conv_float32:
-        precision_module.INT8_FIRST_CONV_EQUALIZATION = None
-    if args.int8_elementwise_quantization:
-        int8_module._one_pass_quantization = lambda: False
+    apply_int8_variant_options(args)
     if args.threads:
         torch.set_num_threads(args.threads)
     height, width = bc.parse_size(args.size)
