@@ -69,8 +69,8 @@ def _one_pass_quantization() -> bool:
 def quantize_input(x: torch.Tensor, multiplier: float | torch.Tensor, zero_point: int) -> torch.Tensor:
     """uint8 codes clamp(round(x * multiplier) + zero_point, 0, 255) of a float tensor, layout kept;
     ``multiplier`` is 1 / scale, or a (1, C, 1, 1) tensor of per-channel ones. One vectorised pass
-    (quantize_per_tensor's kernel: 6x faster than the five elementwise operations it replaces at
-    128 x 192 x 192) where torch has it."""
+    (quantize_per_tensor's kernel) where torch has it, else five elementwise operations giving
+    the same codes (docs/performance.md, "precision=int8")."""
     if _one_pass_quantization():
         if isinstance(multiplier, torch.Tensor):
             x, multiplier = x * multiplier, 1.0
