@@ -28,8 +28,8 @@ import torch
 import bench_common as bc
 from bench_deploy_bf16 import add_int8_variant_options, apply_int8_variant_options
 from bench_inference import Streamer, build
-from m4depthu.inference.int8 import DEFAULT_CALIBRATION_CALLS, Int8Conv2d
 import m4depthu.inference.int8 as int8_module
+from m4depthu.inference.int8 import DEFAULT_CALIBRATION_CALLS, Int8Conv2d
 import m4depthu.inference.precision as precision_module
 from m4depthu.inference.precision import set_refiner_precision
 from m4depthu.model.fused_conv import float_conv_leaky_relu
@@ -56,16 +56,8 @@ def capture_int8_inputs(stream: Streamer) -> list[tuple[Int8Conv2d, torch.Tensor
 
 def kernel_call(module: Int8Conv2d, x: torch.Tensor):
     """oneDNN's int8 convolution of ``module`` on ``x`` quantised beforehand (the kernel alone)."""
-    multiplier = 1.0 / module.input_scale if module._input_multiplier is None else module._input_multiplier
-    q = int8_module.quantize_input(x, multiplier, module.input_zero_point)
-    bias = None if module.bias is None else module.bias.detach()
-
-    def call():
-        return torch.ops.onednn.qconv2d_pointwise(
-            q, module.input_scale, module.input_zero_point, module._packed, module._weight_scale,
-            module._weight_zero_point, bias, list(module.stride), list(module.padding), list(module.dilation),
-            module.groups, 1.0, 0, torch.float32, "none", [], "")
-    return call
+    q = module.quantize(x)
+    return lambda: module.convolve_codes(q)
 
 
 def main() -> None:

@@ -238,11 +238,17 @@ class Int8Conv2d(nn.Conv2d):
 
     def _int8_forward(self, x: torch.Tensor) -> torch.Tensor:
         self._check_inference(x)
+        return self.convolve_codes(self.quantize(x))
+
+    def quantize(self, x: torch.Tensor) -> torch.Tensor:
+        """The uint8 codes of a calibrated layer's input x (equalised: x[:, c] / (d[c] s) is rounded)."""
+        multiplier = 1.0 / self.input_scale if self._input_multiplier is None else self._input_multiplier
+        return quantize_input(x, multiplier, self.input_zero_point)
+
+    def convolve_codes(self, q: torch.Tensor) -> torch.Tensor:
+        """oneDNN's int8 convolution of the codes :meth:`quantize` gives; float32 output."""
         if self._packed is None:
             self._pack()
-        # equalised: x[:, c] / (d[c] s) is rounded
-        multiplier = 1.0 / self.input_scale if self._input_multiplier is None else self._input_multiplier
-        q = quantize_input(x, multiplier, self.input_zero_point)
         return torch.ops.onednn.qconv2d_pointwise(
             q, self.input_scale, self.input_zero_point, self._packed, self._weight_scale, self._weight_zero_point,
             None if self.bias is None else self.bias.detach(), list(self.stride), list(self.padding),
