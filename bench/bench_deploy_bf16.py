@@ -39,6 +39,8 @@ import m4depthu.inference.precision as precision_module
 from m4depthu.inference.precision import set_refiner_precision
 
 REPO = Path(__file__).resolve().parents[1]
+REDUCED_SCHEMES = {"seven_bit_activations": int8_module.SEVEN_BIT_ACTIVATIONS,
+                   "seven_bit_weights": int8_module.SEVEN_BIT_WEIGHTS}
 REPORTED = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log", "Delta1", "AuSE_Delta")
 
 
@@ -99,6 +101,9 @@ def add_int8_variant_options(parser: argparse.ArgumentParser) -> None:
                         help="channel equalisation strength of the first trunk convolution in int8 (default: the module's)")
     parser.add_argument("--int8-first-conv-float32", action="store_true",
                         help="int8 as before the first trunk convolution joined it (that convolution in float32)")
+    parser.add_argument("--int8-reduced-scheme", choices=sorted(REDUCED_SCHEMES), default=None,
+                        help="integer ranges of int8 on CPUs whose kernel saturates int16 pair sums (no VNNI); "
+                             "default: the module's (int8.REDUCED_RANGE)")
 
 
 def apply_int8_variant_options(args: argparse.Namespace) -> None:
@@ -108,6 +113,18 @@ def apply_int8_variant_options(args: argparse.Namespace) -> None:
         precision_module.INT8_FIRST_CONV_EQUALIZATION = None
     if args.int8_elementwise_quantization:
         int8_module._one_pass_quantization = lambda: False
+    if args.int8_reduced_scheme is not None:
+        int8_module.REDUCED_RANGE = REDUCED_SCHEMES[args.int8_reduced_scheme]
+        int8_module.native_int8_scheme.cache_clear()
+
+
+def int8_report() -> dict:
+    """What int8 runs here: the scheme this CPU (and ISA cap) takes, and whether the CPU reports VNNI / AMX-INT8."""
+    scheme = int8_module.native_int8_scheme()
+    return {"int8_scheme": None if scheme is None else scheme.name,
+            "int8_activation_max": None if scheme is None else scheme.activation_max,
+            "int8_weight_max": None if scheme is None else scheme.weight_max,
+            "cpu_has_int8_dot_product": int8_module.cpu_has_int8_dot_product()}
 
 
 def main() -> None:
@@ -132,7 +149,10 @@ def main() -> None:
     report["onednn_max_cpu_isa"] = os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL")
     report["int8_first_conv_equalization"] = precision_module.INT8_FIRST_CONV_EQUALIZATION  # None: float32
     report["int8_one_pass_quantization"] = int8_module._one_pass_quantization()
+    report.update(int8_report())
     print(f"machine: {bc.describe_cpu(report['machine'])}, ONEDNN_MAX_CPU_ISA={report['onednn_max_cpu_isa']}, torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
+    if args.precision == "int8":
+        print(f"int8: {report['int8_scheme']} (CPU reports VNNI / AMX-INT8: {report['cpu_has_int8_dot_product']})")
     if not args.skip_speed:
         for size in args.sizes:
             r = speed(*bc.parse_size(size), args.frames, args.device, args.precision)

@@ -149,11 +149,13 @@ def test_auto_precision_is_bf16_only_where_the_cpu_has_bf16_units(monkeypatch):
         (True, True, True, True, "bf16"), (False, True, False, True, "float32"), (True, False, False, True, "float32"),
         (None, True, None, True, "float32"), (False, True, True, True, "int8"), (True, False, True, True, "int8"),
         (False, True, True, False, "float32"),  # no oneDNN int8 convolutions in this torch
+        (False, True, True, "inexact", "float32"),  # int8 convolutions that no scheme makes exact
     ):
         monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda native=native: native)
         monkeypatch.setattr(precision, "onednn_has_bf16_convolution", lambda convolution=convolution: convolution)
         monkeypatch.setattr(precision, "cpu_has_flag", lambda flag, avx2=avx2: avx2 if flag == "avx2" else None)
-        monkeypatch.setattr(precision, "onednn_int8_available", lambda int8=int8: int8)
+        monkeypatch.setattr(precision, "onednn_int8_available", lambda int8=int8: bool(int8))
+        monkeypatch.setattr(precision, "native_int8_scheme", lambda int8=int8: None if int8 == "inexact" else "a scheme")
         assert resolve_precision("auto") == expected, (native, convolution, avx2, int8)
         assert resolve_precision("auto", "cuda") == "float32"  # GPU deploy path not measured yet
     assert resolve_precision("fp16") == "fp16"

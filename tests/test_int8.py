@@ -13,13 +13,25 @@ import torch.nn.functional as F
 import m4depthu.inference.int8 as int8
 import m4depthu.inference.precision as precision
 from m4depthu.inference import Predictor
-from m4depthu.inference.int8 import (DEFAULT_CALIBRATION_CALLS, Int8Conv2d, equalization_divisor, input_quantization,
-                                     onednn_int8_available, quantize_weight_per_channel)
+from m4depthu.inference.int8 import (DEFAULT_CALIBRATION_CALLS, FULL_RANGE, INT16_MAX, SEVEN_BIT_ACTIVATIONS,
+                                     SEVEN_BIT_WEIGHTS, Int8Conv2d, equalization_divisor, input_quantization,
+                                     integer_convolution, native_int8_scheme, onednn_int8_available,
+                                     onednn_int8_convolution, overflowing_probe, quantize_weight_per_channel)
 from m4depthu.inference.precision import refiner_precision, set_refiner_precision
 from tests import helpers
 from tests.test_fast_paths import _stream
 
 needs_int8 = pytest.mark.skipif(not onednn_int8_available(), reason="PyTorch built without oneDNN int8 convolutions")
+
+
+def _exact_schemes() -> list:
+    """The schemes this CPU computes exactly: the one it takes, and the two int16-safe ones (exact on
+    every CPU, so their arithmetic is tested everywhere); full range only where it is native."""
+    schemes = [native_int8_scheme()] if native_int8_scheme() is not None else []
+    return schemes + [s for s in (SEVEN_BIT_ACTIVATIONS, SEVEN_BIT_WEIGHTS) if s not in schemes]
+
+
+EXACT_SCHEMES = _exact_schemes() if onednn_int8_available() else []
 
 
 def test_input_quantization_by_hand():
@@ -28,6 +40,65 @@ def test_input_quantization_by_hand():
     assert input_quantization(2.0, 5.0) == (pytest.approx(5.0 / 255), 0)  # 0 is always representable
     assert input_quantization(-6.0, -1.0) == (pytest.approx(6.0 / 255), 255)
     assert input_quantization(0.0, 0.0) == (1.0, 0)  # constant zero: any scale
+    scale, zero_point = input_quantization(-1.0, 3.0, max_code=127)  # 7-bit activations
+    assert scale == pytest.approx(4.0 / 127) and zero_point == 32  # round(31.75)
+    assert input_quantization(-6.0, -1.0, max_code=127) == (pytest.approx(6.0 / 127), 127)
+
+
+def test_seven_bit_input_codes_stay_below_128(monkeypatch):
+    x = torch.tensor([-1e6, -1.0, 0.0, 0.5, 1.0, 2.0, 1e6]).view(1, 7, 1, 1)
+    for one_pass in sorted({int8._one_pass_quantization(), False}):
+        monkeypatch.setattr(int8, "_one_pass_quantization", lambda: one_pass)
+        q = int8.quantize_input(x, 127 / 2.0, 10, max_code=127)  # beyond the calibrated range: clamped at 127
+        assert q.flatten().tolist() == [0, 0, 10, 42, 74, 127, 127]  # round(0.5 * 63.5) = 32 (+10)
+
+
+def test_schemes_are_named_by_their_integer_ranges():
+    assert FULL_RANGE.largest_pair_sum == 2 * 255 * 127 > INT16_MAX
+    assert SEVEN_BIT_ACTIVATIONS.largest_pair_sum == 32258 <= INT16_MAX
+    assert SEVEN_BIT_WEIGHTS.largest_pair_sum == 32640 <= INT16_MAX
+    q, scale = quantize_weight_per_channel(torch.tensor([-0.5, 0.25, 0.1]).view(1, 3, 1, 1), max_code=64)
+    assert q.flatten().tolist() == [-64, 32, 13] and scale.tolist() == pytest.approx([0.5 / 64])
+
+
+@needs_int8
+def test_int16_pair_saturation_is_detected_and_the_chosen_scheme_avoids_it():
+    # Full-range codes and weights: every pair of products (2 x 255 x 127 = 64770) overflows int16.
+    codes, weight = overflowing_probe(FULL_RANGE)
+    exact = integer_convolution(codes, 0, weight)
+    assert exact.abs().max() > 2 * INT16_MAX  # the case really is one a saturating kernel gets wrong
+    with torch.inference_mode():
+        full = onednn_int8_convolution(codes, 0, weight).double()
+    scheme = native_int8_scheme()
+    if torch.equal(full, exact):  # VNNI / AMX: products accumulated in int32
+        assert scheme is FULL_RANGE
+    else:  # no VNNI: pair sums saturate at +-32767, so the results are too small in magnitude
+        assert full.abs().max() < exact.abs().max()
+        assert scheme is int8.REDUCED_RANGE and scheme.largest_pair_sum <= INT16_MAX
+    # The chosen scheme at the edges of its own ranges is exact, here and with a zero point.
+    for zero_point in (0, scheme.activation_max // 3):
+        codes, weight = overflowing_probe(scheme)
+        with torch.inference_mode():
+            got = onednn_int8_convolution(codes, zero_point, weight).double()
+        assert torch.equal(got, integer_convolution(codes, zero_point, weight))
+
+
+@needs_int8
+def test_cpu_flags_predict_the_scheme():
+    has_dot_product = int8.cpu_has_int8_dot_product()
+    import os
+
+    if has_dot_product is None or any(os.environ.get(k) for k in ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA")):
+        pytest.skip("no /proc/cpuinfo, or oneDNN's ISA capped: the flags do not say what oneDNN runs")
+    assert (native_int8_scheme() is FULL_RANGE) is has_dot_product
+
+
+def test_cpu_int8_dot_product_flags(tmp_path):
+    for flags, expected in (("fma avx2", False), ("avx2 avx_vnni", True), ("avx512f avx512_vnni", True),
+                            ("amx_tile amx_int8", True)):
+        (tmp_path / "cpuinfo").write_text(f"processor : 0\nflags : {flags}\n")
+        assert int8.cpu_has_int8_dot_product(tmp_path / "cpuinfo") is expected
+    assert int8.cpu_has_int8_dot_product(tmp_path / "absent") is None
 
 
 @pytest.mark.parametrize("per_channel", [False, True])
@@ -64,11 +135,13 @@ def test_weight_quantization_per_output_channel():
 
 
 @needs_int8
-def test_int8_conv_calibrates_then_computes_the_quantised_convolution():
+@pytest.mark.parametrize("scheme", EXACT_SCHEMES, ids=lambda s: s.name)
+def test_int8_conv_calibrates_then_computes_the_quantised_convolution(scheme):
     torch.manual_seed(0)
     conv = torch.nn.Conv2d(16, 24, 3, padding=1)
     calibration = [torch.randn(1, 16, 12, 10) * s for s in (1.0, 2.0, 0.5)]
-    layer = Int8Conv2d(conv, calibration_calls=3)
+    layer = Int8Conv2d(conv, calibration_calls=3, scheme=scheme)
+    assert Int8Conv2d(conv).scheme is native_int8_scheme()
     with torch.inference_mode():
         for x in calibration:  # calibrating: the float32 convolution itself
             assert not layer.calibrated
@@ -76,13 +149,15 @@ def test_int8_conv_calibrates_then_computes_the_quantised_convolution():
         assert layer.calibrated and layer.calls == 3
         low = min(float(x.min()) for x in calibration)
         high = max(float(x.max()) for x in calibration)
-        assert (layer.input_scale, layer.input_zero_point) == input_quantization(low, high)
+        a_max, w_max = scheme.activation_max, scheme.weight_max
+        assert (layer.input_scale, layer.input_zero_point) == input_quantization(low, high, a_max)
         x = (torch.randn(2, 16, 12, 10) * 1.5).contiguous(memory_format=torch.channels_last)
         out = layer(x)
         # The same arithmetic by hand in float64: dequantised input and weights, float bias.
         s, z = layer.input_scale, layer.input_zero_point
-        x_q = (torch.clamp(torch.round(x.double() / s) + z, 0, 255) - z) * s
-        q, w_scale = quantize_weight_per_channel(conv.weight)
+        x_q = (torch.clamp(torch.round(x.double() / s) + z, 0, a_max) - z) * s
+        q, w_scale = quantize_weight_per_channel(conv.weight, w_max)
+        assert q.abs().max() == w_max
         expected = F.conv2d(x_q, q.double() * w_scale.double()[:, None, None, None], conv.bias.double(), padding=1)
         exact = conv(x)
     assert out.dtype is torch.float32 and out.shape == (2, 24, 12, 10)
@@ -117,7 +192,8 @@ def test_equalization_divisor_by_hand():
 
 
 @needs_int8
-def test_channel_equalization_computes_the_same_convolution_and_serves_unlike_ranges():
+@pytest.mark.parametrize("scheme", EXACT_SCHEMES, ids=lambda s: s.name)
+def test_channel_equalization_computes_the_same_convolution_and_serves_unlike_ranges(scheme):
     torch.manual_seed(0)
     conv = torch.nn.Conv2d(8, 16, 3, padding=1)
     ranges = torch.tensor([50.0, 0.02, 1.0, 0.05, 3.0, 0.01, 8.0, 0.5]).view(1, 8, 1, 1)  # unlike channels
@@ -125,8 +201,8 @@ def test_channel_equalization_computes_the_same_convolution_and_serves_unlike_ra
         conv.weight /= ranges.view(1, 8, 1, 1)
     calibration = [torch.randn(1, 8, 10, 12) * ranges for _ in range(3)]
     x = (torch.randn(2, 8, 10, 12) * ranges).contiguous(memory_format=torch.channels_last)
-    plain = Int8Conv2d(conv, calibration_calls=3)
-    equalized = Int8Conv2d(conv, calibration_calls=3, channel_equalization=0.5)
+    plain = Int8Conv2d(conv, calibration_calls=3, scheme=scheme)
+    equalized = Int8Conv2d(conv, calibration_calls=3, channel_equalization=0.5, scheme=scheme)
     with pytest.raises(ValueError, match="channel_equalization"):
         Int8Conv2d(conv, channel_equalization=1.5)
     with torch.inference_mode():
@@ -139,11 +215,12 @@ def test_channel_equalization_computes_the_same_convolution_and_serves_unlike_ra
         high = torch.stack([c.amax(dim=(0, 2, 3)) for c in calibration]).amax(0)
         divisor = equalization_divisor(low, high, conv.weight, 0.5)
         assert torch.equal(equalized.channel_divisor, divisor)
-        s, z = input_quantization(float((low / divisor).min()), float((high / divisor).max()))
+        a_max = scheme.activation_max
+        s, z = input_quantization(float((low / divisor).min()), float((high / divisor).max()), a_max)
         assert (equalized.input_scale, equalized.input_zero_point) == (s, z)
         x_eq = x.double() / divisor.double().view(1, -1, 1, 1)
-        x_q = (torch.clamp(torch.round(x_eq / s) + z, 0, 255) - z) * s
-        q, w_scale = quantize_weight_per_channel(conv.weight * divisor.view(1, -1, 1, 1))
+        x_q = (torch.clamp(torch.round(x_eq / s) + z, 0, a_max) - z) * s
+        q, w_scale = quantize_weight_per_channel(conv.weight * divisor.view(1, -1, 1, 1), scheme.weight_max)
         expected = F.conv2d(x_q, q.double() * w_scale.double()[:, None, None, None], conv.bias.double(), padding=1)
     assert torch.allclose(out.double(), expected, rtol=1e-4, atol=1e-4 * expected.abs().max().item())
     assert out.is_contiguous(memory_format=torch.channels_last)
@@ -203,6 +280,12 @@ def test_int8_network_streams_calibration_frames_exactly_then_int8():
 
 
 def test_int8_is_refused_where_it_cannot_run(monkeypatch):
+    monkeypatch.setattr(precision, "native_int8_scheme", lambda: None)  # no exact int8 arithmetic here
+    with pytest.raises(ValueError, match="not exact even with 7-bit activations"):
+        set_refiner_precision(helpers.tiny_net(), "int8")
+    monkeypatch.setattr(int8, "native_int8_scheme", lambda: None)
+    with pytest.raises(ValueError, match="not exact even with 7-bit activations"):
+        Int8Conv2d(torch.nn.Conv2d(2, 2, 3, padding=1))
     monkeypatch.setattr(precision, "onednn_int8_available", lambda: False)
     with pytest.raises(ValueError, match="oneDNN int8 convolutions"):
         set_refiner_precision(helpers.tiny_net(), "int8")
@@ -224,6 +307,8 @@ def test_predictor_int8():
         result = predictor.step(image, (40.0, 40.0, 32.0, 32.0), **({} if t == 0 else motion))
         assert result.depth.dtype == np.float32 and np.isfinite(result.depth).all()
     assert all(conv.calibrated for level in predictor.net.levels for conv in level.refiner.trunk[1:-1])
+    assert precision.int8_scheme_name(predictor.net) == native_int8_scheme().name  # what eval / predict record
+    assert precision.int8_scheme_name(net) is None
 
 
 @needs_int8
@@ -232,11 +317,14 @@ def test_int8_runs_on_cpus_without_amx(isa):
     # oneDNN capped to an ISA stands for a CPU without AMX (VNNI) or without VNNI (AVX2 only).
     code = ("import torch\nfrom m4depthu.inference.precision import set_refiner_precision\n"
             "from tests import helpers\nfrom tests.test_fast_paths import _stream\n"
+            "from m4depthu.inference.int8 import native_int8_scheme\n"
             "d = _stream(set_refiner_precision(helpers.tiny_net(), 'int8'), frames=11)\n"
-            "assert all(torch.isfinite(x).all() for x in d)\nprint('ok')\n")
+            "assert all(torch.isfinite(x).all() for x in d)\nprint('ok', native_int8_scheme().largest_pair_sum)\n")
     env = {**__import__("os").environ, "ONEDNN_MAX_CPU_ISA": isa}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=180, check=False)
     assert done.returncode == 0 and "ok" in done.stdout, done.stderr[-2000:]
+    if isa == "AVX2":  # capped below VNNI, oneDNN saturates int16 pair sums whatever the CPU: 7-bit activations
+        assert int(done.stdout.split()[-1]) <= INT16_MAX, done.stdout
 
 
 @needs_int8

@@ -19,6 +19,7 @@ from m4depthu.result_files import write_json, write_text as write_text_atomic
 from m4depthu.metrics.tables import calibration_markdown_table, markdown_table, plain_metrics
 
 from m4depthu.evaluation.models import CapturedSample, EvaluatedModel, _training_split
+from m4depthu.inference.precision import int8_scheme_name
 
 
 def _csv_text(rows: list[dict[str, Any]], columns: list[str]) -> str:
@@ -48,6 +49,7 @@ def write_metrics_json(output_dir: Path, models: list[EvaluatedModel], results: 
             "checkpoint": str(m.ckpt_path),
             "uncertainty_mode": m.net.uncertainty_mode,
             "precision": m.precision,
+            "int8_scheme": int8_scheme_name(m.net),
             "trained_on": _training_split(m.run_config),
             "uncertainty_calibration": calibration.to_dict() if calibration is not None else None,
             "metrics": dict(results[m.label]),

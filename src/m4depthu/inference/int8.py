@@ -19,12 +19,24 @@ refiners differ by orders of magnitude between output channels. Where the input 
 by orders of magnitude too (the first trunk convolution: cost volumes, features and priors side by
 side), ``channel_equalization`` divides each input channel by a factor that the weights take over
 (:func:`equalization_divisor`), in the same pass that quantises the input.
+
+Which integer ranges (:class:`Int8Scheme`): on CPUs with an int8 dot-product instruction (VNNI:
+``avx512_vnni``, ``avx_vnni``; AMX-INT8) oneDNN accumulates every u8 x s8 product in int32, and the
+full ranges are exact (uint8 codes 0..255, int8 weights -127..127). Without it (AVX2 or AVX-512
+without VNNI, e.g. AMD Zen 2 / Zen 3, Intel Skylake) oneDNN adds each *pair* of products in int16
+with saturation (``vpmaddubsw``): two full-range products (2 x 255 x 127 = 64770) overflow it, and
+the convolution is silently wrong. There the activations keep 7 bits (codes 0..127: a pair sum is
+at most 2 x 127 x 127 = 32258, exact). Which one applies is decided at run time by
+:func:`native_int8_scheme`, from the CPU's flags and a probe of oneDNN's kernel on a pair sum that
+overflows int16 (the probe also sees an ISA capped by ``ONEDNN_MAX_CPU_ISA``).
 """
 
 from __future__ import annotations
 
 import functools
 import warnings
+from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 import torch.nn.functional as F
@@ -35,6 +47,9 @@ from m4depthu.model.fused_conv import can_fuse, float_conv_leaky_relu
 #: Frames streamed in float32 before the refiners switch to int8 (ranges recorded on them).
 DEFAULT_CALIBRATION_CALLS = 8
 
+NO_EXACT_INT8 = ("precision='int8': this CPU's oneDNN int8 convolution is not exact even with 7-bit activations "
+                 "(or this torch has none); use precision=float32")
+
 
 def onednn_int8_available() -> bool:
     """Whether this torch has oneDNN's int8 convolution (``torch.ops.onednn.qconv2d_pointwise``)."""
@@ -42,6 +57,105 @@ def onednn_int8_available() -> bool:
         return torch.backends.mkldnn.is_available() and hasattr(torch.ops.onednn, "qconv2d_pointwise")
     except (AttributeError, RuntimeError):
         return False
+
+
+@dataclass(frozen=True)
+class Int8Scheme:
+    """The integer ranges of an int8 convolution: activations are uint8 codes 0..``activation_max``,
+    weights int8 codes -``weight_max``..``weight_max``."""
+
+    name: str
+    activation_max: int
+    weight_max: int
+
+    @property
+    def largest_pair_sum(self) -> int:
+        """The largest |q_x w + q_x' w'|: what a kernel that adds product pairs in int16 must hold."""
+        return 2 * self.activation_max * self.weight_max
+
+
+#: uint8 x int8 at full range: exact where oneDNN accumulates every product in int32 (VNNI, AMX).
+FULL_RANGE = Int8Scheme("full range (8-bit activations)", 255, 127)
+#: 7-bit activations: exact on kernels that add product pairs in saturating int16 (AVX2 / AVX-512 without VNNI).
+SEVEN_BIT_ACTIVATIONS = Int8Scheme("7-bit activations", 127, 127)
+#: 8-bit activations with weights in -64..64: also exact there (2 x 255 x 64 = 32640 <= 32767); a
+#: candidate measured against 7-bit activations (docs/performance.md), not the one chosen.
+SEVEN_BIT_WEIGHTS = Int8Scheme("weights in -64..64", 255, 64)
+INT16_MAX = 32767
+#: The scheme of CPUs whose kernel saturates int16 pair sums (chosen on the validation flights:
+#: docs/performance.md, "precision=int8 on CPUs without VNNI").
+REDUCED_RANGE: Int8Scheme = SEVEN_BIT_ACTIVATIONS
+
+#: CPU flags of an int8 dot product accumulating in int32 (Linux /proc/cpuinfo names).
+INT8_DOT_PRODUCT_FLAGS = ("avx512_vnni", "avx_vnni", "amx_int8")
+
+
+def cpu_has_int8_dot_product(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
+    """Whether the CPU reports VNNI or AMX-INT8 (:data:`INT8_DOT_PRODUCT_FLAGS`); None if unknown."""
+    try:
+        flags = set(Path(cpuinfo).read_text().split())
+    except OSError:
+        return None
+    return any(flag in flags for flag in INT8_DOT_PRODUCT_FLAGS)
+
+
+def onednn_int8_convolution(codes: torch.Tensor, zero_point: int, weight_codes: torch.Tensor,
+                            padding: int = 1) -> torch.Tensor:
+    """oneDNN's int8 convolution of uint8 ``codes`` (B, C_in, H, W) and int8 ``weight_codes``
+    (C_out, C_in, k, k), input scale 1 and weight scales 1, no bias: float32 (B, C_out, H, W), equal
+    to the integer convolution of (codes - zero_point) and the weights where the kernel is exact."""
+    weight_scale = torch.ones(weight_codes.shape[0])
+    packed = torch.ops.onednn.qconv_prepack(weight_codes, weight_scale, 1.0, zero_point, [1, 1], [padding] * 2,
+                                            [1, 1], 1, tuple(codes.shape))
+    return torch.ops.onednn.qconv2d_pointwise(
+        codes.contiguous(memory_format=torch.channels_last), 1.0, zero_point, packed, weight_scale,
+        torch.zeros(weight_codes.shape[0], dtype=torch.int64), None, [1, 1], [padding] * 2, [1, 1], 1, 1.0, 0,
+        torch.float32, "none", [], "")
+
+
+def integer_convolution(codes: torch.Tensor, zero_point: int, weight_codes: torch.Tensor,
+                        padding: int = 1) -> torch.Tensor:
+    """The exact integer convolution :func:`onednn_int8_convolution` should give (float64: exact
+    for these magnitudes)."""
+    return F.conv2d(codes.double() - zero_point, weight_codes.double(), padding=padding)
+
+
+def overflowing_probe(scheme: Int8Scheme, channels: int = 32) -> tuple[torch.Tensor, torch.Tensor]:
+    """(codes, weight codes) of a 3x3 convolution at the edges of ``scheme``'s ranges: every pair of
+    products as large as the scheme allows, of both signs (input (1, C, 6, 6), weights (4, C, 3, 3)).
+    Under :data:`FULL_RANGE` each pair sum overflows int16."""
+    codes = torch.full((1, channels, 6, 6), scheme.activation_max, dtype=torch.uint8)
+    codes[:, ::3] = 0  # some pairs of unlike products too
+    weight = torch.full((4, channels, 3, 3), scheme.weight_max, dtype=torch.int8)
+    weight[1] = -scheme.weight_max
+    weight[2, ::2] = -scheme.weight_max
+    weight[3, :, 1] = -scheme.weight_max
+    return codes, weight
+
+
+def kernel_is_exact(scheme: Int8Scheme) -> bool:
+    """Whether oneDNN's int8 convolution on this CPU (and ISA cap) is exact at the edges of ``scheme``."""
+    codes, weight = overflowing_probe(scheme)
+    with torch.inference_mode():
+        got = onednn_int8_convolution(codes, 0, weight).double()
+    return bool(torch.equal(got, integer_convolution(codes, 0, weight)))
+
+
+@functools.cache
+def native_int8_scheme() -> Int8Scheme | None:
+    """The int8 arithmetic this CPU computes exactly: :data:`FULL_RANGE` where oneDNN accumulates
+    every product in int32 (VNNI / AMX), :data:`SEVEN_BIT_ACTIVATIONS` where it saturates int16 pair
+    sums (:data:`REDUCED_RANGE`), None where neither is exact or oneDNN has no int8 convolution. The CPU's flags predict it;
+    the probe of the kernel decides (an ISA capped by ``ONEDNN_MAX_CPU_ISA`` hides the flags)."""
+    if not onednn_int8_available():
+        return None
+    for scheme in (FULL_RANGE, REDUCED_RANGE):
+        try:
+            if kernel_is_exact(scheme):
+                return scheme
+        except RuntimeError:  # a oneDNN without this kernel on this CPU
+            return None
+    return None
 
 
 def _codes(quantized: torch.Tensor) -> torch.Tensor:
@@ -66,34 +180,37 @@ def _one_pass_quantization() -> bool:
         return False
 
 
-def quantize_input(x: torch.Tensor, multiplier: float | torch.Tensor, zero_point: int) -> torch.Tensor:
-    """uint8 codes clamp(round(x * multiplier) + zero_point, 0, 255) of a float tensor, layout kept;
-    ``multiplier`` is 1 / scale, or a (1, C, 1, 1) tensor of per-channel ones. One vectorised pass
-    (quantize_per_tensor's kernel) where torch has it, else five elementwise operations giving
-    the same codes (docs/performance.md, "precision=int8")."""
+def quantize_input(x: torch.Tensor, multiplier: float | torch.Tensor, zero_point: int,
+                   max_code: int = 255) -> torch.Tensor:
+    """uint8 codes clamp(round(x * multiplier) + zero_point, 0, max_code) of a float tensor, layout
+    kept; ``multiplier`` is 1 / scale, or a (1, C, 1, 1) tensor of per-channel ones; ``max_code``
+    127 for 7-bit activations. One vectorised pass (quantize_per_tensor's kernel; plus a clamp of
+    the uint8 codes below 255) where torch has it, else elementwise operations giving the same
+    codes (docs/performance.md, "precision=int8")."""
     if _one_pass_quantization():
         if isinstance(multiplier, torch.Tensor):
             x, multiplier = x * multiplier, 1.0
-        return _codes(torch.quantize_per_tensor(x, 1.0 / multiplier, zero_point, torch.quint8))
-    return x.mul(multiplier).add_(zero_point).round_().clamp_(0, 255).to(torch.uint8)
+        codes = _codes(torch.quantize_per_tensor(x, 1.0 / multiplier, zero_point, torch.quint8))
+        return codes if max_code >= 255 else codes.clamp_max_(max_code)
+    return x.mul(multiplier).add_(zero_point).round_().clamp_(0, max_code).to(torch.uint8)
 
 
-def input_quantization(low: float, high: float) -> tuple[float, int]:
-    """Asymmetric uint8 quantisation of the range [low, high] (0 always inside it, exactly
-    representable): ``(scale, zero_point)`` with q = round(x / scale) + zero_point in [0, 255]."""
+def input_quantization(low: float, high: float, max_code: int = 255) -> tuple[float, int]:
+    """Asymmetric quantisation of the range [low, high] to codes 0..max_code (0 always inside it,
+    exactly representable): ``(scale, zero_point)`` with q = round(x / scale) + zero_point."""
     low, high = min(float(low), 0.0), max(float(high), 0.0)
-    scale = (high - low) / 255.0
+    scale = (high - low) / float(max_code)
     if not scale > 0.0:  # a constant-zero input: any scale works
         return 1.0, 0
-    return scale, int(min(max(round(-low / scale), 0), 255))
+    return scale, int(min(max(round(-low / scale), 0), max_code))
 
 
-def quantize_weight_per_channel(weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def quantize_weight_per_channel(weight: torch.Tensor, max_code: int = 127) -> tuple[torch.Tensor, torch.Tensor]:
     """(C_out, C_in, k, k) float -> (int8 weight, float32 scale per output channel), symmetric:
-    w ~= q * scale[c], q in [-127, 127]."""
-    scale = weight.detach().abs().amax(dim=(1, 2, 3)).to(torch.float32) / 127.0
+    w ~= q * scale[c], q in [-max_code, max_code]."""
+    scale = weight.detach().abs().amax(dim=(1, 2, 3)).to(torch.float32) / float(max_code)
     scale = torch.where(scale > 0, scale, torch.ones_like(scale))
-    q = torch.clamp(torch.round(weight.detach() / scale[:, None, None, None]), -127, 127).to(torch.int8)
+    q = torch.clamp(torch.round(weight.detach() / scale[:, None, None, None]), -max_code, max_code).to(torch.int8)
     return q, scale
 
 
@@ -119,22 +236,30 @@ class Int8Conv2d(nn.Conv2d):
     It shares the float32 ``weight`` and ``bias`` of the convolution it replaces (unchanged: the
     state dict has the same keys and values, :meth:`to_float` gives the exact convolution back);
     the int8 weights are derived from them when calibration ends, and loading a state dict
-    restarts the calibration.
+    restarts the calibration. ``scheme`` (default: :func:`native_int8_scheme`, the one this CPU
+    computes exactly) sets the integer ranges; a CPU without an exact one raises ValueError.
     """
 
     def __init__(self, conv: nn.Conv2d, calibration_calls: int = DEFAULT_CALIBRATION_CALLS,
-                 channel_equalization: float = 0.0) -> None:
+                 channel_equalization: float = 0.0, scheme: Int8Scheme | None = None) -> None:
         if conv.groups != 1 or conv.padding_mode != "zeros" or isinstance(conv.padding, str):
             raise ValueError("Int8Conv2d supports groups=1 and numeric zero padding only")
         if calibration_calls < 1:
             raise ValueError(f"calibration_calls={calibration_calls} must be >= 1")
         if not 0.0 <= channel_equalization <= 1.0:
             raise ValueError(f"channel_equalization={channel_equalization} must be in [0, 1]")
+        scheme = scheme or native_int8_scheme()
+        if scheme is None:
+            raise ValueError(NO_EXACT_INT8)
+        if scheme.largest_pair_sum > INT16_MAX and native_int8_scheme() is not FULL_RANGE:
+            warnings.warn(f"Int8Conv2d: scheme {scheme.name!r} overflows the int16 pair sums of this CPU's "
+                          "int8 kernel (no VNNI): its results are wrong", RuntimeWarning, stacklevel=2)
         super().__init__(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
                          conv.dilation, conv.groups, conv.bias is not None, device="meta")
         self.weight, self.bias = conv.weight, conv.bias
         self.calibration_calls = int(calibration_calls)
         self.channel_equalization = float(channel_equalization)
+        self.scheme = scheme
         self._restart_calibration()
 
     def _restart_calibration(self) -> None:
@@ -177,7 +302,7 @@ class Int8Conv2d(nn.Conv2d):
     def extra_repr(self) -> str:
         state = f"input scale {self.input_scale:.3g}, zero point {self.input_zero_point}" if self.calibrated else (
             f"calibrating ({self.calls}/{self.calibration_calls} calls)")
-        return f"{super().extra_repr()}, int8: {state}"
+        return f"{super().extra_repr()}, int8 ({self.scheme.name}): {state}"
 
     def _freeze(self, input_shape: torch.Size) -> None:
         if self.channel_equalization > 0.0:
@@ -185,10 +310,10 @@ class Int8Conv2d(nn.Conv2d):
                                                         self.channel_equalization)
             low = float((self.channel_low / self.channel_divisor).min())
             high = float((self.channel_high / self.channel_divisor).max())
-            self.input_scale, self.input_zero_point = input_quantization(low, high)
+            self.input_scale, self.input_zero_point = input_quantization(low, high, self.scheme.activation_max)
             self._input_multiplier = (1.0 / (self.channel_divisor * self.input_scale)).view(1, -1, 1, 1)
         else:
-            self.input_scale, self.input_zero_point = input_quantization(self.low, self.high)
+            self.input_scale, self.input_zero_point = input_quantization(self.low, self.high, self.scheme.activation_max)
         self._weight_zero_point = torch.zeros(self.out_channels, dtype=torch.int64)
         self._pack_shape = tuple(input_shape)
         self._pack()
@@ -197,7 +322,7 @@ class Int8Conv2d(nn.Conv2d):
         weight = self.weight.detach()
         if self.channel_divisor is not None:
             weight = weight * self.channel_divisor.to(weight.dtype).view(1, -1, 1, 1)
-        weight, self._weight_scale = quantize_weight_per_channel(weight)
+        weight, self._weight_scale = quantize_weight_per_channel(weight, self.scheme.weight_max)
         self._packed = torch.ops.onednn.qconv_prepack(
             weight, self._weight_scale, self.input_scale, self.input_zero_point,
             list(self.stride), list(self.padding), list(self.dilation), self.groups, self._pack_shape,
@@ -243,7 +368,7 @@ class Int8Conv2d(nn.Conv2d):
     def quantize(self, x: torch.Tensor) -> torch.Tensor:
         """The uint8 codes of a calibrated layer's input x (equalised: x[:, c] / (d[c] s) is rounded)."""
         multiplier = 1.0 / self.input_scale if self._input_multiplier is None else self._input_multiplier
-        return quantize_input(x, multiplier, self.input_zero_point)
+        return quantize_input(x, multiplier, self.input_zero_point, self.scheme.activation_max)
 
     def convolve_codes(self, q: torch.Tensor) -> torch.Tensor:
         """oneDNN's int8 convolution of the codes :meth:`quantize` gives; float32 output."""

@@ -16,7 +16,9 @@ tensor cores. Measured speed and accuracy cost: docs/performance.md ("Deploy pat
   float32: a warning says so; on AVX2-only CPUs oneDNN has no bfloat16 convolution at all and it
   is refused with an error), or a GPU with bfloat16 support.
 * ``fp16``: CUDA only (float16 convolutions on CPU are not accelerated).
-* ``int8``: CPU only (oneDNN's u8 x s8 convolutions: VNNI / AMX-INT8 where the CPU has them). The
+* ``int8``: CPU only (oneDNN's u8 x s8 convolutions: VNNI / AMX-INT8 where the CPU has them; 7-bit
+  activations on CPUs without VNNI, whose kernels saturate int16 pair sums:
+  :func:`~m4depthu.inference.int8.native_int8_scheme`). The
   refiners' trunk convolutions but the last become :class:`~m4depthu.inference.int8.Int8Conv2d`
   (99 % of the trunk's FLOPs): the first ``DEFAULT_CALIBRATION_CALLS`` frames of the stream run
   exactly in float32 and calibrate the input ranges, later frames run in int8 (per-channel
@@ -28,7 +30,8 @@ tensor cores. Measured speed and accuracy cost: docs/performance.md ("Deploy pat
   Everything else stays float32.
 * ``auto`` (opt-in, never the default: it changes the outputs): ``bf16`` on a CPU with AMX or
   AVX512-BF16 (where it was measured to pay), else ``int8`` on an x86 CPU with AVX2 whose oneDNN
-  has int8 convolutions (faster than float32 with every oneDNN ISA measured, AVX2 to AMX),
+  int8 convolution is exact in one of its schemes (faster than float32 on every CPU measured, an
+  AVX2-only Zen 3 with 7-bit activations included),
   ``float32`` elsewhere, GPUs included until the GPU deploy path is measured.
   :func:`resolve_precision` says which; eval.py and predict.py record it.
 """
@@ -40,7 +43,7 @@ from pathlib import Path
 
 import torch
 
-from m4depthu.inference.int8 import Int8Conv2d, onednn_int8_available
+from m4depthu.inference.int8 import NO_EXACT_INT8, Int8Conv2d, native_int8_scheme, onednn_int8_available
 from m4depthu.model.network import M4DepthU
 
 PRECISIONS = ("float32", "bf16", "fp16", "int8", "auto")
@@ -69,8 +72,9 @@ def onednn_has_bf16_convolution() -> bool:
 
 def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str:
     """``"auto"`` -> ``"bf16"`` on a CPU with AMX or AVX512-BF16 whose oneDNN has bfloat16
-    convolutions, else ``"int8"`` on an x86 CPU with AVX2 whose torch has oneDNN int8 convolutions,
-    else ``"float32"``; any other precision is returned checked."""
+    convolutions, else ``"int8"`` on an x86 CPU with AVX2 whose oneDNN int8 convolution is exact in
+    one of its schemes (:func:`~m4depthu.inference.int8.native_int8_scheme`), else ``"float32"``; any
+    other precision is returned checked."""
     if precision != "auto":
         precision_dtype(precision)
         return precision
@@ -78,8 +82,8 @@ def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str
         return "float32"
     if cpu_has_native_bf16() and onednn_has_bf16_convolution():
         return "bf16"
-    if cpu_has_flag("avx2") and onednn_int8_available():
-        return "int8"
+    if cpu_has_flag("avx2") and onednn_int8_available() and native_int8_scheme() is not None:
+        return "int8"  # exact int8 arithmetic here: full range, or 7-bit activations without VNNI
     return "float32"
 
 
@@ -139,6 +143,8 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
         if not onednn_int8_available():
             raise ValueError("precision='int8' needs a torch built with oneDNN int8 convolutions "
                              "(torch.ops.onednn.qconv2d_pointwise); use precision=float32")
+        if native_int8_scheme() is None:
+            raise ValueError(NO_EXACT_INT8)
     for level in net.levels:
         refiner = level.refiner
         for layers in (refiner.trunk, refiner.parallax_head, refiner.uncertainty_head):
@@ -154,6 +160,13 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
                     elif INT8_FIRST_CONV_EQUALIZATION is not None:
                         layers[index] = Int8Conv2d(conv, channel_equalization=INT8_FIRST_CONV_EQUALIZATION)
     return net
+
+
+def int8_scheme_name(net: M4DepthU) -> str | None:
+    """The integer ranges the int8 refiner convolutions of ``net`` use (e.g. "7-bit activations" on a
+    CPU without VNNI), None when they are not int8: what eval.py and predict.py record beside the precision."""
+    convs = [conv for level in net.levels for conv in level.refiner.trunk if isinstance(conv, Int8Conv2d)]
+    return convs[0].scheme.name if convs else None
 
 
 def refiner_precision(net: M4DepthU) -> str:

@@ -32,7 +32,7 @@ from m4depthu.devices import DeviceError, resolve_device
 from m4depthu.errors import UserError, is_hydra_bookkeeping
 from m4depthu.inference import writers
 from m4depthu.inference.poses import POSE_FORMATS, PoseFileError, load_poses, relative_motions
-from m4depthu.inference.precision import resolve_precision
+from m4depthu.inference.precision import int8_scheme_name, resolve_precision
 from m4depthu.inference.predictor import DEFAULT_INTERVAL_COVERAGE, DEFAULT_MIN_TRANSLATION, Predictor
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 
@@ -188,6 +188,7 @@ def run(cfg: DictConfig) -> Path:
         "network_input_size": list(predictor.input_size),
         "output_interpolation": predictor.output_interpolation,
         "precision": predictor.precision,
+        "int8_scheme": int8_scheme_name(predictor.net),
         "device": str(predictor.device),
         "min_translation_m": predictor.min_translation,
         "interval_coverage": predictor.interval_coverage,
