@@ -75,10 +75,10 @@ def test_first_frame_selection_ignores_the_state(exported):
 
 
 def test_cli_reports_bad_arguments(exported, tmp_path, capsys):
-    assert main(["--ckpt", str(tmp_path / "none.ckpt"), "--out", str(tmp_path / "m.onnx")]) == 1
+    assert main(["--ckpt", str(tmp_path / "none.ckpt"), "--out", str(tmp_path / "m.onnx")]) == 2
     assert "checkpoint not found" in capsys.readouterr().err
     checkpoint = exported[1].parent / "net.ckpt"
-    assert main(["--ckpt", str(checkpoint), "--out", str(tmp_path / "m.onnx"), "--height", "60", "--width", "64"]) == 1
+    assert main(["--ckpt", str(checkpoint), "--out", str(tmp_path / "m.onnx"), "--height", "60", "--width", "64"]) == 2
     assert "multiples of 2^levels = 16" in capsys.readouterr().err
     assert not (tmp_path / "m.onnx").exists()
 

@@ -4,7 +4,9 @@ repository's ``train.py``, ``eval.py``, ``predict.py``, which call these).
 The configuration is the package's ``m4depthu/conf`` (the repository's top-level ``conf/`` links
 to it), so an installed wheel works from any folder: ``m4depthu-train --cfg job``,
 ``m4depthu-train loss=uz data=midair paths.midair_root=/data/midair``. Every script follows
-``m4depthu.errors``: a user error is one line and exit status 2.
+``m4depthu.errors``: a user error is one line and exit status 2. The two argparse scripts,
+``m4depthu-export-onnx`` and ``m4depthu-convert-tf``, take the same ``key=value`` tokens
+(``m4depthu.key_value_args``) and follow the same rule.
 """
 
 from __future__ import annotations

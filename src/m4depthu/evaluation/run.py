@@ -33,6 +33,7 @@ from m4depthu.evaluation.models import (  # noqa: F401 - the public names of eva
 from m4depthu.evaluation.calibrate import calibrate_models
 from m4depthu.evaluation.loggers import log_evaluation
 from m4depthu.evaluation.results import per_trajectory_rows, write_results  # noqa: F401
+from m4depthu.evaluation.size_warning import size_warning
 from m4depthu.evaluation.streaming import sample_targets, stream  # noqa: F401
 
 
@@ -77,9 +78,10 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
                 f"required by the network of {model.ckpt_path}"
             )
     for model in models:
-        if model.trained_size is not None and model.trained_size != (height, width):
-            print(f"warning: {model.ckpt_path} was trained at {list(model.trained_size)} but is evaluated at "
-                  f"data.image_size={[height, width]}; pass data.image_size={list(model.trained_size)} to evaluate it as trained")
+        # the training size and the test set's protocol size (the loader's default) are both intended
+        warning = size_warning(model.ckpt_path, model.trained_size, (height, width), dataset.source.default_size, dataset.source.kind)
+        if warning is not None:
+            print(warning)
     loader = datamodule.test_dataloader()
     num_frames = len(dataset) if max_frames is None else min(len(dataset), max_frames)
     set_name = _hydra_choice("data") or dataset_name

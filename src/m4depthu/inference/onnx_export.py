@@ -15,8 +15,9 @@ On a first frame the state inputs are ignored; feed ``initial_state`` (finite va
 afterwards the previous call's ``next_*`` outputs. The first-frame path has no refiner, so the
 extra cost is a few elementwise ops per level.
 
-CLI::
+CLI (console script ``m4depthu-export-onnx``; ``key=value`` as the Hydra scripts, or ``--ckpt ...``)::
 
+    python -m m4depthu.inference.onnx_export ckpt_path=model.ckpt out=model.onnx height=384 width=384 check=5
     python -m m4depthu.inference.onnx_export --ckpt model.ckpt --out model.onnx --height 384 --width 384 --check 5
 """
 
@@ -32,6 +33,9 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from m4depthu.errors import USER_ERROR_STATUS, UserError
+from m4depthu.key_value_args import KeyValueArgumentParser
+from m4depthu.optional_extras import require_extra
 from m4depthu.result_files import atomic_write
 from m4depthu.model.checkpoint import load_network
 from m4depthu.model.network import LevelState, M4DepthU
@@ -91,11 +95,11 @@ def export_onnx(net: M4DepthU, path: str | Path, height: int, width: int, opset:
     network configuration (JSON) and the ``uncertainty_calibration`` the graph applies (JSON, "null"
     for none: a checkpoint written by ``eval.py calibrate=true`` exports calibrated uncertainties).
     """
-    import onnx
+    onnx = require_extra("onnx", "onnx", "the ONNX export")
 
     multiple = 2**net.config.levels
     if height <= 0 or width <= 0 or height % multiple or width % multiple:
-        raise ValueError(f"--height {height} --width {width}: both must be positive multiples of 2^levels = {multiple}")
+        raise ValueError(f"height={height} width={width}: both must be positive multiples of 2^levels = {multiple}")
     net = copy.deepcopy(net).cpu().eval()  # the caller's network stays where it is
     torch.onnx.register_custom_op_symbolic("aten::_upsample_nearest_exact2d", _nearest_exact_symbolic, opset)
     levels = net.config.levels
@@ -146,20 +150,31 @@ def export_onnx(net: M4DepthU, path: str | Path, height: int, width: int, opset:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--ckpt", required=True, type=Path, help="m4depthu checkpoint (training or save_network)")
-    parser.add_argument("--out", required=True, type=Path, help="output .onnx file")
-    parser.add_argument("--height", type=int, default=384, help="network input height (multiple of 2^levels)")
-    parser.add_argument("--width", type=int, default=384, help="network input width (multiple of 2^levels)")
-    parser.add_argument("--opset", type=int, default=OPSET)
-    parser.add_argument("--check", type=int, default=0, metavar="FRAMES", help="compare with PyTorch on this many random frames")
+    """``m4depthu-export-onnx``: returns 0, or 2 after one error line (a user error: bad argument,
+    missing checkpoint, missing ``onnx`` extra)."""
+    parser = KeyValueArgumentParser(
+        prog="m4depthu-export-onnx",
+        usage=f"%(prog)s ckpt_path=<ckpt> out=<file.onnx> [height=384] [width=384] [opset={OPSET}] [check=FRAMES]\n"
+              f"       %(prog)s --ckpt <ckpt> --out <file.onnx> [--height 384] [--width 384] [--opset {OPSET}] [--check FRAMES]",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--ckpt", key="ckpt_path", required=True, type=Path, help="m4depthu checkpoint (training or save_network)")
+    parser.add_argument("--out", key="out", required=True, type=Path, help="output .onnx file")
+    parser.add_argument("--height", key="height", type=int, default=384, help="network input height (multiple of 2^levels)")
+    parser.add_argument("--width", key="width", type=int, default=384, help="network input width (multiple of 2^levels)")
+    parser.add_argument("--opset", key="opset", type=int, default=OPSET)
+    parser.add_argument("--check", key="check", type=int, default=0, metavar="FRAMES", help="compare with PyTorch on this many random frames")
     args = parser.parse_args(argv)
     try:
+        require_extra("onnx", "onnx", "the ONNX export")  # before loading the checkpoint
+        if args.check:
+            require_extra("onnxruntime", "onnx", f"check={args.check}")
         net = load_network(args.ckpt)
         path = export_onnx(net, args.out, args.height, args.width, args.opset)
-    except (OSError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
+    except (UserError, OSError, ValueError) as error:
+        print(f"{parser.prog}: error: {' '.join(str(error).split())}", file=sys.stderr)
+        return USER_ERROR_STATUS
     print(f"wrote {path} ({args.height}x{args.width}, {net.config.levels} levels, {net.uncertainty_mode} uncertainty)")
     if args.check:
         diff = compare_with_pytorch(net, path, args.check)
