@@ -7,6 +7,8 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, open_dict
 
+import m4depthu.config_resolvers  # noqa: F401 - resolvers that train.yaml's defaults list uses
+
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
 

@@ -33,9 +33,11 @@ DEBUG = {
 
 @pytest.mark.parametrize("name", sorted(DEBUG))
 def test_debug_configs_compose(name):
-    cfg = compose_config("train", [f"debug={name}"])
+    cfg = compose_config("train", [f"debug={name}"], return_hydra_config=True)
     assert cfg.task_name == "debug" and cfg.tags == ["debug"]  # its own folder: outputs/debug/runs/<time>
-    assert cfg.trainer.accelerator == "cpu" and cfg.trainer.devices == 1 and cfg.trainer.strategy == "auto"
+    # trainer=cpu, chosen through debug's defaults (trainer=... on the command line wins): Lightning's auto strategy
+    assert cfg.trainer.accelerator == "cpu" and cfg.trainer.devices == 1 and cfg.trainer.get("strategy", "auto") == "auto"
+    assert cfg.hydra.runtime.choices.trainer == "cpu"
     assert cfg.data.num_workers == 0 and not cfg.data.persistent_workers
     assert dict(cfg.logger) == {} and not cfg.test_baselines  # no logger run, no untrained-network test
     for key, value in DEBUG[name].items():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from omegaconf import OmegaConf
 
 
@@ -44,6 +46,32 @@ def run_group(task_name: str) -> str | None:
     return f"{task_name}/{Path(job.sweep.dir).name}"
 
 
+#: ``WANDB_MODE`` values that mean offline (``dryrun``: wandb's older name, which Lightning sets).
+WANDB_OFFLINE_MODES = ("offline", "dryrun")
+
+
+def wandb_offline() -> bool:
+    """``logger.wandb.offline``'s default (resolver ``m4depthu_wandb_offline``): offline unless the
+    user's ``WANDB_MODE`` says otherwise (``online``; ``disabled``, which then turns wandb off).
+    An explicit ``logger.wandb.offline=true|false`` replaces it (m4depthu.loggers.configure_wandb_mode)."""
+    return os.environ.get("WANDB_MODE", "offline").strip().lower() in WANDB_OFFLINE_MODES
+
+
+def option_or(group: str, option: str, fallback: str) -> str:
+    """``option`` if the config group ``group`` has it, else ``fallback`` (resolver
+    ``m4depthu_option_or``, used in train.yaml's defaults list: ``schedule/<data>.yaml``, or
+    ``schedule/default.yaml`` for a training set without a schedule of its own). Outside a Hydra
+    composition (no config search path to look in) it returns ``option``."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    hydra = GlobalHydra.instance()
+    if not hydra.is_initialized():
+        return option
+    return option if option in hydra.config_loader().get_group_options(group) else fallback
+
+
 OmegaConf.register_new_resolver("m4depthu_dirname", folder_name, replace=True)
 OmegaConf.register_new_resolver("m4depthu_run_name", run_name, replace=True)
 OmegaConf.register_new_resolver("m4depthu_run_group", run_group, replace=True)
+OmegaConf.register_new_resolver("m4depthu_wandb_offline", wandb_offline, replace=True)
+OmegaConf.register_new_resolver("m4depthu_option_or", option_or, replace=True)

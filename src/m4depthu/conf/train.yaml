@@ -10,9 +10,11 @@ defaults:
   - trainer: default
   - paths: default
   - hydra: default
-  # Each training dataset brings its default schedule (steps, validation cadence): schedule/<data>.yaml
-  # (data=midair: the paper's 250k steps; data=synthetic: minutes on a CPU). trainer.* overrides win.
-  - optional schedule: ${data}
+  # Each training dataset brings its default schedule (learning-rate scheduler, steps, validation
+  # cadence): schedule/<data>.yaml, schedule/default.yaml for a set without one (data=midair: the
+  # paper's 250k steps at a constant rate; data=synthetic: minutes on a CPU with warmup_cosine).
+  # A schedule chooses model/scheduler in its defaults; model/scheduler=... and trainer.* win.
+  - schedule: ${m4depthu_option_or:schedule,${data},default}
   - extras: default
   - experiment: null
   # Options of a search (lightning-hydra-template): python train.py hparams_search=beta_optuna

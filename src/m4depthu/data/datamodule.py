@@ -104,7 +104,10 @@ class M4DepthDataModule(L.LightningDataModule):
         val_split: validation split (None disables validation).
         image_size: (H, W) fed to the network; None = the dataset default.
         seq_len: frames per training window (4). db_seq_len: rows per chunk (8).
-        batch_size: training windows per batch (3).
+        batch_size: training windows per batch on each device (3).
+        global_batch_size: windows per optimizer step over every device and accumulated batch, as
+            train.py resolved it (training/global_batch.py: it sets ``batch_size`` from it); kept
+            for the record, None = not resolved.
         num_workers: DataLoader worker processes.
         augment: enable training augmentation; ``augmentations`` optionally overrides the
             per-dataset flags (keys of :class:`~m4depthu.data.base.AugmentationFlags`).
@@ -148,6 +151,7 @@ class M4DepthDataModule(L.LightningDataModule):
         pin_memory: bool = False,
         persistent_workers: bool = False,
         frame_cache_mb: float = 0,
+        global_batch_size: int | None = None,
     ) -> None:
         super().__init__()
         if frame_cache_mb < 0:
@@ -161,6 +165,7 @@ class M4DepthDataModule(L.LightningDataModule):
         self.image_size = None if image_size is None else (int(image_size[0]), int(image_size[1]))
         self.seq_len, self.db_seq_len = seq_len, db_seq_len
         self.batch_size, self.num_workers = batch_size, num_workers
+        self.global_batch_size = global_batch_size
         self.augment, self.seed = augment, seed
         self.augmentations = None if augmentations is None else AugmentationFlags(**dict(augmentations))
         self.val_kind = val_kind or kind

@@ -2,52 +2,72 @@
 
 Lightning counts FLOPs only with an ``example_input_array``; without one its summary prints a
 ``FLOPs`` column of zeros and ``Total FLOPs: 0``, which reads as a measurement. This summary
-leaves them out when the count is 0 (docs/performance.md has the measured FLOPs per frame).
+leaves them out when the count is 0 (docs/performance.md has the measured FLOPs per frame). It is
+built from the public ``lightning.pytorch.utilities.model_summary.summarize`` and the properties of
+the summary it returns, so it depends on no signature of Lightning's own printing.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from lightning.pytorch.callbacks import RichModelSummary
-from lightning.pytorch.utilities.model_summary.model_summary import get_formatted_model_size, get_human_readable_count
+import lightning as L
+from lightning.pytorch.callbacks import ModelSummary as LightningModelSummary
+from lightning.pytorch.utilities.model_summary import get_formatted_model_size, get_human_readable_count, summarize
 
 
-class ModelSummary(RichModelSummary):
-    """``RichModelSummary`` that prints FLOPs only when they were counted."""
+class ModelSummary(LightningModelSummary):
+    """Lightning's model summary as a rich table, with FLOPs only when they were counted.
 
-    @staticmethod
-    def summarize(
-        summary_data: list[tuple[str, list[str]]],
-        total_parameters: int,
-        trainable_parameters: int,
-        model_size: float,
-        total_training_modes: dict[str, int],
-        total_flops: int,
-        **summarize_kwargs: Any,
-    ) -> None:
-        if total_flops:
-            return RichModelSummary.summarize(summary_data, total_parameters, trainable_parameters, model_size,
-                                              total_training_modes, total_flops, **summarize_kwargs)
+    Args:
+        max_depth: depth of the layer nesting shown (0 = no summary).
+        header_style: rich style of the table's header.
+    """
+
+    def __init__(self, max_depth: int = 1, header_style: str = "bold magenta", **_: Any) -> None:
+        super().__init__(max_depth=max_depth)
+        self.max_depth = int(max_depth)
+        self.header_style = header_style
+
+    def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if not self.max_depth or not trainer.is_global_zero:
+            return
         from rich import get_console
         from rich.table import Table
 
-        columns = [(name, values) for name, values in summary_data if name != "FLOPs"]
-        table = Table(header_style=summarize_kwargs.get("header_style", "bold magenta"))
+        summary = summarize(pl_module, max_depth=self.max_depth)
+        flops = int(summary.total_flops)
+        columns = [
+            ("Name", summary.layer_names),
+            ("Type", summary.layer_types),
+            ("Params", [get_human_readable_count(n) for n in summary.param_nums]),
+            ("Mode", ["train" if mode else "eval" for mode in summary.training_modes]),
+        ]
+        if flops:
+            columns.append(("FLOPs", [get_human_readable_count(sum(c.values())) for c in summary.flop_counts.values()]))
+        if pl_module.example_input_array is not None:
+            columns += [("In sizes", [str(s) for s in summary.in_sizes]), ("Out sizes", [str(s) for s in summary.out_sizes])]
+        table = Table(header_style=self.header_style)
         table.add_column(" ", style="dim")
-        for name, _ in columns[1:]:
-            table.add_column(name, justify="right" if name.startswith("Params") else "left")
-        for row in zip(*(values for _, values in columns)):
-            table.add_row(*row)
+        for name, _ in columns:
+            table.add_column(name, justify="right" if name in ("Params", "FLOPs") else "left")
+        rows = [list(row) for row in zip(*(values for _, values in columns))]
+        leftover = int(summary.total_parameters) - int(summary.total_layer_params)
+        if leftover > 0:  # parameters of the module itself, outside its layers (as Lightning's summary)
+            rows.append([{"Name": "Other params", "Params": get_human_readable_count(leftover)}.get(name, "n/a") for name, _ in columns])
+        for index, row in enumerate(rows):
+            table.add_row(str(index), *row)
         console = get_console()
         console.print(table)
+        trainable, total = int(summary.trainable_parameters), int(summary.total_parameters)
+        modes = summary.total_training_modes
         grid = Table.grid(expand=True)
         grid.add_column()
-        grid.add_row(f"[bold]Trainable params[/]: {get_human_readable_count(int(trainable_parameters))}")
-        grid.add_row(f"[bold]Non-trainable params[/]: {get_human_readable_count(int(total_parameters - trainable_parameters))}")
-        grid.add_row(f"[bold]Total params[/]: {get_human_readable_count(int(total_parameters))}")
-        grid.add_row(f"[bold]Total estimated model params size (MB)[/]: {get_formatted_model_size(model_size)}")
-        grid.add_row(f"[bold]Modules in train mode[/]: {total_training_modes['train']}, "
-                     f"[bold]in eval mode[/]: {total_training_modes['eval']}")
+        grid.add_row(f"[bold]Trainable params[/]: {get_human_readable_count(trainable)}")
+        grid.add_row(f"[bold]Non-trainable params[/]: {get_human_readable_count(total - trainable)}")
+        grid.add_row(f"[bold]Total params[/]: {get_human_readable_count(total)}")
+        grid.add_row(f"[bold]Total estimated model params size (MB)[/]: {get_formatted_model_size(summary.model_size)}")
+        grid.add_row(f"[bold]Modules in train mode[/]: {modes['train']}, [bold]in eval mode[/]: {modes['eval']}")
+        if flops:
+            grid.add_row(f"[bold]Total FLOPs[/]: {get_human_readable_count(flops)}")
         console.print(grid)
-        return None

@@ -19,6 +19,7 @@ from m4depthu.model.checkpoint import checkpoint_metadata
 from m4depthu.model.network import M4DepthU
 from m4depthu.model.stream import DepthStream
 from m4depthu.loggers import log_pictures
+from m4depthu.training.global_batch import lr_factor
 from m4depthu.training.pictures import training_pictures
 from m4depthu.uncertainty_mode import check_pairing
 
@@ -37,7 +38,7 @@ class M4DepthULitModule(L.LightningModule):
         optimizer: a partial optimizer taking the parameters (``torch.optim.Adam`` with the
             reference's Keras Adam, lr 1e-4, eps 1e-7 in conf/model/optimizer/keras_adam.yaml).
         scheduler: a partial learning-rate scheduler taking the optimizer, stepped after every
-            training step (a skipped non-finite step counts too); None = constant.
+            optimizer step (a skipped non-finite step counts too); None = constant.
         max_consecutive_skipped_steps: stop with ``TrainingDiverged`` after this many
             consecutive non-finite steps (loss or gradients); 0 = never stop. A skipped step
             leaves the weights and the optimizer state untouched but counts toward
@@ -51,6 +52,17 @@ class M4DepthULitModule(L.LightningModule):
         test_random_ause: the test also reports ``RandomAuSE_*``, the AuSE of the same predictions
             ordered by a random uncertainty (the level an uninformative uncertainty reaches).
         run_config: the resolved run configuration (plain dict), stored in checkpoints.
+        gradient_clip_val, gradient_clip_algorithm: clip the gradients of each real step to this
+            norm (``"norm"``, the default) or value (``"value"``) with Lightning's
+            ``clip_gradients``, after the non-finite check; None or 0 = no clipping. train.py takes
+            them from ``trainer.gradient_clip_val`` / ``trainer.gradient_clip_algorithm``.
+        accumulate_grad_batches: sum the gradients of N batches (each loss divided by N) into one
+            optimizer step; the non-finite check and the skip rule apply to the accumulated step,
+            and ``trainer.max_steps`` counts optimizer steps. From ``trainer.accumulate_grad_batches``.
+        lr_scaling, lr_reference_batch_size, global_batch_size: ``"linear"`` or ``"sqrt"`` scale
+            the optimizer's learning rate by (``global_batch_size / lr_reference_batch_size``) or
+            its square root; ``"none"`` (default) leaves it. ``global_batch_size`` is the samples
+            per optimizer step over every device (train.py resolves it, training/global_batch.py).
     """
 
     def __init__(
@@ -66,10 +78,32 @@ class M4DepthULitModule(L.LightningModule):
         test_random_ause: bool = False,
         max_consecutive_skipped_steps: int = 100,
         run_config: dict[str, Any] | None = None,
+        gradient_clip_val: float | None = None,
+        gradient_clip_algorithm: str | None = None,
+        accumulate_grad_batches: int = 1,
+        lr_scaling: str = "none",
+        lr_reference_batch_size: int = 3,
+        global_batch_size: int | None = None,
     ) -> None:
         super().__init__()
         if max_consecutive_skipped_steps < 0:
             raise ValueError(f"max_consecutive_skipped_steps must be >= 0, got {max_consecutive_skipped_steps}")
+        if gradient_clip_val is not None and gradient_clip_val < 0:
+            raise ValueError(f"gradient_clip_val must be >= 0, got {gradient_clip_val}")
+        if gradient_clip_algorithm is not None and gradient_clip_algorithm.lower() not in ("norm", "value"):
+            raise ValueError(f"gradient_clip_algorithm must be norm or value, got {gradient_clip_algorithm!r}")
+        if int(accumulate_grad_batches) < 1:
+            raise ValueError(f"accumulate_grad_batches must be >= 1, got {accumulate_grad_batches}")
+        if lr_scaling != "none" and global_batch_size is None:
+            raise ValueError(f"lr_scaling={lr_scaling!r} needs the global batch (global_batch_size)")
+        self.gradient_clip_val = gradient_clip_val or None
+        self.gradient_clip_algorithm = (gradient_clip_algorithm or "norm").lower()
+        self.accumulate_grad_batches = int(accumulate_grad_batches)
+        self.lr_factor = lr_factor(lr_scaling, global_batch_size, lr_reference_batch_size) if lr_scaling != "none" else 1.0
+        self.global_batch_size = global_batch_size
+        self._accumulated = 0  # batches whose gradients are summed since the last optimizer step
+        self._accumulated_loss_finite = True
+        self._stepping = False  # an optimizer.step() of finite gradients is in progress (clip them)
         check_pairing(loss.uncertainty_mode, net.uncertainty_mode, f"loss {type(loss).__name__}")
         self.net = net
         self.loss = loss
@@ -77,6 +111,7 @@ class M4DepthULitModule(L.LightningModule):
         self.scheduler_factory = scheduler
         self.picture_every_n_steps = picture_every_n_steps
         self.run_config = run_config
+        self.run_record: dict[str, Any] | None = None  # what ran (training.run_record), set at fit start
         mode = net.uncertainty_mode
         self.val_protocol = EvaluationProtocol.from_dataset_name(val_dataset_name or test_dataset_name, ause_stride=val_ause_stride, uncertainty_mode=mode)
         self.test_protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, random_ause=test_random_ause, uncertainty_mode=mode)
@@ -96,31 +131,75 @@ class M4DepthULitModule(L.LightningModule):
             return False
         return bool(torch.stack([torch.isfinite(g).all() for g in grads]).all())
 
+    def _skip_step(self, optimizer: Any) -> None:
+        """Count a step that changes nothing: weights, optimizer state and moments stay as they are.
+
+        ``optimizer.step()`` (Lightning's, so that global_step, max_steps and the schedule advance)
+        with every gradient set to None: torch optimizers and KerasAdam leave a parameter without a
+        gradient untouched. A mixed-precision GradScaler asserts on a step without gradients, so it
+        gets one infinite gradient instead: it then skips the step and lowers its scale, as it does
+        for an overflow.
+        """
+        optimizer.zero_grad(set_to_none=True)
+        scaler = getattr(self.trainer.precision_plugin, "scaler", None)
+        if scaler is not None:
+            first = next(p for group in optimizer.param_groups for p in group["params"])
+            first.grad = torch.full_like(first, float("inf"))
+        optimizer.step()
+        optimizer.zero_grad(set_to_none=True)
+
+    def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:
+        # Gradients are unscaled here under mixed precision; skipped steps are not clipped.
+        if self._stepping and self.gradient_clip_val:
+            self.clip_gradients(optimizer, gradient_clip_val=self.gradient_clip_val,
+                                gradient_clip_algorithm=self.gradient_clip_algorithm)
+
+    def on_validation_model_zero_grad(self) -> None:
+        # A validation between two accumulated batches must not drop the gradients summed so far.
+        if self._accumulated == 0:
+            super().on_validation_model_zero_grad()
+
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         optimizer = self.optimizers()
+        accumulate = self.accumulate_grad_batches
+        completes_step = self._accumulated + 1 >= accumulate  # this batch ends an optimizer step
         outputs = self(batch)
         losses = self.loss(outputs, batch)
-        optimizer.zero_grad(set_to_none=True)
-        # Backward even on a non-finite loss so that DDP's gradient all-reduce stays in step.
-        self.manual_backward(losses["loss"])
-        finite = bool(torch.isfinite(losses["loss"])) and self._gradients_finite()
-        finite = self.trainer.strategy.reduce_boolean_decision(finite, all=True)
-        if finite:
-            self.consecutive_skipped_steps.zero_()
-            optimizer.step()
-        else:
-            # Nothing reaches the optimizer, but the step is counted: global_step, the schedule and
-            # max_steps advance as for a real step. Lightning counts manual steps in these two hooks
-            # of its LightningOptimizer (2.x); calling optimizer.step() instead would run a
-            # mixed-precision GradScaler step without gradients, which asserts.
+        if self._accumulated == 0:
             optimizer.zero_grad(set_to_none=True)
-            self.skipped_steps += 1
-            self.consecutive_skipped_steps += 1
-            optimizer._on_before_step()
-            optimizer._on_after_step()
-        if self.scheduler_factory is not None:
-            self.lr_schedulers().step()
+        # Backward even on a non-finite loss so that DDP's gradient all-reduce stays in step. The
+        # losses of accumulated batches are divided by N (the step's loss is their mean), and only
+        # the last one's backward all-reduces the summed gradients across DDP ranks.
+        if accumulate > 1:
+            with optimizer.toggle_model(sync_grad=completes_step):
+                self.manual_backward(losses["loss"] / accumulate)
+        else:
+            self.manual_backward(losses["loss"])
+        self._accumulated_loss_finite = self._accumulated_loss_finite and bool(torch.isfinite(losses["loss"]))
+        self._accumulated += 1
+        finite = True
+        if completes_step:
+            finite = self._accumulated_loss_finite and self._gradients_finite()
+            finite = self.trainer.strategy.reduce_boolean_decision(finite, all=True)
+            self._accumulated, self._accumulated_loss_finite = 0, True
+            if finite:
+                self.consecutive_skipped_steps.zero_()
+                self._stepping = True
+                try:
+                    optimizer.step()
+                finally:
+                    self._stepping = False
+            else:
+                # Nothing reaches the weights or the optimizer state, but the step is counted:
+                # global_step, the schedule and max_steps advance as for a real step.
+                self.skipped_steps += 1
+                self.consecutive_skipped_steps += 1
+                self._skip_step(optimizer)
+            if self.scheduler_factory is not None:
+                self.lr_schedulers().step()
         batch_size = batch["image"].shape[0]
+        # Samples per optimizer step over every rank, as they reach this step (data.global_batch_size).
+        self.log("train/global_batch_size", float(batch_size * self.trainer.world_size * accumulate), batch_size=batch_size)
         self.log_dict({f"train/{k}": v.detach() for k, v in losses.items()}, prog_bar=False, batch_size=batch_size)
         self.log("train/skipped_steps", self.skipped_steps.float(), batch_size=batch_size)
         self.log("train/lr", float(optimizer.optimizer.param_groups[0]["lr"]), batch_size=batch_size)
@@ -133,12 +212,15 @@ class M4DepthULitModule(L.LightningModule):
                 f"Lower model.optimizer.lr or raise model.max_consecutive_skipped_steps (0 = never stop)"
             )
         step = self.global_step
-        if finite and self.picture_every_n_steps and step % self.picture_every_n_steps == 0 and self.global_rank == 0:
+        if completes_step and finite and self.picture_every_n_steps and step % self.picture_every_n_steps == 0 and self.global_rank == 0:
             log_pictures(self.logger, "train/pictures", training_pictures(batch, outputs), step)
         return losses["loss"].detach()
 
     def configure_optimizers(self) -> Any:
         optimizer = self.optimizer_factory(params=self.net.parameters())
+        if self.lr_factor != 1.0:  # model.lr_scaling, before the schedule reads its base rate
+            for group in optimizer.param_groups:
+                group["lr"] *= self.lr_factor
         if self.scheduler_factory is None:
             return optimizer
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer), "interval": "step"}}
@@ -200,6 +282,8 @@ class M4DepthULitModule(L.LightningModule):
         meta = checkpoint_metadata(self.net)
         if self.run_config is not None:
             meta["run_config"] = self.run_config
+        if self.run_record is not None:
+            meta["run_record"] = dict(self.run_record)  # flat plain values: weights_only loading
         # The training resolution: the Predictor's and predict.py's default input size.
         datamodule = getattr(self._trainer, "datamodule", None) if self._trainer is not None else None
         size = getattr(datamodule, "image_size", None) or ((self.run_config or {}).get("data") or {}).get("image_size")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-import os
 import re
 from pathlib import Path
 from typing import Any
@@ -14,28 +13,33 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
-from m4depthu.loggers import instantiate_list
+from m4depthu.loggers import configure_wandb_mode, finish_loggers, hparam_metric_names, hparam_metrics, instantiate_list
 from m4depthu.cpu_threads import configure_cpu_threads, parse_cpu_threads, threads_for_device
 from m4depthu.training.cpu_threads_callback import ThreadGovernorCallback
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.extras import apply_extras
+from m4depthu.training.global_batch import apply_global_batch, startup_lines
 from m4depthu.training.host_memory import keep_freed_memory
 from m4depthu.training.quiet import quiet_lightning
 from m4depthu.training.resume import resolve_ckpt_path
+from m4depthu.training.trainer_options import check_trainer_options, lightning_trainer_config, module_options
+from m4depthu.training.run_record_callback import RunRecordCallback
 from m4depthu.result_files import write_json, write_text as write_text_atomic
 from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
 
 
-def offline_by_default() -> None:
-    """No call may need the internet: wandb stays offline unless the user says otherwise."""
-    os.environ.setdefault("WANDB_MODE", "offline")
-    os.environ.setdefault("WANDB_SILENT", "true")
+def offline_by_default(cfg: DictConfig | None = None) -> None:
+    """No call may need the internet: wandb stays offline unless the user says otherwise
+    (``logger.wandb.offline=false`` or ``WANDB_MODE``: m4depthu.loggers.configure_wandb_mode)."""
+    configure_wandb_mode(cfg.get("logger") if cfg is not None else None)
 
 
 def build_module(cfg: DictConfig, run_config: dict | None = None):
-    """The LightningModule of ``cfg`` (network, loss, partial optimizer)."""
+    """The LightningModule of ``cfg`` (network, loss, partial optimizer), with the ``trainer.*``
+    options it applies itself (gradient clipping, accumulation: training/trainer_options.py)."""
     loss = hydra.utils.instantiate(cfg.loss)
-    module = hydra.utils.instantiate(cfg.model, loss=loss)
+    module = hydra.utils.instantiate(cfg.model, loss=loss, **module_options(cfg.trainer),
+                                     global_batch_size=cfg.data.get("global_batch_size"))
     module.run_config = run_config  # not through instantiate: it would build the _target_s inside
     return module
 
@@ -63,10 +67,11 @@ def cpu_threads_callbacks(cfg: DictConfig) -> list[Any]:
 
 
 def build_trainer(cfg: DictConfig, callbacks: list[Any], loggers: list[Any]) -> L.Trainer:
-    """The Trainer of ``cfg.trainer``, saving checkpoints atomically unless plugins are configured."""
+    """The Trainer of ``cfg.trainer``, saving checkpoints atomically unless plugins are configured
+    (less the options the module applies: training/trainer_options.py)."""
     plugins = None if cfg.trainer.get("plugins") else [AtomicCheckpointIO()]
     extra = {"plugins": plugins} if plugins else {}
-    return hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False, **extra)
+    return hydra.utils.instantiate(lightning_trainer_config(cfg.trainer), callbacks=callbacks, logger=loggers or False, **extra)
 
 
 def best_label(path: str) -> str:
@@ -96,7 +101,11 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
     validation metric, which train.py returns to Hydra so that a sweeper can optimise it."""
     apply_extras(cfg)  # extras.enforce_tags may refuse the run: before anything is created
     parse_cpu_threads(cfg.get("cpu_threads", "auto"))  # likewise a bad cpu_threads
-    offline_by_default()
+    # The per-device batch of data.global_batch_size, written into cfg before the run's config is
+    # taken (training/global_batch.py); Trainer options that cannot work are refused.
+    batch = apply_global_batch(cfg)
+    check_trainer_options(cfg.trainer, batch.devices)
+    offline_by_default(cfg)
     quiet_lightning()
     if cfg.get("keep_freed_memory", True) and _trains_on_cpu(cfg):
         keep_freed_memory()  # measured to help CPU training only (docs/performance.md)
@@ -111,11 +120,18 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
     datamodule.check(test=bool(cfg.get("test")))
     callbacks = instantiate_list(cfg.get("callbacks"))
     callbacks += cpu_threads_callbacks(cfg)
+    # What ran, to every logger, the checkpoints and run_record.json (training/run_record.py).
+    monitor = OmegaConf.select(cfg, "callbacks.model_checkpoint.monitor")
+    record_callback = RunRecordCallback(run_config, output_dir, hparam_metric_names(bool(cfg.get("test")), monitor))
+    callbacks.append(record_callback)
     loggers = instantiate_list(cfg.get("logger"))
     trainer = build_trainer(cfg, callbacks, loggers)
+    if trainer.world_size != batch.devices:
+        raise RuntimeError(f"the Trainer runs {trainer.world_size} processes, the global batch assumed {batch.devices}")
     # The seed's initial weights, for the untrained row of the test table (test_baselines).
     initial_weights = copy.deepcopy(module.net.state_dict()) if cfg.get("test_baselines") else None
     if trainer.global_rank == 0:
+        print("\n".join(startup_lines(batch, cfg)))
         write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
 
@@ -144,4 +160,8 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
     callback = trainer.checkpoint_callback
     score = getattr(callback, "best_model_score", None) if callback else None
     best_score = float(score) if score is not None else None
+    # The hparam metrics' values (TensorBoard's HPARAMS tab), where the loggers got the record: not
+    # in the parent of ddp_spawn's processes, whose loggers would open new folders.
+    if trainer.global_rank == 0 and record_callback.delivered and trainer.loggers:
+        finish_loggers(trainer.loggers, hparam_metrics(metrics, best_score, monitor), trainer.global_step)
     return TrainingResult(metrics, best_score, (callback.best_model_path or None) if callback else None)

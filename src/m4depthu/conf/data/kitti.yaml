@@ -19,10 +19,11 @@ image_size: [256, 768]
 seq_len: 4
 db_seq_len: 4           # each CSV is a list of independent 4-frame sequences
 batch_size: 3
+global_batch_size: null  # samples per optimizer step over every device; null = batch_size x devices (docs/configuration.md)
 num_workers: 4
 augment: true
 augmentations: null     # null = KITTI default (colour without inversion)
-seed: 42
+seed: ${oc.select:seed,42}  # the run's seed (train.yaml): data order and augmentation draws; 42 in eval.py
 split_hint: null
 synthetic: null
 pin_memory: false

@@ -21,6 +21,7 @@ image_size: [64, 64]
 seq_len: 4
 db_seq_len: 8
 batch_size: 3
+global_batch_size: null  # samples per optimizer step over every device; null = batch_size x devices (docs/configuration.md)
 num_workers: 0   # on a 2-core CPU, loader workers only compete with the training threads
 # Horizontal flips + colour jitter only (docs/training.md "Augmentation that keeps the cues"): the
 # 8 training flights are fitted far better than the held-out ones are predicted (AbsRel by position,
@@ -29,10 +30,10 @@ num_workers: 0   # on a 2-core CPU, loader workers only compete with the trainin
 # inversion kept a 300-step run from learning.
 augment: true
 augmentations: {horizontal_flip: true, color: true}
-seed: 42
+seed: ${oc.select:seed,42}  # the run's seed (train.yaml): data order and augmentation draws; 42 in eval.py
 split_hint: null
 synthetic:              # keyword arguments of generate_synthetic_midair
-  seed: 0
+  seed: 0               # the synthetic set's generator seed: one fixed data set for every run (not the run's seed)
   resolution: 128
   trajectories_per_climate: 9
 pin_memory: false

@@ -6,14 +6,12 @@
 # from it; any key can still be overridden: python train.py debug=default logger=csv trainer.max_steps=20
 defaults:
   - override /logger: none
+  - override /trainer: cpu  # trainer=ddp_cpu, gpu, ... on the command line still wins
 
 task_name: debug
 tags: [debug]
 test_baselines: false
 trainer:
-  accelerator: cpu
-  devices: 1
-  strategy: auto
   max_steps: 10
   max_epochs: -1
   val_check_interval: 5

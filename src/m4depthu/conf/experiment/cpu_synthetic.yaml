@@ -9,6 +9,7 @@
 # (about the same CPU time): U_rho's depth stayed at AbsRel 0.40-0.49 (docs/training.md, history).
 defaults:
   - override /data: synthetic
+  - override /model/scheduler: warmup_cosine  # the recipe's warm-up and cosine decay, with any data=
 
 task_name: cpu_synthetic
 tags: [cpu, synthetic]

@@ -4,6 +4,7 @@
 defaults:
   - override /data: midair
   - override /trainer: gpu
+  - override /model/scheduler: constant  # the paper's constant rate, with any data=
 
 task_name: paper_midair
 tags: [paper, midair]
@@ -12,12 +13,7 @@ trainer:
   val_check_interval: 2902  # once per Mid-Air epoch (8,708 windows / batch 3), as the reference
   log_every_n_steps: 100
 data:
-  image_size: [384, 384]
-  batch_size: 3
-  seq_len: 4
-  db_seq_len: 8
-  augment: true
-  num_workers: 8
+  num_workers: 8  # image size, batch 3 and windows: data/midair.yaml's (or another data= option's own)
 model:
   optimizer:
     lr: 1.0e-4

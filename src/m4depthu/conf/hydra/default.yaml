@@ -11,3 +11,7 @@ job:
       kv_sep: "="
       item_sep: ","
       exclude_keys: [hparams_search, ckpt_path, compare_ckpt_path, trainer.devices, hydra.launcher, data.num_workers, paths.log_dir, paths.cache_dir, paths.output_dir, paths.midair_root, paths.kitti_root, paths.tartanair_root]
+# A multirun's table at its sweep folder (sweep_summary.csv/.md), a row added as each job ends.
+callbacks:
+  sweep_summary:
+    _target_: m4depthu.training.sweep_summary.SweepSummary

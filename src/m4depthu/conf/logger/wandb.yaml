@@ -1,4 +1,6 @@
 # Offline by default: nothing leaves the machine. Sync later with `wandb sync <run folder>`.
+# Online: logger.wandb.offline=false (wins over WANDB_MODE=offline), or WANDB_MODE=online in the
+# environment; WANDB_MODE=disabled turns wandb off (docs/configuration.md "wandb online or offline").
 wandb:
   _target_: lightning.pytorch.loggers.WandbLogger
   project: m4depthu
@@ -7,6 +9,6 @@ wandb:
   name: ${m4depthu_run_name:${task_name}}
   group: ${m4depthu_run_group:${task_name}}
   save_dir: ${paths.output_dir}
-  offline: true
+  offline: ${m4depthu_wandb_offline:}
   log_model: false
   tags: ${tags}

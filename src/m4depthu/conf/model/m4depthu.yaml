@@ -1,6 +1,8 @@
 defaults:
   - optimizer: keras_adam  # the reference's Keras Adam; model/optimizer=adam for torch.optim.Adam
-  - scheduler: constant    # the reference's constant rate; model/scheduler=warmup_cosine for short runs
+  # model/scheduler (constant, warmup_cosine) is chosen by the training set's schedule
+  # (schedule/<data>.yaml: constant for the paper's sets, warmup_cosine for data=synthetic):
+  # model/scheduler=... replaces it.
 
 _target_: m4depthu.training.module.M4DepthULitModule
 net:
@@ -19,4 +21,8 @@ test_dataset_name: ${data.kind}
 picture_every_n_steps: 500
 val_ause_stride: 4  # the test protocol's every-4th-frame AuSE (validation streams whole trajectories); 1 with data.val_seq_len=4
 max_consecutive_skipped_steps: 100  # stop a diverged run (non-finite loss/gradients) with a clear error; 0 = never
+# Scale model.optimizer.lr with the global batch (data.global_batch_size: samples per optimizer step
+# over every device): none | linear (x global / reference) | sqrt (x its square root).
+lr_scaling: none
+lr_reference_batch_size: 3  # the batch model.optimizer.lr is meant for (the paper's 3)
 test_random_ause: ${test_baselines}  # test table: also the AuSE of a random ordering of the same predictions

@@ -7,6 +7,12 @@
 # 800 steps at 64x64 with peak lr 2e-3: on 3 seeds better depth and all three AuSE below 0.8x a random
 # ordering's, where 1200 steps at lr 1e-3 (1.5x the time) left seed 1's AuSE_Delta at 0.85x and
 # 700 steps left two seeds' at 0.84-0.85x. Validation every 400 steps: it never changes the weights.
+# The warm-up and cosine decay are model/scheduler=warmup_cosine, chosen here (30 warm-up steps, decay
+# to 0.05x over trainer.max_steps: that option's own values); model/scheduler=constant replaces it.
+defaults:
+  - /model/scheduler: warmup_cosine
+  - _self_
+
 trainer:
   max_steps: 800
   val_check_interval: 400
@@ -18,12 +24,6 @@ loss:
 model:
   optimizer:
     lr: 2.0e-3
-  scheduler:  # = model/scheduler/warmup_cosine.yaml (a group override is not possible from here)
-    _target_: m4depthu.training.lr_schedule.warmup_cosine
-    _partial_: true
-    warmup_steps: 30
-    total_steps: ${trainer.max_steps}
-    final_factor: 0.05
   picture_every_n_steps: 500
 callbacks:
   model_checkpoint:
