@@ -21,6 +21,10 @@ uptime
 for isa in AVX512_CORE_VNNI AVX2_VNNI AVX2; do  # CPUs without AMX, as oneDNN capped to their ISA
   ONEDNN_MAX_CPU_ISA=$isa "$PY" bench_deploy_bf16.py --precision int8 --skip-accuracy --sizes 384x384 --frames 10 --name "deploy_int8_isa_$isa"
 done
+"$PY" int8_kernel_probe.py   # which int8 scheme this CPU's oneDNN kernel computes exactly
+for c in ${CKPTS[@]+"${CKPTS[@]}"}; do  # int8 against float32 depth, pixel by pixel, on the validation flights
+  "$PY" int8_depth_agreement.py --checkpoint "$c" --name "int8_depth_agreement_$(basename "$c" .ckpt)"
+done
 for isa in ALL AVX512_CORE_VNNI AVX2_VNNI AVX2; do  # how far int8 could go with quantisation free
   ONEDNN_MAX_CPU_ISA=$isa "$PY" bench_int8_bound.py --rounds 6 --name "int8_bound_isa_$isa"
 done
