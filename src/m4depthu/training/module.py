@@ -285,7 +285,10 @@ class M4DepthULitModule(L.LightningModule):
         if self.run_record is not None:
             meta["run_record"] = dict(self.run_record)  # flat plain values: weights_only loading
         # The training resolution: the Predictor's and predict.py's default input size.
-        datamodule = getattr(self._trainer, "datamodule", None) if self._trainer is not None else None
+        try:
+            datamodule = getattr(self.trainer, "datamodule", None)
+        except RuntimeError:  # not attached to a Trainer (a checkpoint saved by hand)
+            datamodule = None
         size = getattr(datamodule, "image_size", None) or ((self.run_config or {}).get("data") or {}).get("image_size")
         if size is not None:
             meta["input_size"] = [int(v) for v in size]
