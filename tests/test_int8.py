@@ -317,14 +317,17 @@ def test_int8_runs_on_cpus_without_amx(isa):
     # oneDNN capped to an ISA stands for a CPU without AMX (VNNI) or without VNNI (AVX2 only).
     code = ("import torch\nfrom m4depthu.inference.precision import set_refiner_precision\n"
             "from tests import helpers\nfrom tests.test_fast_paths import _stream\n"
-            "from m4depthu.inference.int8 import native_int8_scheme\n"
+            "from m4depthu.inference.int8 import FULL_RANGE, kernel_is_exact, native_int8_scheme\n"
             "d = _stream(set_refiner_precision(helpers.tiny_net(), 'int8'), frames=11)\n"
-            "assert all(torch.isfinite(x).all() for x in d)\nprint('ok', native_int8_scheme().largest_pair_sum)\n")
+            "assert all(torch.isfinite(x).all() for x in d)\n"
+            "print('ok', kernel_is_exact(native_int8_scheme()), kernel_is_exact(FULL_RANGE), native_int8_scheme() is FULL_RANGE)\n")
     env = {**__import__("os").environ, "ONEDNN_MAX_CPU_ISA": isa}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=180, check=False)
     assert done.returncode == 0 and "ok" in done.stdout, done.stderr[-2000:]
-    if isa == "AVX2":  # capped below VNNI, oneDNN saturates int16 pair sums whatever the CPU: 7-bit activations
-        assert int(done.stdout.split()[-1]) <= INT16_MAX, done.stdout
+    # Under the cap, the scheme chosen is one the capped kernel computes exactly, and full range is
+    # chosen exactly when the capped kernel is exact at full range (it is not where pairs saturate).
+    chosen_exact, full_exact, chose_full = done.stdout.split()[-3:]
+    assert chosen_exact == "True" and chose_full == full_exact, done.stdout
 
 
 @needs_int8

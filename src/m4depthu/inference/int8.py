@@ -22,8 +22,8 @@ side), ``channel_equalization`` divides each input channel by a factor that the 
 
 Which integer ranges (:class:`Int8Scheme`): on CPUs with an int8 dot-product instruction (VNNI:
 ``avx512_vnni``, ``avx_vnni``; AMX-INT8) oneDNN accumulates every u8 x s8 product in int32, and the
-full ranges are exact (uint8 codes 0..255, int8 weights -127..127). Without it (AVX2 or AVX-512
-without VNNI, e.g. AMD Zen 2 / Zen 3, Intel Skylake) oneDNN adds each *pair* of products in int16
+full ranges are exact (uint8 codes 0..255, int8 weights -127..127). Without it (seen on an
+AVX2-only AMD Zen 3, and on any CPU with oneDNN capped to AVX2) oneDNN adds each *pair* of products in int16
 with saturation (``vpmaddubsw``): two full-range products (2 x 255 x 127 = 64770) overflow it, and
 the convolution is silently wrong. There the activations keep 7 bits (codes 0..127: a pair sum is
 at most 2 x 127 x 127 = 32258, exact). Which one applies is decided at run time by
