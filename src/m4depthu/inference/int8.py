@@ -23,12 +23,12 @@ side), ``channel_equalization`` divides each input channel by a factor that the 
 Which integer ranges (:class:`Int8Scheme`): on CPUs with an int8 dot-product instruction (VNNI:
 ``avx512_vnni``, ``avx_vnni``; AMX-INT8) oneDNN accumulates every u8 x s8 product in int32, and the
 full ranges are exact (uint8 codes 0..255, int8 weights -127..127). Without it (seen on an
-AVX2-only AMD Zen 3, and on any CPU with oneDNN capped to AVX2) oneDNN adds each *pair* of products in int16
+AVX2-only AMD Zen 3) oneDNN adds each *pair* of products in int16
 with saturation (``vpmaddubsw``): two full-range products (2 x 255 x 127 = 64770) overflow it, and
 the convolution is silently wrong. There the activations keep 7 bits (codes 0..127: a pair sum is
 at most 2 x 127 x 127 = 32258, exact). Which one applies is decided at run time by
-:func:`native_int8_scheme`, from the CPU's flags and a probe of oneDNN's kernel on a pair sum that
-overflows int16 (the probe also sees an ISA capped by ``ONEDNN_MAX_CPU_ISA``).
+:func:`native_int8_scheme`, a probe of oneDNN's kernel on pair sums that overflow int16 (the CPU's
+flags predict its answer; the probe also sees an ISA capped by ``ONEDNN_MAX_CPU_ISA``).
 """
 
 from __future__ import annotations
