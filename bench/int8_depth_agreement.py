@@ -23,8 +23,8 @@ from hydra import compose, initialize_config_dir
 
 import bench_common as bc
 import m4depthu.inference.int8 as int8_module
-import m4depthu.inference.precision as precision_module
 from m4depthu.inference.int8 import DEFAULT_CALIBRATION_CALLS
+from m4depthu.inference.precision import set_refiner_precision
 from m4depthu.model.checkpoint import load_network
 from m4depthu.model.stream import DepthStream, frame_at
 
@@ -35,15 +35,8 @@ SCHEMES = {"full_range": int8_module.FULL_RANGE, "seven_bit_activations": int8_m
 
 def int8_network(net: torch.nn.Module, scheme_name: str) -> torch.nn.Module:
     """A copy of ``net`` with int8 refiners in ``scheme_name`` ("native": this CPU's own)."""
-    if scheme_name == "native":
-        return precision_module.set_refiner_precision(copy.deepcopy(net), "int8")
-    forced = SCHEMES[scheme_name]
-    native = int8_module.native_int8_scheme
-    int8_module.native_int8_scheme = precision_module.native_int8_scheme = lambda: forced
-    try:
-        return precision_module.set_refiner_precision(copy.deepcopy(net), "int8")
-    finally:
-        int8_module.native_int8_scheme = precision_module.native_int8_scheme = native
+    scheme = None if scheme_name == "native" else SCHEMES[scheme_name]
+    return set_refiner_precision(copy.deepcopy(net), "int8", int8_scheme=scheme)
 
 
 def validation_loader(image_size: list[int]):

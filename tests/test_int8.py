@@ -70,6 +70,8 @@ def test_int16_pair_saturation_is_detected_and_the_chosen_scheme_avoids_it():
     with torch.inference_mode():
         full = onednn_int8_convolution(codes, 0, weight).double()
     scheme = native_int8_scheme()
+    if scheme is None:
+        pytest.skip("no exact int8 scheme on this CPU (int8 refused: test_int8_is_refused_where_it_cannot_run)")
     if torch.equal(full, exact):  # VNNI / AMX: products accumulated in int32
         assert scheme is FULL_RANGE
     else:  # no VNNI: pair sums saturate at +-32767, so the results are too small in magnitude
@@ -88,6 +90,10 @@ def test_cpu_flags_predict_the_scheme():
     has_dot_product = int8.cpu_has_int8_dot_product()
     import os
 
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        pytest.skip("VNNI / AMX-INT8 are x86 flags")
     if has_dot_product is None or any(os.environ.get(k) for k in ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA")):
         pytest.skip("no /proc/cpuinfo, or oneDNN's ISA capped: the flags do not say what oneDNN runs")
     assert (native_int8_scheme() is FULL_RANGE) is has_dot_product
@@ -277,6 +283,16 @@ def test_int8_network_streams_calibration_frames_exactly_then_int8():
     back = set_refiner_precision(reduced, "float32")  # the float32 convolutions were kept untouched
     assert refiner_precision(back) == "float32"
     assert all(torch.equal(x, y) for x, y in zip(_stream(exact), _stream(back)))
+
+
+@needs_int8
+def test_a_scheme_given_to_set_refiner_precision_reaches_every_int8_convolution():
+    net = set_refiner_precision(helpers.tiny_net(), "int8", int8_scheme=SEVEN_BIT_WEIGHTS)
+    schemes = {conv.scheme for level in net.levels for conv in level.refiner.trunk if isinstance(conv, Int8Conv2d)}
+    assert schemes == {SEVEN_BIT_WEIGHTS}
+    assert precision.int8_scheme_name(net) == SEVEN_BIT_WEIGHTS.name
+    default = set_refiner_precision(helpers.tiny_net(), "int8")
+    assert precision.int8_scheme_name(default) == native_int8_scheme().name
 
 
 def test_int8_is_refused_where_it_cannot_run(monkeypatch):

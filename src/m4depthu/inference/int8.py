@@ -42,6 +42,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from m4depthu.cpu_flags import cpu_flags
 from m4depthu.model.fused_conv import can_fuse, float_conv_leaky_relu
 
 #: Frames streamed in float32 before the refiners switch to int8 (ranges recorded on them).
@@ -92,11 +93,8 @@ INT8_DOT_PRODUCT_FLAGS = ("avx512_vnni", "avx_vnni", "amx_int8")
 
 def cpu_has_int8_dot_product(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
     """Whether the CPU reports VNNI or AMX-INT8 (:data:`INT8_DOT_PRODUCT_FLAGS`); None if unknown."""
-    try:
-        flags = set(Path(cpuinfo).read_text().split())
-    except OSError:
-        return None
-    return any(flag in flags for flag in INT8_DOT_PRODUCT_FLAGS)
+    flags = cpu_flags(cpuinfo)
+    return None if flags is None else any(flag in flags for flag in INT8_DOT_PRODUCT_FLAGS)
 
 
 def onednn_int8_convolution(codes: torch.Tensor, zero_point: int, weight_codes: torch.Tensor,

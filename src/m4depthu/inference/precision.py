@@ -43,7 +43,8 @@ from pathlib import Path
 
 import torch
 
-from m4depthu.inference.int8 import NO_EXACT_INT8, Int8Conv2d, native_int8_scheme, onednn_int8_available
+from m4depthu.cpu_flags import cpu_flags, cpu_has_flag  # noqa: F401 - cpu_has_flag: public here too
+from m4depthu.inference.int8 import NO_EXACT_INT8, Int8Conv2d, Int8Scheme, native_int8_scheme, onednn_int8_available
 from m4depthu.model.network import M4DepthU
 
 PRECISIONS = ("float32", "bf16", "fp16", "int8", "auto")
@@ -87,23 +88,10 @@ def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str
     return "float32"
 
 
-def cpu_has_flag(flag: str, cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
-    """Whether the CPU reports ``flag`` in Linux's ``/proc/cpuinfo``; None if unknown (no such file)."""
-    flags = _cpu_flags(cpuinfo)
-    return None if flags is None else flag in flags
-
-
-def _cpu_flags(cpuinfo: str | Path) -> set[str] | None:
-    try:
-        return set(Path(cpuinfo).read_text().split())
-    except OSError:
-        return None
-
-
 def cpu_has_native_bf16(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
     """True if the CPU reports AMX-BF16 or AVX512-BF16 (Linux ``/proc/cpuinfo`` flags), False if
     it does not, None if unknown (no such file)."""
-    flags = _cpu_flags(cpuinfo)
+    flags = cpu_flags(cpuinfo)
     return None if flags is None else ("amx_bf16" in flags or "avx512_bf16" in flags)
 
 
@@ -115,12 +103,13 @@ def cpu_has_native_bf16(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
 INT8_FIRST_CONV_EQUALIZATION: float | None = 0.25
 
 
-def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
+def set_refiner_precision(net: M4DepthU, precision: str, int8_scheme: Int8Scheme | None = None) -> M4DepthU:
     """Convert the refiners of ``net`` (in place) to ``precision``; returns ``net``.
 
     Raises ValueError for an unknown precision or ``fp16`` on a CPU network. ``"float32"``
     converts back (a round trip through bf16/fp16 loses the low bits of the weights: reload the
-    checkpoint for the exact network).
+    checkpoint for the exact network). ``int8_scheme``: the int8 convolutions' integer ranges
+    (default: the one this CPU computes exactly, ``int8.native_int8_scheme``; benches force others).
     """
     device = next(net.parameters()).device
     precision = resolve_precision(precision, device)
@@ -143,7 +132,7 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
         if not onednn_int8_available():
             raise ValueError("precision='int8' needs a torch built with oneDNN int8 convolutions "
                              "(torch.ops.onednn.qconv2d_pointwise); use precision=float32")
-        if native_int8_scheme() is None:
+        if int8_scheme is None and native_int8_scheme() is None:
             raise ValueError(NO_EXACT_INT8)
     for level in net.levels:
         refiner = level.refiner
@@ -156,9 +145,10 @@ def set_refiner_precision(net: M4DepthU, precision: str) -> M4DepthU:
                 conv.to(dtype)
                 if precision == "int8" and layers is refiner.trunk and index < len(layers) - 1:
                     if index > 0:
-                        layers[index] = Int8Conv2d(conv)
+                        layers[index] = Int8Conv2d(conv, scheme=int8_scheme)
                     elif INT8_FIRST_CONV_EQUALIZATION is not None:
-                        layers[index] = Int8Conv2d(conv, channel_equalization=INT8_FIRST_CONV_EQUALIZATION)
+                        layers[index] = Int8Conv2d(conv, channel_equalization=INT8_FIRST_CONV_EQUALIZATION,
+                                                   scheme=int8_scheme)
     return net
 
 
