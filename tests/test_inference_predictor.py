@@ -173,6 +173,7 @@ def test_tensor_images_and_checkpoint_input_size(tmp_path):
     np.testing.assert_array_equal(a.outputs["para"].numpy(), b.outputs["para"].numpy())
     save_network(net, tmp_path / "plain.ckpt")
     assert Predictor.from_checkpoint(tmp_path / "plain.ckpt").input_size == (384, 384)
+    assert Predictor.from_checkpoint(path, device="auto").device.type in ("cpu", "cuda")  # "auto" as everywhere else
     with pytest.raises(CheckpointError, match="checkpoint not found"):
         Predictor.from_checkpoint(tmp_path / "missing.ckpt")
 

@@ -4,15 +4,21 @@ the lower bounds; README's test command is the one .ci/run runs."""
 from __future__ import annotations
 
 import re
+import sys
 import tomllib
 from importlib import metadata
 
+import pytest
+
+from packaging.markers import Marker, default_environment
 from packaging.requirements import Requirement
 from packaging.specifiers import SpecifierSet
 from packaging.utils import canonicalize_name
 from packaging.version import Version
 
-from constraints.freeze import closure, public
+from constraints.freeze import EXTRAS, closure, public
+from m4depthu import ros_wheels
+from m4depthu.optional_extras import MissingExtraError
 from tests.helpers import REPO
 
 PROJECT = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
@@ -29,8 +35,12 @@ def all_requirements() -> list[Requirement]:
 
 
 def direct_requirements() -> list[Requirement]:
-    """What .ci/run installs directly: project.dependencies and the test extra."""
-    return [Requirement(t) for t in [*PROJECT["dependencies"], *PROJECT["optional-dependencies"]["test"]]]
+    """What .ci/run installs directly: project.dependencies and the test and ros extras (markers
+    not evaluated)."""
+    texts = list(PROJECT["dependencies"])
+    for extra in EXTRAS:
+        texts += PROJECT["optional-dependencies"][extra]
+    return list(map(Requirement, texts))
 
 
 def lower_bound(requirement: Requirement) -> Version | None:
@@ -84,6 +94,8 @@ def test_ci_constraints_pin_exactly_the_installed_versions():
             f"constraints/ci.txt pins {name}=={version}, installed {installed} (constraints/freeze.py)")
         assert version == public(installed)
     for requirement in direct_requirements():
+        if requirement.marker is not None and not requirement.marker.evaluate(default_environment()):
+            continue
         assert requirement.specifier.contains(pinned[canonicalize_name(requirement.name)], prereleases=True), (
             f"constraints/ci.txt: {requirement.name}=={pinned[canonicalize_name(requirement.name)]} is outside {requirement}")
 
@@ -114,7 +126,7 @@ def test_readme_quick_start_is_two_commands_and_the_second_is_what_ci_runs():
     ci = (REPO / ".ci" / "run").read_text().splitlines()
     marker = next(i for i, line in enumerate(ci) if line.startswith("# --- README test command"))
     assert ci[marker + 1].replace("$PYTHON", "python3") == commands[1]
-    assert "-c constraints/ci.txt" in commands[1] and '".[test]"' in commands[1]
+    assert "-c constraints/ci.txt" in commands[1] and f'".[{",".join(EXTRAS)}]"' in commands[1]
 
 
 def test_the_install_commands_of_the_readme_name_real_extras():
@@ -122,3 +134,37 @@ def test_the_install_commands_of_the_readme_name_real_extras():
     extras = set(PROJECT["optional-dependencies"])
     named = set(re.findall(r'`\.\[(\w+)\]`', text)) | set(re.findall(r'"\.\[(\w+)\]"', text))
     assert named and named <= extras, sorted(named - extras)
+
+
+def test_the_ros_extra_is_marked_where_its_wheels_exist():
+    """The registry's ROS 2 wheels are cp310-cp314 manylinux_2_28_x86_64: elsewhere the extra
+    installs nothing of ROS (and the node says why), rather than failing in pip's resolver."""
+    ros = [Requirement(text) for text in PROJECT["optional-dependencies"]["ros"]]
+    assert {canonicalize_name(r.name) for r in ros} >= {"ros-rclpy", "ros-rmw-fastrtps-cpp", "ros-sensor-msgs"}
+    for requirement in ros:
+        assert str(requirement.marker) == str(Marker(ros_wheels.ROS_WHEELS_MARKER)), requirement
+    for platform_name, machine, version, covered in [
+        ("linux", "x86_64", (3, 11), True), ("linux", "x86_64", (3, 14), True), ("linux", "x86_64", (3, 15), False),
+        ("linux", "aarch64", (3, 12), False), ("darwin", "arm64", (3, 12), False), ("win32", "AMD64", (3, 11), False),
+    ]:
+        environment = {**default_environment(), "sys_platform": platform_name, "platform_machine": machine,
+                       "python_version": "%d.%d" % version}
+        assert Marker(ros_wheels.ROS_WHEELS_MARKER).evaluate(environment) is covered
+        assert ros_wheels.ros_wheels_cover(platform_name, machine, version) is covered
+    assert PROJECT["scripts"]["m4depthu-ros"] == "m4depthu.ros.node:main"
+
+
+def test_without_rclpy_the_message_says_why_and_what_to_do(monkeypatch):
+    monkeypatch.setitem(sys.modules, "rclpy", None)  # `import rclpy` fails as if absent
+    monkeypatch.delenv("ROS_DISTRO", raising=False)
+    monkeypatch.setattr(ros_wheels, "ros_wheels_cover", lambda: True)
+    with pytest.raises(MissingExtraError) as covered:
+        ros_wheels.require_rclpy()
+    assert 'pip install -e ".[ros]"' in str(covered.value)
+    monkeypatch.setattr(ros_wheels, "ros_wheels_cover", lambda: False)
+    elsewhere = ros_wheels.rclpy_failure_message(ImportError("No module named 'rclpy'"))
+    assert "cover CPython 3.10-3.14 on Linux x86_64" in elsewhere and "source a ROS 2 installation" in elsewhere
+    assert f"this is CPython {sys.version_info.major}.{sys.version_info.minor}" in elsewhere
+    monkeypatch.setenv("ROS_DISTRO", "jazzy")
+    sourced = ros_wheels.rclpy_failure_message(ImportError("bad magic"))
+    assert "ROS 2 jazzy is sourced" in sourced and "with that Python" in sourced

@@ -210,6 +210,7 @@ class Predictor:
         """
         if input_size is None:
             input_size = read_checkpoint(path)["m4depthu"].get("input_size")
+        device = resolve_device(device)  # "auto" names no torch device: load onto what it resolves to
         return cls(load_network(path, map_location=device), input_size, device, output_interpolation, precision,
                    min_translation, interval_coverage, cpu_threads)
 
