@@ -161,3 +161,54 @@ def test_truncated_jpeg_and_png_files_are_refused(tmp_path):
     (tmp_path / "big_cut.jpg").write_bytes(data[:-100])
     with pytest.raises(DecodeError, match=rf"big_cut\.jpg: truncated or corrupt JPEG .*{len(data) - 100} bytes"):
         check_complete_file(tmp_path / "big_cut.jpg")
+
+
+def corrupt_jpeg_scan(jpeg: bytes) -> bytes:
+    """``jpeg`` with 64 bytes in the middle of its scan data replaced by stuffed 0xFF bytes (a run of
+    one-bits, which no Huffman code is): SOI, headers and EOI intact, so only the decoder sees it."""
+    data = bytearray(jpeg)
+    sos = data.find(b"\xff\xda")
+    start, end = sos + 2 + int.from_bytes(data[sos + 2:sos + 4], "big"), len(data) - 2
+    middle = (start + end) // 2
+    while data[middle - 1] == 0xFF:  # not inside a stuffed pair or a marker
+        middle += 1
+    assert end - middle > 64, "scan data too short to corrupt in the middle"
+    data[middle:middle + 64] = b"\xff\x00" * 32
+    return bytes(data)
+
+
+def test_jpeg_with_corrupt_scan_data_is_refused(tmp_path, capfd):
+    y, x = np.mgrid[:64, :96]
+    image = np.stack([(x * 2) % 256, (y * 3) % 256, (x + y) % 256], -1).astype(np.uint8)
+    ok, jpeg = cv2.imencode(".jpg", image)
+    (tmp_path / "good.jpg").write_bytes(jpeg.tobytes())
+    (tmp_path / "bad.jpg").write_bytes(corrupt_jpeg_scan(jpeg.tobytes()))
+    assert cv2.imread(str(tmp_path / "bad.jpg")) is not None  # what OpenCV alone lets through (a warning on stderr)
+    assert read_color(tmp_path / "good.jpg").shape == (64, 96, 3)
+    with pytest.raises(DecodeError, match=r"bad\.jpg: corrupt JPEG data \(libjpeg: 'Corrupt JPEG data"):
+        read_color(tmp_path / "bad.jpg")
+    capfd.readouterr()
+    print("before", file=__import__("sys").stderr)  # stderr still works after the capture
+    assert read_color(tmp_path / "good.jpg").shape == (64, 96, 3)
+    assert capfd.readouterr().err == "before\n"
+
+
+def test_training_frames_refuse_corrupt_jpegs_and_images_whose_depth_map_has_another_size(tmp_path):
+    from m4depthu.data.midair import MidAirSource
+    from m4depthu.data.midair_splits import generate_training_splits
+    from tests.fake_datasets import write_fake_midair
+
+    root = write_fake_midair(tmp_path / "m", size=16, trajectories=2, rows=9)
+    generate_training_splits(root, root / "splits")
+    source = MidAirSource(root, root / "splits/test_data", size=(16, 16))
+    table = source.trajectories[0].table
+    jpeg, disparity = source.path(table["camera_l"].iloc[2]), source.path(table["disp"].iloc[3])
+    source.load_frame(0, 2), source.load_frame(0, 3)
+    ok, encoded = cv2.imencode(".jpg", np.random.default_rng(0).integers(0, 256, (16, 16, 3), dtype=np.uint8))
+    jpeg.write_bytes(corrupt_jpeg_scan(encoded.tobytes()))
+    with pytest.raises(DecodeError, match=rf"{jpeg.name}: corrupt JPEG data"):
+        source.load_frame(0, 2)
+    cv2.imwrite(str(disparity), np.full((8, 12), 16.0, np.float16).view(np.uint16))  # 12x8 beside a 16x16 image
+    with pytest.raises(DecodeError, match=rf"{source.path(table['camera_l'].iloc[3]).name} is 16x16 .* its depth map "
+                                          rf".*{disparity.name} is 12x8"):
+        source.load_frame(0, 3)

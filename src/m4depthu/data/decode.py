@@ -10,6 +10,10 @@ All arrays are numpy, channels-last ``(H, W, C)`` or ``(H, W)``, float32.
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
+import threading
 from pathlib import Path
 
 import cv2
@@ -73,8 +77,95 @@ def check_complete_file(path: Path, tail: int = 4096) -> None:
     check_complete(head + end, path, size)
 
 
+#: libjpeg warnings (jerror.h ``JWRN_*``) that mean the decoded pixels are wrong: corrupt
+#: entropy-coded data, a file that ends early, a broken progressive sequence. libjpeg reports them
+#: as warnings only (OpenCV returns the damaged image and libjpeg prints the text on stderr).
+JPEG_CORRUPT_WARNINGS: tuple[str, ...] = ("Corrupt JPEG data", "Premature end of JPEG file", "Inconsistent progression sequence")
+#: Corrupt-data warnings about metadata only (the pixels are intact).
+_JPEG_HARMLESS_WARNINGS: tuple[str, ...] = ("bad ICC marker",)
+
+# One JPEG decode at a time per process holds file descriptor 2 (see _imdecode_capturing_stderr).
+_STDERR_LOCK = threading.Lock()
+
+
+def _new_stderr_lock() -> None:
+    global _STDERR_LOCK
+    _STDERR_LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):  # a worker forked while another thread decodes must not inherit a held lock
+    os.register_at_fork(after_in_child=_new_stderr_lock)
+
+
+def _imdecode_capturing_stderr(buffer: np.ndarray, flags: int) -> tuple[np.ndarray | None, str]:
+    """``cv2.imdecode`` with file descriptor 2 sent to a temporary file; returns what was printed.
+
+    libjpeg prints its warnings with ``fprintf(stderr)`` and OpenCV offers no hook for them, so the
+    only way to see them is fd 2. Decodes are serialised by a lock; text another thread writes to
+    stderr meanwhile is captured too and printed again afterwards by the caller. Where fd 2 cannot
+    be duplicated (no stderr at all), the image is decoded without the check.
+    """
+    with _STDERR_LOCK:
+        try:
+            saved = os.dup(2)
+        except OSError:
+            return cv2.imdecode(buffer, flags), ""
+        try:
+            capture = _capture_fd()
+            try:
+                try:
+                    sys.stderr.flush()  # Python's own buffered text goes out before the switch
+                except (AttributeError, OSError, ValueError):
+                    pass
+                os.dup2(capture, 2)
+                try:
+                    image = cv2.imdecode(buffer, flags)
+                finally:
+                    os.dup2(saved, 2)
+                size = os.lseek(capture, 0, os.SEEK_END)
+                printed = os.pread(capture, size, 0).decode("utf-8", errors="replace") if size else ""
+            finally:
+                os.close(capture)
+        finally:
+            os.close(saved)
+    return image, printed
+
+
+def _capture_fd() -> int:
+    """A new anonymous file (in memory where the system has ``memfd_create``)."""
+    if hasattr(os, "memfd_create"):
+        try:
+            return os.memfd_create("m4depthu-jpeg-warnings", getattr(os, "MFD_CLOEXEC", 0))
+        except OSError:
+            pass
+    handle = tempfile.TemporaryFile()
+    fd = os.dup(handle.fileno())
+    handle.close()
+    return fd
+
+
+def _decode_jpeg_strict(buffer: np.ndarray, flags: int, path: Path) -> np.ndarray | None:
+    """``cv2.imdecode`` of a JPEG that raises ``DecodeError`` on libjpeg's corrupt-data warnings."""
+    image, printed = _imdecode_capturing_stderr(buffer, flags)
+    corrupt = [line.strip() for line in printed.splitlines()
+               if line.strip().startswith(JPEG_CORRUPT_WARNINGS) and not any(h in line for h in _JPEG_HARMLESS_WARNINGS)]
+    others = "".join(line + "\n" for line in printed.splitlines() if line.strip() and line.strip() not in corrupt)
+    if others:  # anything else (another thread's output, a harmless warning) is printed as it would have been
+        try:
+            os.write(2, others.encode("utf-8", errors="replace"))
+        except OSError:
+            pass
+    if corrupt:
+        raise DecodeError(f"{path}: corrupt JPEG data (libjpeg: {corrupt[0]!r}; OpenCV would decode it with wrong pixels): "
+                          "re-copy or re-encode it")
+    return image
+
+
 def decode_image_file(path: Path, flags: int) -> np.ndarray:
-    """``cv2.imread(path, flags)`` that refuses missing, truncated and undecodable files.
+    """``cv2.imread(path, flags)`` that refuses missing, truncated, corrupt and undecodable files.
+
+    A JPEG whose data libjpeg reports as corrupt (:data:`JPEG_CORRUPT_WARNINGS`) is refused,
+    although OpenCV alone would decode it with wrong pixels and a warning on stderr.
 
     Raises:
         FileNotFoundError: missing file.  DecodeError: truncated, corrupt or not an image.
@@ -82,10 +173,24 @@ def decode_image_file(path: Path, flags: int) -> np.ndarray:
     path = _require_file(path)
     data = path.read_bytes()
     check_complete(data, path)
-    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
+    buffer = np.frombuffer(data, dtype=np.uint8)
+    if data.startswith(_JPEG_START):
+        image = _decode_jpeg_strict(buffer, flags, path)
+    else:
+        image = cv2.imdecode(buffer, flags)
     if image is None or image.size == 0:
         raise DecodeError(f"cannot decode image {path} (corrupt or not an image)")
     return image
+
+
+def check_same_size(image: np.ndarray, image_path: Path, depth: np.ndarray, depth_path: Path) -> None:
+    """Raise ``DecodeError`` unless an image and its depth map have the same height and width
+    (resizing both to the network size would silently stretch one against the other)."""
+    if image.shape[:2] != depth.shape[:2]:
+        raise DecodeError(
+            f"{image_path} is {image.shape[1]}x{image.shape[0]} (WxH) but its depth map {depth_path} is "
+            f"{depth.shape[1]}x{depth.shape[0]}: an image and its depth map must have the same size"
+        )
 
 
 def read_color(path: Path) -> np.ndarray:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
-from m4depthu.data.decode import garg_crop_mask, read_color, read_kitti_depth, resize_bilinear, resize_nearest
+from m4depthu.data.decode import (check_same_size, garg_crop_mask, read_color, read_kitti_depth, resize_bilinear,
+                                  resize_nearest)
 
 
 class KittiSource(FrameSource):
@@ -38,8 +39,10 @@ class KittiSource(FrameSource):
 
     def load_frame(self, trajectory: int, row: int, *, evaluation: bool = False) -> tuple[np.ndarray, np.ndarray]:
         table = self.trajectories[trajectory].table
-        image = resize_bilinear(read_color(self.path(table["camera_l"].iloc[row])), self.size)
-        depth = resize_nearest(read_kitti_depth(self.path(table["depth"].iloc[row])), self.size)
+        image_path, depth_path = self.path(table["camera_l"].iloc[row]), self.path(table["depth"].iloc[row])
+        image, depth = read_color(image_path), read_kitti_depth(depth_path)
+        check_same_size(image, image_path, depth, depth_path)
+        image, depth = resize_bilinear(image, self.size), resize_nearest(depth, self.size)
         if evaluation:
             depth = depth * garg_crop_mask(*self.size)
         return image, depth

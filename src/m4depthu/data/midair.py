@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
-from m4depthu.data.decode import read_color, read_midair_depth, resize_bilinear
+from m4depthu.data.decode import check_same_size, read_color, read_midair_depth, resize_bilinear
 
 
 class MidAirSource(FrameSource):
@@ -31,9 +31,10 @@ class MidAirSource(FrameSource):
 
     def load_frame(self, trajectory: int, row: int, *, evaluation: bool = False) -> tuple[np.ndarray, np.ndarray]:
         table = self.trajectories[trajectory].table
-        image = resize_bilinear(read_color(self.path(table["camera_l"].iloc[row])), self.size)
-        depth = resize_bilinear(read_midair_depth(self.path(table["disp"].iloc[row])), self.size)
-        return image, depth
+        image_path, depth_path = self.path(table["camera_l"].iloc[row]), self.path(table["disp"].iloc[row])
+        image, depth = read_color(image_path), read_midair_depth(depth_path)
+        check_same_size(image, image_path, depth, depth_path)
+        return resize_bilinear(image, self.size), resize_bilinear(depth, self.size)
 
     def camera(self, trajectory: int, row: int) -> tuple[np.ndarray, np.ndarray]:
         height, width = self.size

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
-from m4depthu.data.decode import read_color, read_tartanair_depth, resize_bilinear, resize_nearest
+from m4depthu.data.decode import check_same_size, read_color, read_tartanair_depth, resize_bilinear, resize_nearest
 
 #: Native TartanAir resolution (H, W) and intrinsics (fx, fy, cx, cy) in native pixels.
 TARTANAIR_NATIVE_SIZE: tuple[int, int] = (480, 640)
@@ -34,9 +34,11 @@ class TartanAirSource(FrameSource):
 
     def load_frame(self, trajectory: int, row: int, *, evaluation: bool = False) -> tuple[np.ndarray, np.ndarray]:
         table = self.trajectories[trajectory].table
-        image = resize_bilinear(read_color(self.path(table["camera_l"].iloc[row])), self.size)
-        depth = read_tartanair_depth(self.path(table["depth"].iloc[row]), TARTANAIR_NATIVE_SIZE)
-        depth = resize_nearest(depth, self.size)
+        image_path, depth_path = self.path(table["camera_l"].iloc[row]), self.path(table["depth"].iloc[row])
+        image = read_color(image_path)
+        depth = read_tartanair_depth(depth_path, TARTANAIR_NATIVE_SIZE)  # its size is TartanAir's, by construction
+        check_same_size(image, image_path, depth, depth_path)
+        image, depth = resize_bilinear(image, self.size), resize_nearest(depth, self.size)
         mask = np.linalg.norm(image, axis=-1) > 0
         return image, (depth * mask).astype(np.float32)
 
