@@ -161,7 +161,10 @@ def test_a_two_job_beta_sweep_records_each_job_in_every_logger_its_checkpoint_an
         assert row["status"] == "completed" and row["monitor"] == "val/AbsRel_plus_AuSE"
         state = torch.load(job / "checkpoints" / "last.ckpt", weights_only=True)["callbacks"]
         best = next(v for k, v in state.items() if k.startswith("ModelCheckpoint"))["best_model_score"]
-        assert float(row["best_value"]) == pytest.approx(float(best))
+        if math.isfinite(float(best)):
+            assert float(row["best_value"]) == pytest.approx(float(best))
+        else:  # JSON has no inf: the job's row holds null, the table an empty cell
+            assert row["best_value"] == ""
         assert float(row["test/AbsRel"]) == pytest.approx(test_metrics["AbsRel"]) and math.isfinite(float(row["test/AbsRel"]))
         assert row["run_dir"] == job.name
     markdown = (sweep / "sweep_summary.md").read_text()

@@ -59,6 +59,18 @@ def test_train_with_a_bad_cpu_threads_creates_nothing(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_user_error_keeps_a_run_folder_that_existed_with_its_files(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "notes.log").write_text("my notes\n")
+    result = run_script("train.py", "cpu_threads=many", f"hydra.run.dir={run_dir}", "logger=csv",
+                        f"paths.log_dir={tmp_path / 'logs'}")
+    assert_user_error(result, "train.py", "cpu_threads='many'")
+    assert sorted(p.name for p in run_dir.iterdir()) == ["notes.log"]
+    assert (run_dir / "notes.log").read_text() == "my notes\n"
+
+
+@pytest.mark.slow
 def test_train_refuses_to_resume_a_network_only_checkpoint(tmp_path):
     exported = tmp_path / "net.ckpt"
     save_network(M4DepthU(levels=2), exported)
@@ -70,11 +82,14 @@ def test_train_refuses_to_resume_a_network_only_checkpoint(tmp_path):
 
 
 def test_run_folder_is_removed_only_if_it_holds_nothing_but_bookkeeping(tmp_path):
-    bare = tmp_path / "bare"
+    from m4depthu.run_folders import record_before
+
+    bare, used = tmp_path / "bare", tmp_path / "used"
+    record_before(bare)  # as the run starts (m4depthu.run_folders.RecordRunFolder): neither exists yet
+    record_before(used)
     (bare / ".hydra").mkdir(parents=True)
     (bare / "train.log").write_text("")
     assert remove_if_only_bookkeeping(bare) and not bare.exists()
-    used = tmp_path / "used"
     (used / ".hydra").mkdir(parents=True)
     (used / "checkpoints").mkdir()
     assert not remove_if_only_bookkeeping(used) and used.exists()

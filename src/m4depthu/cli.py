@@ -18,9 +18,17 @@ from omegaconf import DictConfig
 from omegaconf.errors import MissingMandatoryValue
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers used by conf/hydra (sweep folders)
-from m4depthu.errors import UserError, exit_with_user_error, hydra_run_dir
+from m4depthu.errors import USER_ERROR_STATUS, UserError, disk_full_error, exit_with_user_error, hydra_run_dir
 
 CONFIG_PATH = "pkg://m4depthu.conf"
+
+
+def exit_if_disk_full(script: str, error: OSError) -> None:
+    """A full disk met outside m4depthu's own writers (a logger's files): one line, exit status 2."""
+    if error.errno is not None:
+        full = disk_full_error(error, error.filename or hydra_run_dir() or ".")
+        if full is not None:
+            exit_with_user_error(script, full, hydra_run_dir())
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
@@ -34,8 +42,12 @@ def train_main(cfg: DictConfig) -> float | None:
     except UserError as error:
         exit_with_user_error("train.py", error, hydra_run_dir())
     except TrainingDiverged as error:
+        # The run folder keeps what the run wrote (its checkpoints, if any, are named in the message).
         print(f"train.py: error: {error}", file=sys.stderr)
-        sys.exit(1)
+        sys.exit(USER_ERROR_STATUS)
+    except OSError as error:
+        exit_if_disk_full("train.py", error)
+        raise
     except KeyboardInterrupt:
         print("train.py: interrupted (checkpoints and result files are written atomically: none is left half-written; "
               "resume with ckpt_path=auto)", file=sys.stderr)
@@ -52,6 +64,9 @@ def eval_main(cfg: DictConfig) -> None:
         evaluate(cfg)
     except UserError as error:
         exit_with_user_error("eval.py", error, hydra_run_dir())
+    except OSError as error:
+        exit_if_disk_full("eval.py", error)
+        raise
     except KeyboardInterrupt:
         print("eval.py: interrupted (result files are written atomically: none is left half-written)", file=sys.stderr)
         sys.exit(130)
@@ -69,6 +84,10 @@ def predict_main(cfg: DictConfig) -> None:
                              hydra_run_dir())
     except UserError as error:
         exit_with_user_error("predict.py", error, hydra_run_dir())
+    except OSError as error:
+        exit_if_disk_full("predict.py", error)
+        raise
     except KeyboardInterrupt:
-        print("predict.py: interrupted (each output file is written atomically: none is left half-written)", file=sys.stderr)
+        print("predict.py: interrupted (output_dir holds no partial results: the outputs are moved there only once every "
+              "frame is done)", file=sys.stderr)
         sys.exit(130)

@@ -6,6 +6,8 @@ import os
 
 from omegaconf import OmegaConf
 
+from m4depthu.run_folders import unique_run_dir
+
 
 def folder_name(text: str, limit: int = 120) -> str:
     """A safe, bounded folder name for a sweep job (resolver ``m4depthu_dirname``)."""
@@ -70,8 +72,16 @@ def option_or(group: str, option: str, fallback: str) -> str:
     return option if option in hydra.config_loader().get_group_options(group) else fallback
 
 
+def value_or(value: object, fallback: str) -> object:
+    """``value`` unless it is null or empty, else ``fallback`` (resolver ``m4depthu_or``: predict.py's
+    ``hydra.run.dir`` is its ``output_dir``, or outputs/predict/<date>/<time> where that is null)."""
+    return fallback if value is None or value == "" else value
+
+
 OmegaConf.register_new_resolver("m4depthu_dirname", folder_name, replace=True)
 OmegaConf.register_new_resolver("m4depthu_run_name", run_name, replace=True)
 OmegaConf.register_new_resolver("m4depthu_run_group", run_group, replace=True)
 OmegaConf.register_new_resolver("m4depthu_wandb_offline", wandb_offline, replace=True)
 OmegaConf.register_new_resolver("m4depthu_option_or", option_or, replace=True)
+OmegaConf.register_new_resolver("m4depthu_or", value_or, replace=True)
+OmegaConf.register_new_resolver("m4depthu_unique_dir", unique_run_dir, replace=True)

@@ -53,15 +53,47 @@ def validation_pixels(net: torch.nn.Module, loader: Any, dataset_name: str, devi
     return uncertainty.cpu(), abs_error.cpu(), plain_metrics(protocol.compute())
 
 
+def calibrated_names(sources: list[Path]) -> list[str]:
+    """File names of the calibrated copies of ``sources``, distinct from each other:
+    ``<stem>.calibrated.ckpt``; sources of the same stem are told apart by the shortest run of
+    parent folders that differs (``runA_checkpoints_last.calibrated.ckpt``), or else numbered."""
+    sources = [Path(source).absolute() for source in sources]
+    for depth in range(max(len(source.parts) for source in sources)):
+        names = []
+        for source in sources:
+            parents = [part for part in source.parent.parts[len(source.parent.parts) - depth:] if part != source.anchor] if depth else []
+            names.append("_".join([*parents, source.stem]) + ".calibrated.ckpt")
+        if len(set(names)) == len(names):
+            return names
+    return [f"{source.stem}.{k + 1}.calibrated.ckpt" for k, source in enumerate(sources)]
+
+
+def check_validation_size(models: list[EvaluatedModel], loader: Any) -> None:
+    """The validation frames fit every network (a multiple of 2^levels), checked before streaming."""
+    source = getattr(getattr(loader, "dataset", None), "source", None)
+    size = getattr(source, "size", None)
+    if size is None:
+        return
+    height, width = size
+    for model in models:
+        multiple = 2 ** model.net.config.levels
+        if height % multiple or width % multiple:
+            raise EvaluationError(f"the validation frames are {height}x{width} (data.val_image_size / data.image_size), "
+                                  f"not a multiple of 2^levels = {multiple} required by the network of {model.ckpt_path}")
+
+
 def calibrate_models(models: list[EvaluatedModel], cfg: DictConfig, device: torch.device, test_dataset_name: str,
                      output_dir: Path, metrics_device: torch.device | None = None) -> list[EvaluatedModel]:
-    """For every model: fit on validation, write ``<output_dir>/<ckpt stem>.calibrated.ckpt``;
-    returns the models without calibration (before) followed by the calibrated ones (after)."""
+    """For every model: fit on validation, write ``<output_dir>/<ckpt stem>.calibrated.ckpt`` (two
+    models of one stem: :func:`calibrated_names`); returns the models without calibration (before)
+    followed by the calibrated ones (after)."""
     options = cfg.get("calibration") or {}
     method, bins = str(options.get("method", "monotone")), int(options.get("bins", 10))
     loader, val_name = validation_loader(cfg.data)
+    check_validation_size(models, loader)
+    names = calibrated_names([model.ckpt_path for model in models])
     before, after = [], []
-    for model in models:
+    for model, name in zip(models, names):
         raw = copy.deepcopy(model.net)
         raw.set_uncertainty_calibration(None)
         print(f"calibrating {model.label} ({method}) on the validation split {cfg.data.get('val_split')} ...")
@@ -73,7 +105,7 @@ def calibrate_models(models: list[EvaluatedModel], cfg: DictConfig, device: torc
             calibration = fit_calibration(uncertainty, abs_error, raw.uncertainty_mode, method, bins, info)
         except ValueError as error:
             raise EvaluationError(f"calibration of {model.ckpt_path}: {error}") from error
-        target = output_dir / f"{model.ckpt_path.stem}.calibrated.ckpt"
+        target = output_dir / name
         try:
             write_calibrated_checkpoint(model.ckpt_path, target, calibration)
         except CheckpointError as error:

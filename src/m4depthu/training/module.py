@@ -208,8 +208,8 @@ class M4DepthULitModule(L.LightningModule):
         if limit and int(self.consecutive_skipped_steps) >= limit:
             raise TrainingDiverged(
                 f"training diverged: {limit} consecutive steps had a non-finite loss or gradient (step {self.global_step}, "
-                f"{int(self.skipped_steps)} skipped in all); the last checkpoints hold the weights before it. "
-                f"Lower model.optimizer.lr or raise model.max_consecutive_skipped_steps (0 = never stop)"
+                f"{int(self.skipped_steps)} skipped in all): lower model.optimizer.lr or raise "
+                f"model.max_consecutive_skipped_steps (0 = never stop)"
             )
         step = self.global_step
         if completes_step and finite and self.picture_every_n_steps and step % self.picture_every_n_steps == 0 and self.global_rank == 0:

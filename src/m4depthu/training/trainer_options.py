@@ -101,3 +101,16 @@ def lightning_trainer_config(trainer_cfg: DictConfig) -> DictConfig:
             if isinstance(value, int) and not isinstance(value, bool):
                 config[key] = value * accumulate
     return OmegaConf.create(config)
+
+
+def honour_display_switches(trainer_cfg: DictConfig, callbacks: list[Any]) -> list[Any]:
+    """``callbacks`` without the progress bar when ``trainer.enable_progress_bar=false``, the model
+    summary when ``trainer.enable_model_summary=false`` and the checkpoint callback when
+    ``trainer.enable_checkpointing=false``: each switch takes effect (Lightning refuses a progress-bar
+    or checkpoint callback with its switch off, and prints a summary callback's table whatever the
+    switch says)."""
+    from lightning.pytorch.callbacks import Checkpoint, ModelSummary, ProgressBar
+
+    switches = {"enable_progress_bar": ProgressBar, "enable_model_summary": ModelSummary, "enable_checkpointing": Checkpoint}
+    dropped = tuple(kind for key, kind in switches.items() if trainer_cfg.get(key, True) is False)
+    return [callback for callback in callbacks if not (dropped and isinstance(callback, dropped))]

@@ -1,5 +1,7 @@
+# A folder of its own per run: <time>, or <time>_1, <time>_2, ... when another run started in the
+# same second (created atomically: m4depthu/run_folders.py).
 run:
-  dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
+  dir: ${m4depthu_unique_dir:${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}}
 sweep:
   dir: ${paths.log_dir}/${task_name}/multiruns/${now:%Y-%m-%d_%H-%M-%S}
   # readable: 0_loss.beta=0.01 (override list cut at 120 characters, '/' replaced; job number first)
@@ -15,3 +17,6 @@ job:
 callbacks:
   sweep_summary:
     _target_: m4depthu.training.sweep_summary.SweepSummary
+  # Claims the run folder and notes what it held, so that a user error removes only what the run created.
+  run_folder:
+    _target_: m4depthu.run_folders.RecordRunFolder
