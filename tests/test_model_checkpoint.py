@@ -95,3 +95,43 @@ def test_tensorflow_conversion_with_a_stand_in_reader(tmp_path, monkeypatch):
     converted = load_network(out)
     for (k, a), (_, b) in zip(reference.state_dict().items(), converted.state_dict().items()):
         torch.testing.assert_close(a, b, msg=k)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_non_finite_weights_are_refused_naming_the_file_and_the_tensor(tmp_path, bad):
+    # load_network is what eval.py and predict.py (the Predictor) load a checkpoint with.
+    from m4depthu.inference import Predictor
+
+    model = M4DepthU(levels=2)
+    name = next(iter(model.state_dict()))
+    with torch.no_grad():
+        model.state_dict()[name].view(-1)[3] = bad
+    path = tmp_path / "diverged.ckpt"
+    save_network(model, path)
+    message = rf"checkpoint {path} holds non-finite values \(NaN or inf\) in state_dict: net.{name}"
+    with pytest.raises(CheckpointError, match=message):
+        load_network(path)
+    with pytest.raises(CheckpointError, match=message):
+        Predictor.from_checkpoint(path)
+
+
+def test_an_empty_checkpoint_says_so(tmp_path):
+    path = tmp_path / "last.ckpt"
+    path.write_bytes(b"")
+    with pytest.raises(CheckpointError, match=rf"cannot read checkpoint {path}: it is empty \(0 bytes"):
+        load_network(path)
+
+
+def test_a_pickled_object_is_refused_without_advice_to_load_it_unsafely(tmp_path):
+    import pathlib
+
+    from m4depthu.training.resume import ResumeError, read_training_checkpoint
+
+    path = tmp_path / "foreign.ckpt"
+    torch.save({"state_dict": {}, "m4depthu": {}, "where": pathlib.PurePosixPath("/x")}, path)
+    for load, error in ((load_network, CheckpointError), (read_training_checkpoint, ResumeError)):
+        with pytest.raises(error) as caught:
+            load(path)
+        message = str(caught.value)
+        assert "holds Python objects (e.g. pathlib.PurePosixPath)" in message and str(path) in message
+        assert "weights_only" not in message and "trust" not in message and "\n" not in message

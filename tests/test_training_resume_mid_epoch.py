@@ -15,6 +15,7 @@ from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 from tests.helpers import compose_train
 
 from m4depthu.data.resumable_loader import ResumableDataLoader
+from m4depthu.errors import DiskFullError
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.run import build_module, build_trainer
 
@@ -114,7 +115,7 @@ def test_a_failed_checkpoint_save_leaves_the_previous_file_intact(tmp_path, monk
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(torch, "save", disk_full)
-    with pytest.raises(OSError, match="No space left"):
+    with pytest.raises(DiskFullError, match=f"disk full at {path}"):  # a user error (m4depthu.errors)
         io.save_checkpoint({"global_step": 2}, path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in path.parent.iterdir()) == ["last.ckpt"]  # no temporary file left

@@ -10,6 +10,9 @@ Python types and tensors are stored, so every checkpoint loads with ``torch.load
 from __future__ import annotations
 
 import dataclasses
+import pickle
+import re
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -42,14 +45,95 @@ def save_network(net: M4DepthU, path: str | Path, extra: dict[str, Any] | None =
     result_files.save_torch({"state_dict": state, "m4depthu": meta}, path)  # atomic: never half a file
 
 
-def read_checkpoint(path: str | Path) -> dict[str, Any]:
+def _unsupported_global(message: str) -> str | None:
+    """The class or function torch's weights-only unpickler refused (``GLOBAL pathlib.Path``)."""
+    match = re.search(r"GLOBAL ([\w.]+)", message)
+    return match.group(1) if match else None
+
+
+def load_failure_reason(path: str | Path, error: BaseException) -> str:
+    """Why ``torch.load(path, weights_only=True)`` failed, in one line and without torch's advice to
+    load with ``weights_only=False`` (which would run whatever code the file holds)."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError:
+        size = None
+    if size == 0:
+        return "it is empty (0 bytes; a save that never completed, or a copy cut short)"
+    message = " ".join(str(error).split())
+    if isinstance(error, pickle.UnpicklingError) or "Weights only load failed" in message:
+        refused = _unsupported_global(message)
+        what = f" (e.g. {refused})" if refused else ""
+        return (f"it holds Python objects{what}, not only tensors and plain values: m4depthu never unpickles "
+                "objects (opening the file could run code) and its own checkpoints hold none, so this file "
+                "was written by other code or modified")
+    if isinstance(error, EOFError) or not message:
+        return f"it ends before its content does ({size} bytes: cut short?)" if size else type(error).__name__
+    # The first sentence of torch's reason, never its advice to load with weights_only=False.
+    sentences = [part for part in message.split(". ") if "weights_only" not in part]
+    first = sentences[0].rstrip(".") if sentences else ""
+    return first[:200] or type(error).__name__
+
+
+def load_checkpoint_file(path: str | Path, *, mmap: bool = False) -> Any:
+    """``torch.load(path, weights_only=True)`` on the CPU (``mmap``: memory-mapped).
+
+    Raises:
+        CheckpointError: the file is missing or cannot be read, with the reason (an empty file,
+            Python objects this project does not load, a corrupt archive).
+    """
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint not found: {path}")
     try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except Exception as error:  # noqa: BLE001 - report any unpickling failure with the file name
-        raise CheckpointError(f"cannot read checkpoint {path}: {error}") from error
+        raise CheckpointError(f"cannot read checkpoint {path}: {load_failure_reason(path, error)}") from error
+
+
+def _tensors(value: Any, prefix: str) -> Iterator[tuple[str, torch.Tensor]]:
+    """Every tensor inside nested dicts and lists, with its ``a.b.0`` name."""
+    if torch.is_tensor(value):
+        yield prefix, value
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from _tensors(item, f"{prefix}.{key}" if prefix else str(key))
+    elif isinstance(value, (list, tuple)):
+        for index, item in enumerate(value):
+            yield from _tensors(item, f"{prefix}.{index}" if prefix else str(index))
+
+
+def first_non_finite(checkpoint: dict[str, Any], sections: tuple[str, ...] = ("state_dict",)) -> str | None:
+    """The name of the first floating-point tensor of ``checkpoint[section]`` holding NaN or inf
+    (``state_dict: net.encoder.conv_s1.0.weight``), or None if every one is finite."""
+    for section in sections:
+        for name, tensor in _tensors(checkpoint.get(section), ""):
+            if tensor.is_floating_point() or tensor.is_complex():
+                if not bool(torch.isfinite(tensor).all()):
+                    return f"{section}: {name}"
+    return None
+
+
+def check_finite(checkpoint: dict[str, Any], path: str | Path, sections: tuple[str, ...] = ("state_dict",)) -> None:
+    """Refuse a checkpoint whose weights (or other ``sections``) hold NaN or inf values.
+
+    Raises:
+        CheckpointError: naming the file and the first non-finite tensor.
+    """
+    if (name := first_non_finite(checkpoint, sections)) is not None:
+        raise CheckpointError(f"checkpoint {path} holds non-finite values (NaN or inf) in {name}: "
+                              "its weights cannot give a depth; use an earlier checkpoint of the run")
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The m4depthu checkpoint at ``path`` as torch loads it (weights-only).
+
+    Raises:
+        CheckpointError: missing, unreadable (with the reason) or not an m4depthu checkpoint.
+    """
+    path = Path(path)
+    checkpoint = load_checkpoint_file(path)
     if not isinstance(checkpoint, dict) or "m4depthu" not in checkpoint or "state_dict" not in checkpoint:
         raise CheckpointError(
             f"{path} is not an m4depthu checkpoint (no 'm4depthu' network configuration inside); "
@@ -81,6 +165,7 @@ def network_config_from_checkpoint(checkpoint: dict[str, Any]) -> M4DepthUConfig
 def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> M4DepthU:
     """Rebuild the network stored in ``path`` (training or exported checkpoint), in eval mode."""
     checkpoint = read_checkpoint(path)
+    check_finite(checkpoint, path)
     try:
         config = network_config_from_checkpoint(checkpoint)
     except CheckpointError as error:

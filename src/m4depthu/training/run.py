@@ -22,7 +22,9 @@ from m4depthu.training.global_batch import apply_global_batch, startup_lines
 from m4depthu.training.host_memory import keep_freed_memory
 from m4depthu.training.quiet import quiet_lightning
 from m4depthu.training.resume import resolve_ckpt_path
-from m4depthu.training.trainer_options import check_trainer_options, lightning_trainer_config, module_options
+from m4depthu.training.module import TrainingDiverged
+from m4depthu.training.trainer_options import check_trainer_options, honour_display_switches, lightning_trainer_config, module_options
+from m4depthu.training.config_checks import check_training_config
 from m4depthu.training.run_record_callback import RunRecordCallback
 from m4depthu.result_files import write_json, write_text as write_text_atomic
 from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
@@ -74,6 +76,14 @@ def build_trainer(cfg: DictConfig, callbacks: list[Any], loggers: list[Any]) -> 
     return hydra.utils.instantiate(lightning_trainer_config(cfg.trainer), callbacks=callbacks, logger=loggers or False, **extra)
 
 
+def checkpoints_written(folder: Path) -> str:
+    """Which checkpoints ``folder`` holds, for the message of a diverged run."""
+    names = sorted(p.name for p in folder.glob("*.ckpt") if not p.name.startswith(".")) if folder.is_dir() else []
+    if not names:
+        return "no checkpoint was written"
+    return f"checkpoints written before it: {', '.join(names)} in {folder}"
+
+
 def best_label(path: str) -> str:
     """``"best checkpoint: step 300"`` from a checkpoint file name (``step0000300-ause...``)."""
     match = re.search(r"step(\d+)", Path(path).name) if path else None
@@ -105,6 +115,7 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
     # taken (training/global_batch.py); Trainer options that cannot work are refused.
     batch = apply_global_batch(cfg)
     check_trainer_options(cfg.trainer, batch.devices)
+    check_training_config(cfg)  # values that would fail later (inside a step, a loader) or train nothing
     offline_by_default(cfg)
     quiet_lightning()
     if cfg.get("keep_freed_memory", True) and _trains_on_cpu(cfg):
@@ -116,9 +127,9 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
     module = build_module(cfg, run_config)
     # Everything the user gave is checked before anything is created (loggers, run files).
     ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg.paths.log_dir, cfg.task_name,
-                                  module.net.config.to_dict(), run_config.get("loss"))
+                                  module.net.config.to_dict(), run_config.get("loss"), run_config)
     datamodule.check(test=bool(cfg.get("test")))
-    callbacks = instantiate_list(cfg.get("callbacks"))
+    callbacks = honour_display_switches(cfg.trainer, instantiate_list(cfg.get("callbacks")))
     callbacks += cpu_threads_callbacks(cfg)
     # What ran, to every logger, the checkpoints and run_record.json (training/run_record.py).
     monitor = OmegaConf.select(cfg, "callbacks.model_checkpoint.monitor")
@@ -133,7 +144,12 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
     if trainer.global_rank == 0:
         print("\n".join(startup_lines(batch, cfg)))
         write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
-    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    try:
+        trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    except TrainingDiverged as error:
+        saver = trainer.checkpoint_callback
+        folder = Path(saver.dirpath) if saver is not None and getattr(saver, "dirpath", None) else output_dir / "checkpoints"
+        raise TrainingDiverged(f"{error}; {checkpoints_written(folder)}") from error
 
     metrics: dict[str, float] = {}
     if cfg.get("test"):

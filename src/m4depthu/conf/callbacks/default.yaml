@@ -1,7 +1,9 @@
 # Validation every trainer.val_check_interval steps; keep the best checkpoints by the monitored
 # metric (default: the pooled AuSE on AbsRel of the validation set, lower is better) and last.ckpt.
+# Lightning's ModelCheckpoint whose selection a resumed run (ckpt_path=auto) keeps, and which removes
+# the temporary files an interrupted save left (m4depthu/training/checkpoint_callback.py).
 model_checkpoint:
-  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  _target_: m4depthu.training.checkpoint_callback.RunCheckpoint
   dirpath: ${paths.output_dir}/checkpoints
   filename: "step{step:07d}-ause{val/AuSE_AbsRel:.4f}"
   auto_insert_metric_name: false

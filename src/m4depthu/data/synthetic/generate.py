@@ -1,15 +1,28 @@
-"""Generate a synthetic dataset in Mid-Air's on-disk layout (cached, deterministic, resumable-safe)."""
+"""Generate a synthetic dataset in Mid-Air's on-disk layout (cached, deterministic, resumable-safe).
+
+Runs that start together on an empty cache generate it once: the generation holds an exclusive
+lock (``flock``) on ``.<root name>.lock`` beside the dataset root; a second run waits for it, then
+finds the completed set and returns.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import multiprocessing
 import os
 import shutil
+import threading
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Sequence
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: no lock between processes
+    fcntl = None  # type: ignore[assignment]
 
 import numpy as np
 
@@ -28,6 +41,43 @@ log = logging.getLogger(__name__)
 GENERATOR_VERSION = 2  # 2: Mid-Air-like motion (faster, fewer turns per row)
 MARKER_NAME = "synthetic_midair_complete.json"
 IN_PROGRESS_NAME = "synthetic_midair_in_progress.json"
+
+
+_HELD: dict[Path, int] = {}  # lock file -> nesting depth in this process (flock is per open file)
+_HELD_GUARD = threading.RLock()
+
+
+def lock_path(root: str | Path) -> Path:
+    """The lock file of the dataset at ``root``: ``.<name>.lock`` in its parent folder (the cache)."""
+    root = Path(root).absolute()
+    return root.parent / f".{root.name}.lock"
+
+
+@contextlib.contextmanager
+def generation_lock(root: str | Path) -> Iterator[None]:
+    """Hold the exclusive lock of the dataset at ``root`` (waiting for another process that holds
+    it); re-entrant within a process."""
+    path = lock_path(root)
+    with _HELD_GUARD:
+        if _HELD.get(path):
+            _HELD[path] += 1
+            try:
+                yield
+            finally:
+                _HELD[path] -= 1
+            return
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle = open(path, "a+b")  # noqa: SIM115 - held for the block
+        try:
+            if fcntl is not None:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+            _HELD[path] = 1
+            try:
+                yield
+            finally:
+                del _HELD[path]
+        finally:
+            handle.close()  # releases the flock
 
 
 def trajectory_scene(seed: int, climate: Climate, number: int, n_gt: int, **flight_options: Any) -> tuple[Scene, Flight]:
@@ -102,6 +152,14 @@ def generate_synthetic_midair(root: Path, *, seed: int = 0, resolution: int = 25
     params = {"generator_version": GENERATOR_VERSION, "seed": seed, "resolution": resolution,
               "trajectories_per_climate": trajectories_per_climate, "n_gt": n_gt,
               "climates": list(climates), "frame_stride": frame_stride}
+    with generation_lock(root):  # a run started beside this one waits, then finds the set complete
+        return _generate(root, params, overwrite, climates, workers, seed, n_gt, resolution, trajectories_per_climate,
+                         frame_stride)
+
+
+def _generate(root: Path, params: dict[str, Any], overwrite: bool, climates: Sequence[str], workers: int | None,
+              seed: int, n_gt: int, resolution: int, trajectories_per_climate: int, frame_stride: int) -> Path:
+    """The body of :func:`generate_synthetic_midair`, under its lock."""
     marker = root / MARKER_NAME
     in_progress = root / IN_PROGRESS_NAME
     if not overwrite and marker.exists():
