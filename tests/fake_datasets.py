@@ -125,3 +125,57 @@ def write_fake_tartanair(root: str | Path, *, frames: int = 3, seed: int = 0) ->
     split.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(records).to_csv(split / "traj_0000.csv", sep="\t", index=False, float_format="%.6f")
     return root, split
+
+
+def write_fake_kitti_rmvd(
+    root: str | Path,
+    *,
+    size: tuple[int, int] = (20, 60),
+    before: int = 6,
+    after: int = 2,
+    speed: float = 1.0,
+    skip_drives: tuple[str, ...] = (),
+    seed: int = 0,
+) -> Path:
+    """Write a KITTI raw root in the real layout for the 93 Robust MVD key frames (tiny images).
+
+    Per key frame ``k``: ``image_02`` PNGs and OXTS packets of frames ``k − before … k + after``, the
+    annotated depth of ``k`` (uint16 = metres·256, ~30 % valid; value of pixel (0, 0) = 1 + k/100 m);
+    per date the three calibration files (velodyne = IMU, camera 0 looking along the IMU's x axis,
+    no rectification rotation, ``P_rect_02`` with the focal 50 and principal point at the centre).
+    OXTS: heading east at ``speed`` metres per frame, level; frame 0's packet is always written (the
+    Mercator scale). Drives listed in ``skip_drives`` are left out. Returns ``root``.
+    """
+    from m4depthu.data.kitti_rmvd_splits import EARTH_RADIUS, read_keyframes
+
+    root = Path(root)
+    rng = np.random.default_rng(seed)
+    height, width = size
+    lat0, lon0 = 49.0, 8.4
+    metres_per_degree = np.cos(np.radians(lat0)) * np.pi * EARTH_RADIUS / 180.0
+    for date in ("2011_09_30", "2011_10_03"):
+        (root / date).mkdir(parents=True, exist_ok=True)
+        (root / date / "calib_imu_to_velo.txt").write_text("calib_time: fake\nR: 1 0 0 0 1 0 0 0 1\nT: 0 0 0\n")
+        (root / date / "calib_velo_to_cam.txt").write_text(
+            "calib_time: fake\nR: 0 -1 0 0 0 -1 1 0 0\nT: 0 0 0\ndelta_f: 0 0\ndelta_c: 0 0\n")
+        (root / date / "calib_cam_to_cam.txt").write_text(
+            "calib_time: fake\ncorner_dist: 9.95\nR_rect_00: 1 0 0 0 1 0 0 0 1\n"
+            f"S_rect_02: {width:.6e} {height:.6e}\n"
+            f"P_rect_02: 50 0 {width / 2} 0 0 50 {height / 2} 0 0 0 1 0\n")
+    for key in read_keyframes():
+        if key.drive in skip_drives:
+            continue
+        drive_dir = root / key.date / key.drive
+        (drive_dir / "image_02" / "data").mkdir(parents=True, exist_ok=True)
+        (drive_dir / "oxts" / "data").mkdir(parents=True, exist_ok=True)
+        for frame in sorted({0, *range(max(key.frame - before, 0), key.frame + after + 1)}):
+            packet = [lat0, lon0 + speed * frame / metres_per_degree, 100.0, 0.0, 0.0, 0.0] + [0.0] * 24
+            (drive_dir / "oxts" / "data" / f"{frame:010d}.txt").write_text(" ".join(f"{v:.12f}" for v in packet) + "\n")
+            if frame >= key.frame - before:
+                cv2.imwrite(str(root / key.image(frame)), _texture(rng, height, width))
+        depth = (rng.uniform(1, 80, size=size) * 256).astype(np.uint16)
+        depth[rng.random(size) > 0.3] = 0
+        depth[0, 0] = int(round((1 + key.frame / 100) * 256))
+        (root / key.depth()).parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(root / key.depth()), depth)
+    return root

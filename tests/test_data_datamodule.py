@@ -145,14 +145,15 @@ def _compose(name, overrides=()):
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
 EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
-SIZES = {"midair": (384, 384), "kitti": (256, 768), "synthetic": (64, 64), "tartanair": (384, 512)}
+SIZES = {"midair": (384, 384), "kitti": (256, 768), "synthetic": (64, 64), "tartanair": (384, 512),
+         "kitti_rmvd": (384, 1280)}
 
 
 @pytest.mark.parametrize("name", DATA_CONFIGS)
 def test_hydra_configs_instantiate(name):
     dm = instantiate(_compose(name))
     assert isinstance(dm, M4DepthDataModule)
-    family = name.split("_")[0]
+    family = name if name in SIZES else name.split("_")[0]
     assert dm.image_size == SIZES[family]
     assert dm.kind == ("midair" if family == "synthetic" else family)
 

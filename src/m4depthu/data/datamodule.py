@@ -31,13 +31,16 @@ from m4depthu.data.base import AugmentationFlags, FrameSource
 from m4depthu.data.csv_split import SplitError, list_split_files, select_trajectories, trajectory_name
 from m4depthu.data.stream_shard_sampler import StreamShardSampler
 from m4depthu.data.kitti import KittiSource
+from m4depthu.data.kitti_rmvd import KittiRMVDSource
 from m4depthu.data.midair import MidAirSource
 from m4depthu.data.tartanair import TartanAirSource
 from m4depthu.data.resumable_loader import ResumableDataLoader
 from m4depthu.data.windows import StreamingDataset, TrainingWindowDataset, WindowSampler
+from m4depthu.data.flight_lengths import check_flight_lengths
 
 #: Dataset kinds → frame source classes.
-SOURCES: dict[str, type[FrameSource]] = {"midair": MidAirSource, "kitti": KittiSource, "tartanair": TartanAirSource}
+SOURCES: dict[str, type[FrameSource]] = {"midair": MidAirSource, "kitti": KittiSource, "tartanair": TartanAirSource,
+                                         "kitti_rmvd": KittiRMVDSource}  # Robust MVD key frames (data=kitti_rmvd)
 
 _SYNTHETIC_MARKER = ".m4depthu_synthetic_complete"
 
@@ -82,15 +85,17 @@ def prepare_synthetic_midair(root: str | Path, **generator_kwargs: Any) -> Path:
     """
     from m4depthu.data.midair_splits import generate_training_splits
     from m4depthu.data.synthetic import generate_synthetic_midair
+    from m4depthu.data.synthetic.generate import generation_lock
 
     root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    generated = Path(generate_synthetic_midair(root, **generator_kwargs))
-    stamp = "\n".join(sorted(p.read_text() for p in generated.glob("*complete*.json"))) or repr(generator_kwargs)
-    marker = root / _SYNTHETIC_MARKER
-    if not marker.is_file() or marker.read_text() != stamp or not (root / "splits").is_dir():
-        generate_training_splits(generated, root / "splits")
-        marker.write_text(stamp)
+    with generation_lock(root):  # runs started together generate the set and its splits once
+        root.mkdir(parents=True, exist_ok=True)
+        generated = Path(generate_synthetic_midair(root, **generator_kwargs))
+        stamp = "\n".join(sorted(p.read_text() for p in generated.glob("*complete*.json"))) or repr(generator_kwargs)
+        marker = root / _SYNTHETIC_MARKER
+        if not marker.is_file() or marker.read_text() != stamp or not (root / "splits").is_dir():
+            generate_training_splits(generated, root / "splits")
+            marker.write_text(stamp)
     return generated
 
 
@@ -223,6 +228,8 @@ class M4DepthDataModule(L.LightningDataModule):
         if stage in ("fit", None) and (self.train_split is not None or stage == "fit"):
             source = self._source(self.kind, data_root, self._require(self.train_split, "train"), self.image_size,
                                   exclude=self._held_out)
+            check_flight_lengths(source, self.db_seq_len, "train",
+                                 f"rows of a training window's chunk (data.db_seq_len={self.db_seq_len})")
             self.train_dataset = TrainingWindowDataset(
                 source,
                 seq_len=self.seq_len,
@@ -235,8 +242,10 @@ class M4DepthDataModule(L.LightningDataModule):
             source = self._source(self.val_kind, val_root, self._require(self.val_split, "val"), self.val_image_size,
                                   include=self.val_trajectories)
             if self.val_seq_len is None:
+                check_flight_lengths(source, 2, "val", "an evaluated flight needs (its first frame is never scored)")
                 self.val_dataset = StreamingDataset(source, evaluation=True)
             else:
+                check_flight_lengths(source, self.val_seq_len, "val", f"of a validation window (data.val_seq_len={self.val_seq_len})")
                 self.val_dataset = TrainingWindowDataset(
                     source, seq_len=self.val_seq_len, db_seq_len=self.val_seq_len, augment=False, evaluation=True
                 )
@@ -244,6 +253,7 @@ class M4DepthDataModule(L.LightningDataModule):
             check_disjoint_splits(self.split_files())
         if stage in ("test", "predict") or (stage is None and self.test_split is not None):
             source = self._source(self.kind, data_root, self._require(self.test_split, "test"), self.image_size)
+            check_flight_lengths(source, 2, "test", "an evaluated flight needs (its first frame is never scored)")
             self.test_dataset = StreamingDataset(source, evaluation=True)
 
     def check(self, test: bool = True) -> None:

@@ -45,6 +45,7 @@ class EvaluatedModel:
     precision: str = "float32"
     trained_size: tuple[int, int] | None = None  # the checkpoint's stored input_size (training resolution)
     frame_rows: list[dict[str, Any]] = field(default_factory=list)
+    step_seconds: list[float] = field(default_factory=list)  # network step wall time of each frame that continues a trajectory
     stream: DepthStream = field(init=False)
 
     def __post_init__(self) -> None:

@@ -29,7 +29,7 @@ from torch import Tensor, nn
 
 from m4depthu.metrics.calibration import CalibrationMetrics
 from m4depthu.metrics.depth import EIGEN_METRIC_NAMES, EigenDepthMetrics, eigen_per_image
-from m4depthu.metrics.robustmvd import RobustMVDAuSE
+from m4depthu.metrics.robustmvd import RobustMVDAuSE, RobustMVDMetrics
 from m4depthu.metrics.sparsification import SparsificationAuSE
 
 Masking = Literal["eval", "validation"]
@@ -56,6 +56,10 @@ class EvaluationProtocol(nn.Module):
             always uses the eval-mode g, e, valid.
         robustmvd_ause: also feed a :class:`RobustMVDAuSE` with the AuSE frames
             (e, g·valid, u), at the AuSE resolution.
+        robustmvd_metrics: also feed :class:`RobustMVDMetrics` (the Robust MVD benchmark's AbsRel,
+            inliers < 1.03 and AuSE: ``RMVD_*``) with every evaluated frame's raw estimate, ground
+            truth and uncertainty (its own clip and masks, not the 80 m ones); replaces
+            ``robustmvd_ause``.
         random_ause: also compute the AuSE of the same predictions ordered by a random
             uncertainty (uniform, seeded at every :meth:`reset`): ``RandomAuSE_AbsRel``,
             ``RandomAuSE_RMSE_log``, ``RandomAuSE_Delta``. A learned uncertainty is informative
@@ -84,6 +88,7 @@ class EvaluationProtocol(nn.Module):
         random_ause: bool = False,
         uncertainty_mode: str | None = None,
         keep_calibration_pixels: bool = False,
+        robustmvd_metrics: bool = False,
     ) -> None:
         super().__init__()
         if masking not in ("eval", "validation"):
@@ -105,13 +110,20 @@ class EvaluationProtocol(nn.Module):
         self._eigen_kwargs = {"rmse_log_mask": rmse_log_mask, "empty_image": empty_image}
         self.eigen = EigenDepthMetrics(**self._eigen_kwargs)
         self.ause = SparsificationAuSE()
-        self.rmvd = RobustMVDAuSE() if robustmvd_ause else None
+        self.rmvd = RobustMVDAuSE() if robustmvd_ause and not robustmvd_metrics else None
+        self.rmvd_metrics = RobustMVDMetrics() if robustmvd_metrics else None
         self.random_ause = SparsificationAuSE() if random_ause else None
         self.calibration = (CalibrationMetrics(uncertainty_mode, self.min_depth, self.max_depth, keep_pixels=keep_calibration_pixels)
                             if uncertainty_mode else None)
         self._random: torch.Generator | None = None
         self._traj: dict[str, EigenDepthMetrics] = {}
         self.frame_index = 0  # running index i of the next frame
+
+    def enable_robustmvd_metrics(self) -> None:
+        """Turn ``robustmvd_metrics`` on (a data set whose benchmark defines them, e.g. data=kitti_rmvd)."""
+        if self.rmvd_metrics is None:
+            self.rmvd = None
+            self.rmvd_metrics = RobustMVDMetrics().to(self.eigen.device)
 
     @classmethod
     def from_dataset_name(cls, name: str, **kwargs) -> "EvaluationProtocol":
@@ -200,6 +212,8 @@ class EvaluationProtocol(nn.Module):
                 keep = gt <= hi
                 y, x = gt * keep, e * keep
             self.eigen.update(x, y)
+            if self.rmvd_metrics is not None:
+                self.rmvd_metrics.update(est, gt, uncertainty[b : b + 1])
             if keys[b] is not None:
                 m = self._traj.get(keys[b])
                 if m is None:
@@ -249,6 +263,8 @@ class EvaluationProtocol(nn.Module):
         out.update(self.ause.compute())
         if self.rmvd is not None:
             out["RMVD_AuSE"] = self.rmvd.compute()["RMVD_AuSE"]
+        if self.rmvd_metrics is not None:
+            out.update(self.rmvd_metrics.compute())
         if self.random_ause is not None:
             out.update({k.replace("AuSE_", "RandomAuSE_"): v for k, v in self.random_ause.compute().items()
                         if k.startswith("AuSE_") and k != "AuSE_num_pixels"})
@@ -278,6 +294,8 @@ class EvaluationProtocol(nn.Module):
         self.ause.reset()
         if self.rmvd is not None:
             self.rmvd.reset()
+        if self.rmvd_metrics is not None:
+            self.rmvd_metrics.reset()
         if self.random_ause is not None:
             self.random_ause.reset()
         if self.calibration is not None:

@@ -34,7 +34,9 @@ from m4depthu.evaluation.calibrate import calibrate_models
 from m4depthu.evaluation.loggers import log_evaluation
 from m4depthu.evaluation.results import per_trajectory_rows, write_results  # noqa: F401
 from m4depthu.evaluation.size_warning import size_warning
+from m4depthu.training.config_checks import ConfigError, check_data_options
 from m4depthu.evaluation.streaming import sample_targets, stream  # noqa: F401
+from m4depthu.evaluation.table_ii import append_table_ii, device_name, ms_per_frame, table_ii_markdown
 
 
 def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
@@ -60,13 +62,13 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     dataset_name = str(cfg.get("dataset_name") or cfg.data.get("kind") or _hydra_choice("data") or "")
     if not dataset_name:
         raise EvaluationError("cannot tell the protocol rules: set dataset_name (e.g. midair, kitti, tartanair)")
+    try:
+        check_data_options(cfg.data)
+    except ConfigError as error:
+        raise EvaluationError(str(error)) from error
     models = load_models(cfg, device, dataset_name, metrics_device)
     output_dir = Path(cfg.paths.output_dir)
-    if cfg.get("calibrate"):
-        models = calibrate_models(models, cfg, device, dataset_name, output_dir, metrics_device)
-    # The first model's frames are the governor's units (one kind of work: a compared model may
-    # cost more or less per frame); the thread count it picks applies to every model.
-    models[0].stream.governor = governor
+    # The test size is checked before a calibration (which takes minutes and writes checkpoints).
     datamodule = build_test_dataset(cfg.data)
     dataset = datamodule.test_dataset
     height, width = dataset.source.size
@@ -77,6 +79,15 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
                 f"data.image_size={[height, width]} is not a multiple of 2^levels = {multiple} "
                 f"required by the network of {model.ckpt_path}"
             )
+    if cfg.get("calibrate"):
+        models = calibrate_models(models, cfg, device, dataset_name, output_dir, metrics_device)
+    benchmark = getattr(dataset.source, "configure_protocol", None)  # a benchmark's frames and metrics (data=kitti_rmvd)
+    if benchmark is not None:
+        for model in models:
+            benchmark(model.protocol)
+    # The first model's frames are the governor's units (one kind of work: a compared model may
+    # cost more or less per frame); the thread count it picks applies to every model.
+    models[0].stream.governor = governor
     for model in models:
         # the training size and the test set's protocol size (the loader's default) are both intended
         warning = size_warning(model.ckpt_path, model.trained_size, (height, width), dataset.source.default_size, dataset.source.kind)
@@ -101,9 +112,15 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
         "frames_in_split": len(dataset),
         "device": str(device),
     }
+    if benchmark is not None:
+        meta["ms_per_frame"] = {m.label: ms_per_frame(m.step_seconds) for m in models}
+        meta["timing_device"] = device_name(device)
     print_table(results, title=f"Evaluation on {title}")
     write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     written = write_results(output_dir, models, results, meta, samples, bool(cfg.get("per_frame_metrics", True)), bool(cfg.get("plots", True)), title)
+    if benchmark is not None:
+        append_table_ii(output_dir / "metrics.md", table_ii_markdown(
+            results, meta["ms_per_frame"], meta["timing_device"], (height, width), dataset.source.frames_per_sequence))
     loggers = log_evaluation(cfg, results, written)
     print(f"results: {output_dir} ({len(written) + 1} files)" + (f"; also logged to {', '.join(type(x).__name__ for x in loggers)}" if loggers else ""))
     return results

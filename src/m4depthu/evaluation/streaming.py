@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -72,7 +73,12 @@ def stream(
                 frame_rows = []
                 outputs_per_model = []
                 for model in models:
+                    started = time.perf_counter()
                     outputs, new_traj = model.stream.step(frame)
+                    if device.type == "cuda":  # the step's own time, not the queue's
+                        torch.cuda.synchronize(device)
+                    if not new_traj:  # a trajectory's first frame skips the refiner: another kind of work
+                        model.step_seconds.append(time.perf_counter() - started)
                     depth, uncertainty = outputs["depth"], model.stream.evaluated_uncertainty(outputs)
                     if metrics_device is not None:
                         depth, uncertainty = depth.to(metrics_device), uncertainty.to(metrics_device)

@@ -28,6 +28,10 @@ flat (row-major) index is removed first. Sums are accumulated in float64 (the be
 arrays' dtype, usually float32), so values can differ from the benchmark's by float32 rounding.
 The benchmark's evaluation also clips predictions to [0.1, 100] m before all metrics
 (``clip_pred_depth=True``): available here as ``clip_pred``.
+
+:class:`RobustMVDMetrics` adds the benchmark's depth metrics of the same images (``m_rel_ae`` and
+``thresh_inliers`` at 1.03 in ``rmvd/eval/metrics.py``, no alignment for a model given poses) and
+this AuSE, with the benchmark's clip and masks (paper Table II, ``data=kitti_rmvd``).
 """
 
 from __future__ import annotations
@@ -188,4 +192,82 @@ class RobustMVDAuSE(Metric):
             "uncertainty": cp,
             "oracle": co,
             "error": cp - co,
+        }
+
+
+#: The benchmark's prediction clip (``clip_pred_depth=True``) [m].
+RMVD_CLIP: tuple[float, float] = (0.1, 100.0)
+#: The benchmark's inlier threshold (``inliers103``).
+RMVD_INLIER_THRESHOLD: float = 1.03
+
+
+def rmvd_depth_metrics(depth_est: Tensor, depth_gt: Tensor) -> tuple[float, float]:
+    """``(absrel, inliers103)`` of one image as the benchmark computes them (fractions, not %).
+
+    mask = [gt > 0] (no upper depth limit, no crop); absrel = mean |e − g| / g over the mask;
+    inliers = fraction of mask pixels with max(g/e, e/g) < 1.03 (e = 0 counts as an outlier).
+    ``depth_est`` is used as given (clip it first, :data:`RMVD_CLIP`). NaN, NaN for an image
+    without valid pixel. (The benchmark reports both ×100; Table II gives AbsRel as a fraction.)
+    """
+    m = depth_gt > 0
+    n = int(m.sum())
+    if n == 0:
+        return float("nan"), float("nan")
+    g = depth_gt[m].to(torch.float64)
+    e = depth_est[m].to(torch.float64)
+    absrel = float(((e - g).abs() / g).mean())
+    ratio = torch.maximum(torch.where(e > 0, g / e, torch.full_like(g, float("inf"))), e / g)
+    inliers = float(((ratio > 0) & (ratio < RMVD_INLIER_THRESHOLD)).to(torch.float64).mean())
+    return absrel, inliers
+
+
+class RobustMVDMetrics(Metric):
+    """The Robust MVD benchmark's per-image metrics (AbsRel, inliers < 1.03, AuSE), averaged over images.
+
+    As ``rmvd`` evaluates a model given poses and intrinsics: no alignment (no median scaling),
+    predictions clipped to ``clip_pred`` (benchmark default (0.1, 100) m), ground truth valid where
+    ``gt > 0`` (no 80 m limit, no Garg crop), each metric per image then the mean over the images
+    where it is finite. The AuSE is :func:`rmvd_sparsification` of the clipped prediction.
+    ``update(depth_est, depth_gt, uncertainty)`` with (B, 1, H, W) tensors at the ground truth's
+    resolution; ``compute()`` returns ``RMVD_AbsRel``, ``RMVD_Inliers103``, ``RMVD_AuSE`` and
+    ``RMVD_num_images`` (images with a valid pixel).
+    """
+
+    is_differentiable = False
+    higher_is_better = False
+    full_state_update = False
+
+    def __init__(self, clip_pred: tuple[float, float] | None = RMVD_CLIP, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.clip_pred = clip_pred
+        f64 = torch.float64
+        for name in ("absrel_sum", "absrel_n", "inliers_sum", "inliers_n", "ause_sum", "ause_n"):
+            self.add_state(name, default=torch.zeros((), dtype=f64), dist_reduce_fx="sum")
+
+    def update(self, depth_est: Tensor, depth_gt: Tensor, uncertainty: Tensor) -> None:
+        """Add B images, all (B, 1, H, W); depths in metres, gt <= 0 invalid."""
+        if depth_est.dim() != 4 or depth_est.shape[1] != 1:
+            raise ValueError(f"depth_est must have shape (B, 1, H, W), got {tuple(depth_est.shape)}")
+        for name, t in (("depth_gt", depth_gt), ("uncertainty", uncertainty)):
+            if t.shape != depth_est.shape:
+                raise ValueError(f"{name} shape {tuple(t.shape)} does not match depth_est shape {tuple(depth_est.shape)}")
+        est = depth_est.detach().cpu().float()
+        if self.clip_pred is not None:
+            est = est.clamp(self.clip_pred[0], self.clip_pred[1])
+        gt, unc = depth_gt.detach().cpu().float(), uncertainty.detach().cpu().float()
+        for b in range(est.shape[0]):
+            absrel, inliers = rmvd_depth_metrics(est[b, 0], gt[b, 0])
+            ause, _, _ = rmvd_sparsification(est[b, 0], gt[b, 0], unc[b, 0])
+            for value, total, count in ((absrel, "absrel_sum", "absrel_n"), (inliers, "inliers_sum", "inliers_n"),
+                                        (ause, "ause_sum", "ause_n")):
+                if np.isfinite(value):
+                    setattr(self, total, getattr(self, total) + value)
+                    setattr(self, count, getattr(self, count) + 1)
+
+    def compute(self) -> dict[str, Tensor]:
+        return {
+            "RMVD_AbsRel": self.absrel_sum / self.absrel_n,
+            "RMVD_Inliers103": self.inliers_sum / self.inliers_n,
+            "RMVD_AuSE": self.ause_sum / self.ause_n,
+            "RMVD_num_images": self.absrel_n,
         }

@@ -5,6 +5,8 @@ kitti_root: ${oc.env:M4DEPTHU_KITTI_ROOT,data/kitti-raw}
 tartanair_root: ${oc.env:M4DEPTHU_TARTANAIR_ROOT,data/tartanair}
 # Mid-Air robustness split CSVs (midair-<climate>/), made by `python -m m4depthu.data.midair_splits --eval`.
 midair_eval_splits: ${oc.env:M4DEPTHU_MIDAIR_EVAL_SPLITS,data/midair-eval}
+# Robust MVD KITTI key-frame CSVs (context<N>_stride<S>/), made by `python -m m4depthu.data.kitti_rmvd_splits`.
+kitti_rmvd_splits: ${oc.env:M4DEPTHU_KITTI_RMVD_SPLITS,data/kitti-raw-rmvd}
 # Generated data (synthetic dataset) and other caches.
 cache_dir: ${oc.env:M4DEPTHU_CACHE_DIR,data_cache}
 # Where runs write (Hydra run folders: outputs/<task>/runs/<time>, sweeps outputs/<task>/multiruns/<time>/<overrides>).
