@@ -173,3 +173,59 @@ def test_pose_file_errors_name_the_file_and_line(tmp_path):
         load_kitti(bad)
     with pytest.raises(ValueError, match="unknown pose_format 'colmap'"):
         load_poses(bad, "colmap")
+
+
+# --- timestamped pose files, the body-to-camera extrinsic, the clock offset (predict.py) ---------
+
+
+def test_euroc_csv_reads_nanosecond_stamps_exactly_and_its_wxyz_quaternion(tmp_path):
+    from m4depthu.inference.pose_files import format_poses, load_euroc
+
+    path = tmp_path / "data.csv"
+    # EuRoC's state_groundtruth_estimate0/data.csv: 8 pose columns then velocities and biases (ignored)
+    path.write_text("#timestamp [ns], p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_RS_R_x\n"
+                    "1403636579763555584,4.688,-1.786,0.783,0.7071067811865476,0,0,0.7071067811865476,0.1\n"
+                    "1403636579768555520,4.690,-1.786,0.783,1,0,0,0,0.1\n")
+    timed = load_euroc(path)
+    assert timed.stamps_ns.tolist() == [1403636579763555584, 1403636579768555520]  # no float rounding
+    np.testing.assert_allclose(timed.poses[0, :3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)  # 90 deg about z
+    np.testing.assert_allclose(timed.poses[0, :3, 3], [4.688, -1.786, 0.783])
+    again = tmp_path / "again.csv"
+    again.write_text(format_poses("euroc", timed.poses, timed.stamps_ns))
+    assert load_euroc(again).stamps_ns.tolist() == timed.stamps_ns.tolist()
+    np.testing.assert_allclose(load_euroc(again).poses, timed.poses, atol=1e-9)
+
+
+def test_csv_with_named_columns_and_a_missing_column(tmp_path):
+    from m4depthu.inference.pose_files import csv_columns, load_csv
+
+    path = tmp_path / "vio.csv"
+    path.write_text("# time_ms, qw, qx, qy, qz, px, py, pz\n1500.5, 1, 0, 0, 0, 1, 2, 3\n1510.5, 1, 0, 0, 0, 1, 2, 4\n")
+    columns = csv_columns({"t": "time_ms", "x": "px", "y": "py", "z": "pz", "qx": "qx", "qy": "qy", "qz": "qz", "qw": "qw"})
+    timed = load_csv(path, columns, "ms")
+    assert timed.stamps_ns.tolist() == [1_500_500_000, 1_510_500_000]
+    np.testing.assert_allclose(timed.poses[:, :3, 3], [[1, 2, 3], [1, 2, 4]])
+    with pytest.raises(PoseFileError, match=r"no column t: 'timestamp' in its header \['time_ms', 'qw'"):
+        load_csv(path, {**columns, "t": "timestamp"}, "s")
+    with pytest.raises(PoseFileError, match=r"pose_columns: fields \['qw'\] missing"):
+        csv_columns({k: v for k, v in columns.items() if k != "qw"})
+
+
+def test_camera_from_body_convention_and_time_offset():
+    """A camera 0.1 m ahead of the IMU (body x), looking along body x (z_cam = x_body): with the
+    body at the world origin, the camera centre is at world (0.1, 0, 0) and its optical axis is world x."""
+    from m4depthu.inference.pose_files import TimedPoses, parse_extrinsic, to_camera
+
+    body_from_camera = make_pose(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), [0.1, 0.0, 0.0])  # T_BS
+    camera_from_body = invert_pose(body_from_camera)
+    timed = TimedPoses(np.eye(4)[None], np.array([1_000_000_000]))
+    camera = to_camera(timed, camera_from_body, -250_000_000, "opencv")
+    np.testing.assert_allclose(camera.poses[0], body_from_camera, atol=1e-12)  # T_wc = T_wb @ inv(T_cb)
+    np.testing.assert_allclose(camera.poses[0] @ [0, 0, 1, 0], [1, 0, 0, 0], atol=1e-12)
+    assert camera.stamps_ns.tolist() == [750_000_000]  # t_cam = t_pose + time_offset
+    # the 7-number form [tx, ty, tz, qx, qy, qz, qw] is the same transform as the 4x4
+    q = matrix_to_quaternion(camera_from_body[:3, :3])  # w x y z
+    seven = parse_extrinsic([*camera_from_body[:3, 3], q[1], q[2], q[3], q[0]], "camera_from_body")
+    np.testing.assert_allclose(seven, parse_extrinsic(camera_from_body.tolist(), "camera_from_body"), atol=1e-12)
+    with pytest.raises(PoseFileError, match="camera_from_body: pose 0 is not a rigid transform"):
+        parse_extrinsic(np.diag([2.0, 1.0, 1.0, 1.0]).tolist(), "camera_from_body")

@@ -1,5 +1,6 @@
 """predict.py end to end on tiny images, its error messages, and the output writers."""
 
+import json
 import subprocess
 import sys
 
@@ -70,10 +71,11 @@ def test_predict_script_end_to_end(scene, tmp_path):
         "input_size=[32,64]",
         f"output_dir={out}",
         "video=true",
-        f"hydra.run.dir={tmp_path / 'hydra'}",
     ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no outputs/predict/<date>/<time>/ in the current folder
+    assert (out / ".hydra").is_dir() and (out / "predict.log").exists()  # Hydra's bookkeeping is in output_dir
     stems = [f"frame_{i:02d}" for i in range(4)]
     for folder in ("depth", "uncertainty", "rel_uncertainty", "depth_lower", "depth_upper"):
         assert sorted(p.name for p in (out / folder).iterdir()) == sorted([f"{s}.npy" for s in stems] + [f"{s}.png" for s in stems])
@@ -148,7 +150,7 @@ def test_predict_errors_name_what_is_wrong(scene, tmp_path):
     (broken / "frame_02.png").write_bytes(b"not a png")
     with pytest.raises(predict.PredictError, match=r"cannot decode image .*frame_02\.png"):
         predict.run(config(scene, tmp_path / "b", input=str(broken)))
-    assert (tmp_path / "b" / "depth" / "frame_01.npy").exists()  # frames before the bad one are complete
+    assert not (tmp_path / "b").exists()  # every frame is decoded before the first output: nothing written
 
 
 @pytest.mark.slow
@@ -273,13 +275,17 @@ def test_an_output_folder_holding_a_run_is_refused_unless_overwrite(scene, tmp_p
     predict = load_predict_module()
     out = tmp_path / "out"
     predict.run(config(scene, out, save_preview="false"))
-    (out / "depth" / "frame_99.npy").write_bytes(b"stale")  # a frame of an older, longer run
+    (out / "depth" / "frame_99.npy").write_bytes(b"stale")  # a frame of an older, longer run: in its manifest
+    manifest = json.loads((out / "predict_manifest.json").read_text())
+    (out / "predict_manifest.json").write_text(json.dumps(dict(manifest, files=manifest["files"] + ["depth/frame_99.npy"])))
+    (out / "depth" / "mine.txt").write_text("mine")  # a user's file in predict.py's folder: in no manifest
     (out / "notes.txt").write_text("mine")
     with pytest.raises(predict.PredictError, match=r"output_dir=.* is not empty .*overwrite=true"):
         predict.run(config(scene, out, save_preview="false"))
     predict.run(config(scene, out, save_preview="false", overwrite="true"))
     assert sorted(p.name for p in (out / "depth").glob("*.npy")) == [f"frame_{i:02d}.npy" for i in range(4)]
     assert (out / "notes.txt").read_text() == "mine"  # not one of predict.py's outputs: kept
+    assert (out / "depth" / "mine.txt").read_text() == "mine"
 
 
 def test_frames_without_translation_are_marked_in_frames_csv(scene, tmp_path):
@@ -304,3 +310,117 @@ def test_device_defaults_to_auto_and_bad_devices_are_named(scene, tmp_path):
     if not torch.cuda.is_available():
         with pytest.raises(predict.PredictError, match="CUDA is not available"):
             predict.run(config(scene, tmp_path / "cuda", device="cuda"))
+
+
+FAST = {"save_png": "false", "save_preview": "false"}
+
+
+def copy_images(scene, folder, suffix=".png"):
+    """The scene's images in ``folder`` (re-encoded as JPEG for ``suffix=".jpg"``)."""
+    folder.mkdir(parents=True)
+    for path in sorted((scene / "images").iterdir()):
+        ok, data = cv2.imencode(suffix, cv2.imread(str(path)))
+        (folder / f"{path.stem}{suffix}").write_bytes(data.tobytes())
+    return folder
+
+
+def test_a_corrupt_jpeg_in_the_middle_is_refused_before_anything_is_written(scene, tmp_path):
+    from tests.test_data_decode import corrupt_jpeg_scan
+
+    predict = load_predict_module()
+    jpegs = copy_images(scene, tmp_path / "jpegs", ".jpg")
+    bad = jpegs / "frame_02.jpg"
+    bad.write_bytes(corrupt_jpeg_scan(bad.read_bytes()))
+    assert cv2.imread(str(bad)) is not None  # OpenCV alone decodes it (libjpeg's warning on stderr only)
+    out = tmp_path / "out"
+    with pytest.raises(predict.PredictError, match=r"frame_02\.jpg: corrupt JPEG data"):
+        predict.run(config(scene, out, input=str(jpegs), **FAST))
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_frames_of_another_size_are_refused_unless_they_share_a_camera(scene, tmp_path):
+    from m4depthu.inference import Predictor
+    from m4depthu.inference.poses import load_tum
+
+    predict = load_predict_module()
+    mixed = copy_images(scene, tmp_path / "mixed")
+    small = mixed / "frame_02.png"
+    cv2.imwrite(str(small), cv2.resize(cv2.imread(str(small)), (40, 24), interpolation=cv2.INTER_AREA))
+    out = tmp_path / "out"
+    with pytest.raises(predict.PredictError, match=r"frame_02\.png is 40x24 \(WxH\) but frame_00\.png is 80x48: .*"
+                                                   r"intrinsics_scale_with_size=true"):
+        predict.run(config(scene, out, input=str(mixed), **FAST))
+    assert not out.exists()
+    out = predict.run(config(scene, out, input=str(mixed), intrinsics_scale_with_size="true", **FAST))
+    predictor = Predictor.from_checkpoint(scene / "net.ckpt", input_size=(32, 64))
+    for i, pose in enumerate(load_tum(scene / "traj.txt")[1]):
+        rgb = cv2.cvtColor(cv2.imread(str(mixed / f"frame_{i:02d}.png")), cv2.COLOR_BGR2RGB)
+        result = predictor.step(rgb, (30, 30, 20, 12) if i == 2 else (60, 60, 40, 24), pose=pose)  # the camera at half size
+        if i >= 2:
+            depth = np.load(out / "depth" / f"frame_{i:02d}.npy")
+            assert depth.shape == rgb.shape[:2]
+            np.testing.assert_allclose(depth, result.depth, rtol=1e-5)
+    assert json.loads((out / "predict_info.json").read_text())["intrinsics_scaled_with_size"] is True
+
+
+def test_a_principal_point_outside_the_image_is_refused(scene, tmp_path):
+    predict = load_predict_module()
+    out = tmp_path / "out"
+    with pytest.raises(predict.PredictError, match=r"intrinsics: cx=1e\+09 is outside the image \(frame_00\.png is 80x48: "
+                                                   r"cx must be in \[0, 80\]"):
+        predict.run(config(scene, out, intrinsics="[60,60,1e9,24]"))
+    with pytest.raises(predict.PredictError, match=r"intrinsics: cy=-1 is outside the image .*cy must be in \[0, 48\]"):
+        predict.run(config(scene, out, intrinsics="[60,60,40,-1]"))
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_overwrite_replaces_only_the_files_predict_wrote(scene, tmp_path):
+    """output_dir=seq beside seq/rgb: a TUM-like sequence whose seq/depth/ is the sensor's."""
+    predict = load_predict_module()
+    seq = tmp_path / "seq"
+    rgb = copy_images(scene, seq / "rgb")
+    (seq / "depth").mkdir()
+    (seq / "depth" / "0001.png").write_bytes(b"sensor")
+    with pytest.raises(predict.PredictError, match=r"output_dir=.*seq: depth/ was not written by predict\.py \(there is "
+                                                   r"no predict_manifest\.json\).*move it away or choose another output_dir"):
+        predict.run(config(scene, seq, input=str(rgb), overwrite="true", **FAST))
+    assert sorted(p.relative_to(seq).as_posix() for p in seq.rglob("*")) == [
+        "depth", "depth/0001.png", "rgb", *[f"rgb/frame_{i:02d}.png" for i in range(4)]]
+    (seq / "depth").rename(seq / "sensor_depth")
+    predict.run(config(scene, seq, input=str(rgb), overwrite="true", **FAST))
+    listed = json.loads((seq / "predict_manifest.json").read_text())["files"]
+    ours = {p.relative_to(seq).as_posix() for p in seq.rglob("*") if p.is_file()} - {"predict_manifest.json"}
+    assert set(listed) == {f for f in ours if not f.startswith(("rgb/", "sensor_depth/"))}
+    assert "depth_lower/frame_01.npy" in listed and "frames.csv" in listed
+    predict.run(config(scene, seq, input=str(rgb), overwrite="true", save_interval="false", **FAST))
+    assert not (seq / "depth_lower").exists() and not (seq / "depth_upper").exists()  # the previous run's, replaced
+    assert (seq / "sensor_depth" / "0001.png").read_bytes() == b"sensor" and len(list(rgb.iterdir())) == 4
+    assert not any("depth_lower" in f for f in json.loads((seq / "predict_manifest.json").read_text())["files"])
+
+
+@pytest.mark.slow
+def test_an_interrupted_run_leaves_the_output_folder_as_it_was(scene, tmp_path, monkeypatch):
+    predict = load_predict_module()
+    out = tmp_path / "out"
+    killed = out / ".predict-partial-999999999-dead" / "depth"  # a staging folder left by kill -9 (no such process)
+    killed.mkdir(parents=True)
+    (killed / "frame_00.npy").write_bytes(b"half")
+    predict.run(config(scene, out, **FAST))
+    before = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert "frames.csv" in before and not any(".predict-partial" in name for name in before)
+    written = []
+
+    def interrupted(path, array):
+        written.append(path)
+        if len(written) == 12:  # frame_02's third map
+            raise KeyboardInterrupt
+        return real(path, array)
+
+    real = writers.write_npy
+    monkeypatch.setattr(writers, "write_npy", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        predict.run(config(scene, out, overwrite="true", **FAST))
+    assert {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []

@@ -21,6 +21,9 @@ Supported files (:func:`load_poses`):
   order, camera-to-world), ``#`` comments allowed;
 * ``kitti``: KITTI odometry ground truth, 12 numbers per line = 3x4 row-major world-from-camera of
   the left camera (the world is the first camera).
+
+Timestamped files for predict.py's association by time (TUM, EuRoC/ASL, CSV with named columns),
+body-frame poses and clock offsets: :mod:`m4depthu.inference.pose_files`.
 """
 
 from __future__ import annotations
