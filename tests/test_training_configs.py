@@ -190,3 +190,10 @@ def test_default_run_augments_with_flips_and_colour_only_and_presets_do_not():
         preset_cfg = compose_config("train", [f"experiment={preset}"])
         assert preset_cfg.data.augment is True and dict(preset_cfg.data.augmentations) == dict(cfg.data.augmentations)
     assert compose_config("train", ["experiment=paper_midair_urho"]).data.augmentations is None  # the reference's set
+
+
+@pytest.mark.parametrize("overrides", [[], ["experiment=cpu_urho"], ["experiment=paper_midair_urho"], ["data=midair"]])
+def test_checkpoint_file_names_show_the_monitored_metric(overrides):
+    """A best checkpoint's file name carries the value it was chosen by, not another metric's."""
+    checkpoint = compose_config("train", overrides).callbacks.model_checkpoint
+    assert "{" + checkpoint.monitor + ":" in checkpoint.filename, (checkpoint.monitor, checkpoint.filename)

@@ -30,4 +30,5 @@ callbacks:
     # AbsRel + AuSE(AbsRel): by AuSE alone a 300-step run kept its step-100 checkpoint, whose depth
     # was worse than step 300's on validation and test (docs/training.md). The paper presets keep AuSE.
     monitor: val/AbsRel_plus_AuSE
+    filename: "step{step:07d}-absrel_plus_ause{val/AbsRel_plus_AuSE:.4f}"  # the file name shows the monitored value
 test_baselines: true  # the test table shows the untrained network and random-uncertainty AuSE beside it
