@@ -4,7 +4,9 @@ Run inside a private network namespace (tests/test_ros_graph.py does:
 ``unshare -rn sh -c 'ip link set lo up; python tests/ros_graph_driver.py CHECKPOINT OUT'``).
 It starts the node (``python -m m4depthu.ros``), plays the scenarios of :func:`scenarios` against
 it with a test node, and pickles to OUT: every image the node published, a diagnostics snapshot
-after each scenario, the node's log and exit status, and the runs with bad parameters.
+after each scenario, the node's log and exit status, and the runs with bad parameters. Then a
+second, short node session with ``pose_type:=odom`` (:data:`ODOM_NODE_PARAMETERS`) plays
+:func:`odom_scenario` (OUT's ``odom_session``: its images, snapshot, diagnostics, log and exit status).
 
 The scenarios are plain data (importable without rclpy): the test recomputes the expected maps
 with ``Predictor.step`` from the same images, intrinsics and poses.
@@ -27,6 +29,8 @@ FRAME_PERIOD_NS = 100_000_000  # 10 Hz stamps
 # max_pose_delay: under the 0.1 s between frames (a pose 0.1 s away is too far), and as long as
 # possible since it also bounds how long a frame waits for the pose after it on a busy machine.
 NODE_PARAMETERS = ["cpu_threads:=1", "device:=cpu", "max_pose_delay:=0.09", "min_translation:=0.001"]
+#: The second node session's extra parameters: nav_msgs/Odometry poses on ``odom``.
+ODOM_NODE_PARAMETERS = ["pose_type:=odom"]
 #: Runs with a bad parameter: one refused by the parsing, one by the network (the parsing of every
 #: parameter, the required checkpoint's included, is tested without ROS in test_ros_parameters.py).
 BAD_PARAMETER_RUNS: dict[str, list[str]] = {
@@ -91,8 +95,9 @@ class ImageSpec:
 
 @dataclass
 class Scenario:
-    """Actions: ("camera_info", width, height) | ("pose", stamp_ns, position, quaternion_xyzw) |
-    ("image", ImageSpec) | ("wait_output", stamp_ns) (until the node published the 4 maps of that
+    """Actions: ("camera_info", width, height) | ("pose", stamp_ns, position, quaternion_xyzw) (a
+    geometry_msgs/PoseStamped on ``pose``) | ("odom", stamp_ns, position, quaternion_xyzw) (a
+    nav_msgs/Odometry on ``odom``, in its pose.pose) | ("image", ImageSpec) | ("wait_output", stamp_ns) (until the node published the 4 maps of that
     stamp) | ("sleep", seconds) | ("burst", seconds after each image; sleeps are skipped from there
     on) | ("wait_all",) (until the node published nothing for 1 s)."""
 
@@ -193,6 +198,20 @@ def scenarios() -> list[Scenario]:
     return out
 
 
+def odom_scenario() -> Scenario:
+    """The second node session's (``pose_type:=odom``): Odometry poses on ``odom`` at the images'
+    stamps and, before each, a PoseStamped on ``pose`` at the same stamp but of another, three times
+    faster trajectory, which the node must not read."""
+    odom = Scenario("odom")
+    odom.actions.append(("camera_info", WIDTH, HEIGHT))
+    for i in range(4):
+        stamp = _stamp(400, i)
+        odom.actions.append(("pose", stamp, *trajectory_pose(8, 3 * stamp * 1e-9)))
+        odom.actions.append(("odom", stamp, *trajectory_pose(7, stamp * 1e-9)))
+        _frame(odom, 7, 400, i, published=i > 0, pose=False)
+    return odom
+
+
 # --- the ROS 2 side ---------------------------------------------------------------------------------
 
 
@@ -210,18 +229,40 @@ def main(checkpoint: str, out_path: str) -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import CameraInfo, Image
 
     started = time.monotonic()
     bad_runs = _run_bad_parameters(checkpoint)
-    log_path = out_path + ".node.log"
-    log = open(log_path, "w")
-    node_args = [sys.executable, "-m", "m4depthu.ros", "--ros-args", "-p", f"checkpoint:={checkpoint}"]
-    for p in NODE_PARAMETERS:
-        node_args += ["-p", p]
-    process = subprocess.Popen(node_args, stdout=log, stderr=subprocess.STDOUT)
+    nodes: dict[str, tuple[subprocess.Popen, object, str]] = {}  # session: (process, log, log path), while running
+
+    def start_node(session: str, extra: list[str]) -> subprocess.Popen:
+        log_path = out_path + (".node.log" if session == "main" else f".{session}.node.log")
+        log = open(log_path, "w")
+        node_args = [sys.executable, "-m", "m4depthu.ros", "--ros-args", "-p", f"checkpoint:={checkpoint}"]
+        for p in NODE_PARAMETERS + extra:
+            node_args += ["-p", p]
+        process = subprocess.Popen(node_args, stdout=log, stderr=subprocess.STDOUT)
+        nodes[session] = (process, log, log_path)
+        return process
+
+    def stop_node(session: str) -> tuple[int | str, str]:
+        """(exit status, log) of a session's node after a SIGINT (a clean shutdown)."""
+        process, log, log_path = nodes.pop(session)
+        process.send_signal(2)
+        try:
+            returncode: int | str = process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+            returncode = "killed"
+        log.close()
+        with open(log_path) as f:
+            return returncode, f.read()
+
+    process = start_node("main", [])
 
     rclpy.init()
     driver = rclpy.create_node("m4depthu_test_driver")
@@ -229,9 +270,11 @@ def main(checkpoint: str, out_path: str) -> int:
     image_pub = driver.create_publisher(Image, "image", reliable)
     info_pub = driver.create_publisher(CameraInfo, "camera_info", reliable)
     pose_pub = driver.create_publisher(PoseStamped, "pose", reliable)
+    odom_pub = driver.create_publisher(Odometry, "odom", reliable)
     lock = threading.Lock()
+    session = ["main"]  # the session whose node is running: tags what is received
     received: list[dict] = []
-    diagnostics: list[tuple[float, dict]] = []
+    diagnostics: list[tuple[float, dict, str]] = []
 
     def on_output(topic):
         def callback(message):
@@ -240,7 +283,7 @@ def main(checkpoint: str, out_path: str) -> int:
                     "topic": topic, "stamp_ns": message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec,
                     "frame_id": message.header.frame_id, "encoding": message.encoding, "height": message.height,
                     "width": message.width, "step": message.step, "is_bigendian": message.is_bigendian,
-                    "data": bytes(message.data), "time": time.time()})
+                    "data": bytes(message.data), "time": time.time(), "session": session[0]})
         return callback
 
     def on_diagnostics(message):
@@ -250,21 +293,21 @@ def main(checkpoint: str, out_path: str) -> int:
         stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
         with lock:
             diagnostics.append((stamp, {**values, "_level": max(levels), "_message": message.status[0].message,
-                                        "_name": message.status[0].name}))
+                                        "_name": message.status[0].name}, session[0]))
 
-    subscriptions = [driver.create_subscription(Image, topic, on_output(topic), reliable)
-                     for topic in ("depth", "depth_uncertainty", "depth_lower", "depth_upper")]
-    subscriptions.append(driver.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 50))
+    outputs = [driver.create_subscription(Image, topic, on_output(topic), reliable)
+               for topic in ("depth", "depth_uncertainty", "depth_lower", "depth_upper")]
+    subscriptions = outputs + [driver.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 50)]
     executor = SingleThreadedExecutor()
     executor.add_node(driver)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
 
-    result: dict = {"scenarios": {}, "errors": []}
-    try:
+    def join(process, publishers) -> None:
+        """Until the node subscribed to every one of ``publishers`` and publishes every output."""
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and process.poll() is None:
-            matched = (all(p.get_subscription_count() > 0 for p in (image_pub, info_pub, pose_pub))
+            matched = (all(p.get_subscription_count() > 0 for p in publishers)
                        and all(s.get_publisher_count() > 0 for s in subscriptions))
             if matched:
                 break
@@ -272,85 +315,111 @@ def main(checkpoint: str, out_path: str) -> int:
         else:
             raise RuntimeError(f"the node did not join the graph (exit status {process.poll()})")
         time.sleep(0.3)  # let the new matches settle before the first message
-        result["startup_s"] = time.monotonic() - started
 
-        def header(stamp_ns, frame_id):
-            from std_msgs.msg import Header
-            h = Header(frame_id=frame_id)
-            h.stamp.sec, h.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-            return h
+    def header(stamp_ns, frame_id):
+        from std_msgs.msg import Header
+        h = Header(frame_id=frame_id)
+        h.stamp.sec, h.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        return h
 
-        def wait_for(stamp_ns, timeout):
-            end = time.monotonic() + timeout
-            while time.monotonic() < end:
-                with lock:
-                    if sum(r["stamp_ns"] == stamp_ns for r in received) >= 4:
-                        return True
-                time.sleep(0.002)
-            return False
+    def wait_for(stamp_ns, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with lock:
+                if sum(r["stamp_ns"] == stamp_ns for r in received) >= 4:
+                    return True
+            time.sleep(0.002)
+        return False
 
-        for scenario in scenarios():
-            begun = time.monotonic()
-            burst = None
-            for action in scenario.actions:
-                kind = action[0]
-                if kind == "camera_info":
-                    info = CameraInfo(width=action[1], height=action[2])
-                    info.header.frame_id = f"camera_{scenario.name}"
-                    info.k = [K[0], 0.0, K[2], 0.0, K[1], K[3], 0.0, 0.0, 1.0]
-                    info_pub.publish(info)
-                    time.sleep(0.1)  # camera_info and image are separate topics: keep their order
-                elif kind == "pose":
+    def play(scenario: Scenario) -> dict:
+        """Its actions, then {"diagnostics": a snapshot once the node settled, "seconds": ...}."""
+        begun = time.monotonic()
+        burst = None
+        for action in scenario.actions:
+            kind = action[0]
+            if kind == "camera_info":
+                info = CameraInfo(width=action[1], height=action[2])
+                info.header.frame_id = f"camera_{scenario.name}"
+                info.k = [K[0], 0.0, K[2], 0.0, K[1], K[3], 0.0, 0.0, 1.0]
+                info_pub.publish(info)
+                time.sleep(0.1)  # camera_info and image are separate topics: keep their order
+            elif kind in ("pose", "odom"):
+                if kind == "pose":
                     message = PoseStamped(header=header(action[1], "world"))
-                    message.pose.position.x, message.pose.position.y, message.pose.position.z = action[2]
-                    o = message.pose.orientation
-                    o.x, o.y, o.z, o.w = action[3]
-                    pose_pub.publish(message)
-                    time.sleep(0.005 if burst is None else 0.0)  # the pose first, then its image
-                elif kind == "image":
-                    spec = action[1]
-                    message = Image(header=header(spec.stamp_ns, spec.frame_id), height=HEIGHT, width=WIDTH,
-                                    encoding=spec.encoding, step=spec.step)
-                    message.data = spec.data
-                    image_pub.publish(message)
-                    if burst is not None:
-                        time.sleep(burst)
-                elif kind == "wait_output":
-                    if not wait_for(action[1], 10.0):
-                        result["errors"].append(f"{scenario.name}: no estimate for stamp {action[1]}")
-                elif kind == "sleep" and burst is None:
-                    time.sleep(action[1])
-                elif kind == "burst":
-                    burst = action[1]
-                elif kind == "wait_all":
-                    quiet_since = time.monotonic()
-                    last = len(received)
-                    while time.monotonic() - quiet_since < 1.0:
-                        time.sleep(0.05)
-                        with lock:
-                            if len(received) != last:
-                                last, quiet_since = len(received), time.monotonic()
-            time.sleep(0.3)
-            settled = time.time()
-            end = time.monotonic() + 5
-            snapshot = None
-            while time.monotonic() < end and snapshot is None:
-                time.sleep(0.05)
-                with lock:
-                    snapshot = next((d for s, d in diagnostics if s >= settled), None)
-            result["scenarios"][scenario.name] = {"diagnostics": snapshot, "seconds": time.monotonic() - begun}
+                    pose = message.pose
+                else:
+                    message = Odometry(header=header(action[1], "world"), child_frame_id=f"camera_{scenario.name}")
+                    pose = message.pose.pose
+                pose.position.x, pose.position.y, pose.position.z = action[2]
+                o = pose.orientation
+                o.x, o.y, o.z, o.w = action[3]
+                (pose_pub if kind == "pose" else odom_pub).publish(message)
+                time.sleep(0.005 if burst is None else 0.0)  # the pose first, then its image
+            elif kind == "image":
+                spec = action[1]
+                message = Image(header=header(spec.stamp_ns, spec.frame_id), height=HEIGHT, width=WIDTH,
+                                encoding=spec.encoding, step=spec.step)
+                message.data = spec.data
+                image_pub.publish(message)
+                if burst is not None:
+                    time.sleep(burst)
+            elif kind == "wait_output":
+                if not wait_for(action[1], 10.0):
+                    result["errors"].append(f"{scenario.name}: no estimate for stamp {action[1]}")
+            elif kind == "sleep" and burst is None:
+                time.sleep(action[1])
+            elif kind == "burst":
+                burst = action[1]
+            elif kind == "wait_all":
+                quiet_since = time.monotonic()
+                last = len(received)
+                while time.monotonic() - quiet_since < 1.0:
+                    time.sleep(0.05)
+                    with lock:
+                        if len(received) != last:
+                            last, quiet_since = len(received), time.monotonic()
+        time.sleep(0.3)
+        settled = time.time()
+        end = time.monotonic() + 5
+        snapshot = None
+        while time.monotonic() < end and snapshot is None:
+            time.sleep(0.05)
+            with lock:
+                snapshot = next((d for s, d, _ in diagnostics if s >= settled), None)
+        return {"diagnostics": snapshot, "seconds": time.monotonic() - begun}
+
+    result: dict = {"scenarios": {}, "errors": []}
+    odom_session: dict = {}
+    result["odom_session"] = odom_session
+    try:
+        join(process, (image_pub, info_pub, pose_pub))
+        result["startup_s"] = time.monotonic() - started
+        for scenario in scenarios():
+            result["scenarios"][scenario.name] = play(scenario)
+        result["node_returncode"], result["node_log"] = stop_node("main")
+
+        # The second session: the first node left the graph, then one with pose_type:=odom joins it.
+        odom_started = time.monotonic()
+        deadline = time.monotonic() + 10
+        while (image_pub.get_subscription_count() or any(s.get_publisher_count() for s in outputs)
+               or pose_pub.get_subscription_count()):
+            if time.monotonic() > deadline:
+                raise RuntimeError("the first node's subscriptions and publishers stay in the graph after it exited")
+            time.sleep(0.02)
+        with lock:
+            session[0] = "odom"
+        odom_process = start_node("odom", ODOM_NODE_PARAMETERS)
+        join(odom_process, (image_pub, info_pub, odom_pub))
+        odom_session["startup_s"] = time.monotonic() - odom_started
+        odom_session["subscribers"] = {"pose": pose_pub.get_subscription_count(), "odom": odom_pub.get_subscription_count()}
+        odom_session["scenario"] = play(odom_scenario())  # as result["scenarios"][name]
+        odom_session["returncode"], odom_session["node_log"] = stop_node("odom")
     except Exception as error:  # noqa: BLE001 - reported to the test
         result["errors"].append(f"{type(error).__name__}: {error}")
     finally:
-        process.send_signal(2)  # SIGINT: a clean shutdown
-        try:
-            result["node_returncode"] = process.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            result["node_returncode"] = "killed"
-        log.close()
-        with open(log_path) as f:
-            result["node_log"] = f.read()
+        for name, record, key in (("main", result, "node_returncode"), ("odom", odom_session, "returncode")):
+            if name in nodes:  # after an error
+                record[key], record["node_log"] = stop_node(name)
         result["bad_parameters"] = {}
         for name, run in bad_runs.items():
             output, _ = run.communicate(timeout=60)
@@ -360,8 +429,10 @@ def main(checkpoint: str, out_path: str) -> int:
         driver.destroy_node()
         rclpy.try_shutdown()
     with lock:
-        result["received"] = list(received)
-        result["diagnostics"] = list(diagnostics)
+        result["received"] = [r for r in received if r["session"] == "main"]
+        result["diagnostics"] = [(s, d) for s, d, tag in diagnostics if tag == "main"]
+        odom_session["received"] = [r for r in received if r["session"] == "odom"]
+        odom_session["diagnostics"] = [(s, d) for s, d, tag in diagnostics if tag == "odom"]
     result["total_s"] = time.monotonic() - started
     with open(out_path, "wb") as f:
         pickle.dump(result, f)

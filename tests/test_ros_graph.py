@@ -2,8 +2,9 @@
 namespace (``unshare -rn``, loopback only, its own ROS_DOMAIN_ID).
 
 One session (tests/ros_graph_driver.py) starts ``python -m m4depthu.ros`` once and plays every
-scenario; the tests compare what it published with ``Predictor.step`` on the same images,
-intrinsics and poses (bit for bit: both run with one CPU thread).
+scenario, then a second, short one with ``pose_type:=odom``; the tests compare what they published
+with ``Predictor.step`` on the same images, intrinsics and poses (bit for bit: both run with one CPU
+thread).
 """
 
 from __future__ import annotations
@@ -76,9 +77,10 @@ def predictor(checkpoint) -> Predictor:
     return Predictor.from_checkpoint(checkpoint, device="cpu", cpu_threads=1)
 
 
-def exact_pose(scenario: driver.Scenario, stamp_ns: int) -> np.ndarray:
-    """The pose message at the image's stamp, as the node reads it."""
-    action = next(a for a in scenario.actions if a[0] == "pose" and a[1] == stamp_ns)
+def exact_pose(scenario: driver.Scenario, stamp_ns: int, kind: str = "pose") -> np.ndarray:
+    """The pose message (``kind`` "pose": PoseStamped, "odom": Odometry) at the image's stamp, as the
+    node reads it."""
+    action = next(a for a in scenario.actions if a[0] == kind and a[1] == stamp_ns)
     return pose_from_position_quaternion(action[2], action[3], "test")
 
 
@@ -252,3 +254,24 @@ def test_a_bad_parameter_is_one_line_and_exit_status_2(session, parameter):
     lines = run["output"].strip().splitlines()
     assert run["returncode"] == 2, run["output"]
     assert len(lines) == 1 and f"{parameter}=" in lines[0] and "ERROR" in lines[0], run["output"]
+
+
+def test_pose_type_odom_reads_odometry_on_odom_and_ignores_pose(session):
+    odom = session["odom_session"]  # its own node, started with pose_type:=odom
+    s = driver.odom_scenario()
+    frames = [(spec, exact_pose(s, spec.stamp_ns, "odom")) for spec in s.images()]
+    expected = run_predictor(session["checkpoint"], frames)
+    assert stamps_published(odom, s) == sorted(expected)  # all but the trajectory's first frame
+    assert_equal_maps(odom, expected)  # depth, depth_uncertainty (and the bounds): the Odometry poses', bit for bit
+    assert {published(odom, stamp)["frame_id"] for stamp in expected} == {"camera_odom"}
+    # The PoseStamped messages on `pose` (same stamps, a three times faster trajectory) give other maps:
+    # the comparison above tells them apart, and the node has no subscription on `pose`.
+    other = run_predictor(session["checkpoint"], [(spec, exact_pose(s, spec.stamp_ns, "pose")) for spec in s.images()])
+    stamp = sorted(expected)[-1]
+    assert np.abs(published(odom, stamp)["depth"] - other[stamp].depth).max() > 1e-3
+    assert odom["subscribers"] == {"pose": 0, "odom": 1}
+    final = odom["scenario"]["diagnostics"]
+    assert int(final["poses_received"]) == len(s.images())  # the Odometry messages only
+    assert int(final["frames_estimated"]) == len(expected) and int(final["frames_skipped"]) == 0
+    assert "pose /odom (Odometry)" in odom["node_log"]
+    assert odom["returncode"] == 0 and "Traceback" not in odom["node_log"]
