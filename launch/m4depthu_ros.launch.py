@@ -16,10 +16,11 @@ which the ``ros`` extra's wheels do not provide: the tests do not run it.
 from __future__ import annotations
 
 import yaml
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 #: Node parameters: (default text, description). Defaults are the node's.
 PARAMETERS: dict[str, tuple[str, str]] = {
@@ -56,14 +57,16 @@ def _node(context, *args, **kwargs) -> list[Node]:
         if text:
             parameters[name] = text if name in TEXT_PARAMETERS else yaml.safe_load(text)
     remappings = [(topic, LaunchConfiguration(topic).perform(context)) for topic in TOPICS]
-    return [Node(
-        executable=LaunchConfiguration("executable").perform(context),
-        name=LaunchConfiguration("node_name").perform(context),
-        namespace=LaunchConfiguration("namespace").perform(context),
-        parameters=[parameters],
-        remappings=remappings,
-        output="screen",
-    )]
+    return [
+        Node(
+            executable=LaunchConfiguration("executable").perform(context),
+            name=LaunchConfiguration("node_name").perform(context),
+            namespace=LaunchConfiguration("namespace").perform(context),
+            parameters=[parameters],
+            remappings=remappings,
+            output="screen",
+        )
+    ]
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -73,8 +76,12 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("node_name", default_value="m4depthu", description="name of the node"),
         DeclareLaunchArgument("namespace", default_value="", description="namespace of the node"),
     ]
-    arguments += [DeclareLaunchArgument(name, default_value=default, description=description)
-                  for name, (default, description) in PARAMETERS.items()]
-    arguments += [DeclareLaunchArgument(topic, default_value=topic, description=description)
-                  for topic, description in TOPICS.items()]
+    arguments += [
+        DeclareLaunchArgument(name, default_value=default, description=description)
+        for name, (default, description) in PARAMETERS.items()
+    ]
+    arguments += [
+        DeclareLaunchArgument(topic, default_value=topic, description=description)
+        for topic, description in TOPICS.items()
+    ]
     return LaunchDescription([*arguments, OpaqueFunction(function=_node)])

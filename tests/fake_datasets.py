@@ -67,7 +67,9 @@ def write_fake_midair(
     return root
 
 
-def write_fake_kitti(root: str | Path, *, size: tuple[int, int] = (30, 90), sequences: int = 2, seed: int = 0) -> tuple[Path, Path]:
+def write_fake_kitti(
+    root: str | Path, *, size: tuple[int, int] = (30, 90), sequences: int = 2, seed: int = 0
+) -> tuple[Path, Path]:
     """Write a KITTI-format folder (raw colour + annotated depth) and one split CSV.
 
     Returns (root, split folder). Depth: uint16 = metres·256, ~30 % of the pixels valid.
@@ -91,8 +93,22 @@ def write_fake_kitti(root: str | Path, *, size: tuple[int, int] = (30, 90), sequ
             image_rel = f"2011_09_26/{drive}/image_02/data/{frame:010d}.png"
             cv2.imwrite(str(root / image_rel), _texture(rng, height, width))
             records.append(
-                dict(id=i, camera_l=image_rel, depth=depth_rel, qw=1.0, qx=0.0, qy=0.0, qz=0.0,
-                     tx=0.0, ty=0.0, tz=1.0 * (i > 0), fx=0.58, fy=1.92, cx=0.49, cy=0.46)
+                dict(
+                    id=i,
+                    camera_l=image_rel,
+                    depth=depth_rel,
+                    qw=1.0,
+                    qx=0.0,
+                    qy=0.0,
+                    qz=0.0,
+                    tx=0.0,
+                    ty=0.0,
+                    tz=1.0 * (i > 0),
+                    fx=0.58,
+                    fy=1.92,
+                    cx=0.49,
+                    cy=0.46,
+                )
             )
     split = root / "splits" / "test_data"
     split.mkdir(parents=True, exist_ok=True)
@@ -119,8 +135,9 @@ def write_fake_tartanair(root: str | Path, *, frames: int = 3, seed: int = 0) ->
         depth_rel = f"{rel}/depth_left/{number:06d}_left_depth.npy"
         cv2.imwrite(str(root / image_rel), image)
         np.save(root / depth_rel, rng.uniform(1, 50, size=(480, 640)).astype(np.float32))
-        records.append(dict(id=2 * i, camera_l=image_rel, depth=depth_rel, qw=1.0, qx=0.0, qy=0.0, qz=0.0,
-                            tx=0.0, ty=0.0, tz=0.5))
+        records.append(
+            dict(id=2 * i, camera_l=image_rel, depth=depth_rel, qw=1.0, qx=0.0, qy=0.0, qz=0.0, tx=0.0, ty=0.0, tz=0.5)
+        )
     split = root / "splits" / "gascola"
     split.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(records).to_csv(split / "traj_0000.csv", sep="\t", index=False, float_format="%.6f")
@@ -157,11 +174,13 @@ def write_fake_kitti_rmvd(
         (root / date).mkdir(parents=True, exist_ok=True)
         (root / date / "calib_imu_to_velo.txt").write_text("calib_time: fake\nR: 1 0 0 0 1 0 0 0 1\nT: 0 0 0\n")
         (root / date / "calib_velo_to_cam.txt").write_text(
-            "calib_time: fake\nR: 0 -1 0 0 0 -1 1 0 0\nT: 0 0 0\ndelta_f: 0 0\ndelta_c: 0 0\n")
+            "calib_time: fake\nR: 0 -1 0 0 0 -1 1 0 0\nT: 0 0 0\ndelta_f: 0 0\ndelta_c: 0 0\n"
+        )
         (root / date / "calib_cam_to_cam.txt").write_text(
             "calib_time: fake\ncorner_dist: 9.95\nR_rect_00: 1 0 0 0 1 0 0 0 1\n"
             f"S_rect_02: {width:.6e} {height:.6e}\n"
-            f"P_rect_02: 50 0 {width / 2} 0 0 50 {height / 2} 0 0 0 1 0\n")
+            f"P_rect_02: 50 0 {width / 2} 0 0 50 {height / 2} 0 0 0 1 0\n"
+        )
     for key in read_keyframes():
         if key.drive in skip_drives:
             continue

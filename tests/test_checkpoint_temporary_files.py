@@ -65,8 +65,14 @@ def test_a_start_cleans_its_folder_and_the_resumed_checkpoints_folder(tmp_path):
     mine, resumed = tmp_path / "new" / "checkpoints", tmp_path / "old" / "checkpoints"
     stale_mine, stale_resumed = _left_by_kills(mine), _left_by_kills(resumed)
     seen = _LockSeen(mine)
-    trainer = L.Trainer(max_steps=1, logger=False, enable_progress_bar=False, enable_model_summary=False,
-                        limit_val_batches=0, callbacks=[RunCheckpoint(dirpath=mine), seen])
+    trainer = L.Trainer(
+        max_steps=1,
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+        callbacks=[RunCheckpoint(dirpath=mine), seen],
+    )
     trainer.fit(BoringModel())
     assert seen.removed_during_training == []  # the live run's folder is locked: its own save is safe
     assert not set(stale_mine) & set(_names(mine)) and set(KEPT) <= set(_names(mine))

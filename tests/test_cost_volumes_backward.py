@@ -4,7 +4,6 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from m4depthu.model.fast_paths import fast_paths
 from m4depthu.geometry.parallax import virtual_camera
 from m4depthu.model import M4DepthU
 from m4depthu.model.cost_volumes import (
@@ -14,6 +13,7 @@ from m4depthu.model.cost_volumes import (
     parallax_sweeping_cost_volume,
     spatial_neighbourhood_cost_volume,
 )
+from m4depthu.model.fast_paths import fast_paths
 
 
 def _autograd_sncv(features, groups, search_range):
@@ -22,7 +22,9 @@ def _autograd_sncv(features, groups, search_range):
     return F.leaky_relu(pre, 0.1).reshape(batch, -1, height, width)
 
 
-@pytest.mark.parametrize("shape,groups,search_range", [((2, 4, 7, 9), 2, 3), ((1, 6, 3, 12), 3, 3), ((1, 2, 5, 5), 1, 1)])
+@pytest.mark.parametrize(
+    "shape,groups,search_range", [((2, 4, 7, 9), 2, 3), ((1, 6, 3, 12), 3, 3), ((1, 2, 5, 5), 1, 1)]
+)
 def test_sncv_backward_matches_autograd(shape, groups, search_range):
     torch.manual_seed(0)
     features = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
@@ -72,7 +74,9 @@ def test_pscv_correlation_backward_matches_autograd(channels, groups):
     for g, e in zip(got, expected):
         assert g.abs().max() > 0
         torch.testing.assert_close(g, e, rtol=1e-12, atol=1e-12)
-    assert torch.autograd.gradcheck(lambda a, b: _GroupCorrelation.apply(a, b, groups), (current[:1, :, :2, :3], sampled[:1, :, :, :2, :3]))
+    assert torch.autograd.gradcheck(
+        lambda a, b: _GroupCorrelation.apply(a, b, groups), (current[:1, :, :2, :3], sampled[:1, :, :, :2, :3])
+    )
 
 
 def test_pscv_uses_the_hand_written_backward_when_training():

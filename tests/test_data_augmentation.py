@@ -18,7 +18,7 @@ from m4depthu.data.augmentation import (
 )
 from m4depthu.data.base import AugmentationFlags
 from m4depthu.geometry.rotation import quaternion_to_rotation_matrix
-from m4depthu.geometry.warp import reprojection_flow, reproject
+from m4depthu.geometry.warp import reproject, reprojection_flow
 
 SIZE = 64
 
@@ -40,11 +40,13 @@ def _render(rotation_wc: np.ndarray, centre: np.ndarray, focal, principal):
     s = (offset - normal @ centre) / np.einsum("i,ihw->hw", normal, ray_world)
     point = centre[:, None, None] + s * ray_world
     a, b = point[0], point[1]
-    image = np.stack([
-        0.5 + 0.4 * np.sin(1.3 * a + 0.4 * b),
-        0.5 + 0.4 * np.sin(0.9 * b - 0.7 * a + 1.0),
-        0.5 + 0.3 * np.cos(0.6 * a + 1.1 * b),
-    ])
+    image = np.stack(
+        [
+            0.5 + 0.4 * np.sin(1.3 * a + 0.4 * b),
+            0.5 + 0.4 * np.sin(0.9 * b - 0.7 * a + 1.0),
+            0.5 + 0.3 * np.cos(0.6 * a + 1.1 * b),
+        ]
+    )
     return torch.tensor(image, dtype=torch.float32), torch.tensor(s[None], dtype=torch.float32)
 
 
@@ -133,8 +135,12 @@ def test_brightness_contrast_saturation_inversion_semantics():
     torch.testing.assert_close(bright, torch.full((1, 3, 2, 2), 1.15), atol=1e-5, rtol=0)  # no clipping
     contrast = color_jitter(image, AugmentationDraw(color=True, contrast=1.2))
     torch.testing.assert_close(contrast.mean((-2, -1)), image.mean((-2, -1)), atol=1e-5, rtol=0)  # per image & channel
-    torch.testing.assert_close(contrast - contrast.mean((-2, -1), keepdim=True),
-                               1.2 * (image - image.mean((-2, -1), keepdim=True)), atol=1e-5, rtol=0)
+    torch.testing.assert_close(
+        contrast - contrast.mean((-2, -1), keepdim=True),
+        1.2 * (image - image.mean((-2, -1), keepdim=True)),
+        atol=1e-5,
+        rtol=0,
+    )
     grey = color_jitter(image, AugmentationDraw(color=True, saturation=0.0))
     torch.testing.assert_close(grey, image.max(1, keepdim=True).values.expand_as(image), atol=1e-5, rtol=0)
     inverted = color_jitter(image, AugmentationDraw(color=True, invert=True))
@@ -151,8 +157,13 @@ def test_draws_follow_flags_and_ranges():
     for field in ("vertical_flip", "horizontal_flip", "transpose", "invert"):
         rate = np.mean([getattr(d, field) for d in draws])
         assert 0.4 < rate < 0.6, field
-    assert all(-0.2 <= d.brightness <= 0.2 and 0.75 <= d.contrast <= 1.25 and 0.75 <= d.saturation <= 1.25
-               and -0.4 <= d.hue <= 0.4 for d in draws)
+    assert all(
+        -0.2 <= d.brightness <= 0.2
+        and 0.75 <= d.contrast <= 1.25
+        and 0.75 <= d.saturation <= 1.25
+        and -0.4 <= d.hue <= 0.4
+        for d in draws
+    )
     assert not any(draw_augmentation(midair, rng, square=False).transpose for _ in range(50))
     a = draw_augmentation(midair, np.random.default_rng([3, 4]), square=True)
     b = draw_augmentation(midair, np.random.default_rng([3, 4]), square=True)

@@ -79,10 +79,19 @@ def _write(tmp_path, frame: pd.DataFrame, name="t.csv"):
 
 def _good():
     return pd.DataFrame(
-        dict(id=[0, 1], camera_l=["a", "b"], disp=["c", "d"], qw=[1.0, 0.6], qx=[0.0, 0.8], qy=[0.0, 0.0],
-             qz=[0.0, 0.0], tx=[0.0, 1.0], ty=[0.0, 2.0], tz=[0.0, 3.0])
+        dict(
+            id=[0, 1],
+            camera_l=["a", "b"],
+            disp=["c", "d"],
+            qw=[1.0, 0.6],
+            qx=[0.0, 0.8],
+            qy=[0.0, 0.0],
+            qz=[0.0, 0.0],
+            tx=[0.0, 1.0],
+            ty=[0.0, 2.0],
+            tz=[0.0, 3.0],
+        )
     )
-
 
 
 def test_missing_columns_are_named(tmp_path):

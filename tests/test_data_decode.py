@@ -38,7 +38,9 @@ def test_bilinear_matches_torch_half_pixel_no_antialias(size):
     assert ours.shape == size + (3,)
     np.testing.assert_allclose(ours, _torch_resize(image, size, "bilinear"), atol=2e-5)
     depth = rng.random((12, 18)).astype(np.float32) * 100
-    np.testing.assert_allclose(resize_bilinear(depth, size), _torch_resize(depth, size, "bilinear"), rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(
+        resize_bilinear(depth, size), _torch_resize(depth, size, "bilinear"), rtol=1e-5, atol=1e-4
+    )
 
 
 def test_bilinear_is_not_antialiased_nor_align_corners():
@@ -168,12 +170,12 @@ def corrupt_jpeg_scan(jpeg: bytes) -> bytes:
     one-bits, which no Huffman code is): SOI, headers and EOI intact, so only the decoder sees it."""
     data = bytearray(jpeg)
     sos = data.find(b"\xff\xda")
-    start, end = sos + 2 + int.from_bytes(data[sos + 2:sos + 4], "big"), len(data) - 2
+    start, end = sos + 2 + int.from_bytes(data[sos + 2 : sos + 4], "big"), len(data) - 2
     middle = (start + end) // 2
     while data[middle - 1] == 0xFF:  # not inside a stuffed pair or a marker
         middle += 1
     assert end - middle > 64, "scan data too short to corrupt in the middle"
-    data[middle:middle + 64] = b"\xff\x00" * 32
+    data[middle : middle + 64] = b"\xff\x00" * 32
     return bytes(data)
 
 
@@ -209,6 +211,9 @@ def test_training_frames_refuse_corrupt_jpegs_and_images_whose_depth_map_has_ano
     with pytest.raises(DecodeError, match=rf"{jpeg.name}: corrupt JPEG data"):
         source.load_frame(0, 2)
     cv2.imwrite(str(disparity), np.full((8, 12), 16.0, np.float16).view(np.uint16))  # 12x8 beside a 16x16 image
-    with pytest.raises(DecodeError, match=rf"{source.path(table['camera_l'].iloc[3]).name} is 16x16 .* its depth map "
-                                          rf".*{disparity.name} is 12x8"):
+    with pytest.raises(
+        DecodeError,
+        match=rf"{source.path(table['camera_l'].iloc[3]).name} is 16x16 .* its depth map "
+        rf".*{disparity.name} is 12x8",
+    ):
         source.load_frame(0, 3)

@@ -45,9 +45,13 @@ def test_general_motion_satisfies_convention():
 
     def mat(qq):
         w, x, y, z = qq
-        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
 
     body_to_cam = np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], dtype=float)  # (x,y,z)_body -> (y,z,x)
     world_point = rng.normal(size=3) * 10
@@ -72,10 +76,13 @@ def _make_root(tmp_path, sets):
 
 
 def test_cli_writes_train_test_split_like_the_shipped_one(tmp_path, capsys):
-    root = _make_root(tmp_path / "midair", {
-        ("Kite_training", "sunset"): [(1000 + i, 16 * (i + 2) + 3) for i in range(7)],
-        ("PLE_training", "fall"): [(4000, 100)],
-    })
+    root = _make_root(
+        tmp_path / "midair",
+        {
+            ("Kite_training", "sunset"): [(1000 + i, 16 * (i + 2) + 3) for i in range(7)],
+            ("PLE_training", "fall"): [(4000, 100)],
+        },
+    )
     out = tmp_path / "out"
     main(["--root", str(root), "--out", str(out)])
     assert "wrote 8" in capsys.readouterr().out
@@ -87,9 +94,7 @@ def test_cli_writes_train_test_split_like_the_shipped_one(tmp_path, capsys):
     assert train == ["traj_0001.csv", "traj_0002.csv", "traj_0004.csv", "traj_0005.csv"]
 
     table = pd.read_csv(out / "test_data/Kite_training/sunset/traj_0003.csv", sep="\t")
-    shipped = pd.read_csv(
-        "src/m4depthu/data/splits/midair/test_data/Kite_training/sunset/traj_0003.csv.xz", sep="\t"
-    )
+    shipped = pd.read_csv("src/m4depthu/data/splits/midair/test_data/Kite_training/sunset/traj_0003.csv.xz", sep="\t")
     assert list(table.columns) == list(COLUMNS) == list(shipped.columns)
     assert len(table) == (16 * 5 + 3 - 16) // 16  # floor((N_gt - 16) / 16)
     # same relative path scheme as the shipped CSV of the same trajectory
@@ -106,13 +111,18 @@ def test_cli_writes_train_test_split_like_the_shipped_one(tmp_path, capsys):
 
 
 def test_robustness_sets(tmp_path):
-    root = _make_root(tmp_path / "midair", {
-        ("Kite_test", "cloudy"): [(3000, 50), (3001, 70)],
-        ("PLE_test", "winter"): [(6000, 40)],
-    })
+    root = _make_root(
+        tmp_path / "midair",
+        {
+            ("Kite_test", "cloudy"): [(3000, 50), (3001, 70)],
+            ("PLE_test", "winter"): [(6000, 40)],
+        },
+    )
     files = generate_robustness_splits(root, tmp_path / "eval")
     assert sorted(p.relative_to(tmp_path / "eval").as_posix() for p in files) == [
-        "midair-cloudy/traj_0000.csv", "midair-cloudy/traj_0001.csv", "midair-winter/traj_0000.csv"
+        "midair-cloudy/traj_0000.csv",
+        "midair-cloudy/traj_0001.csv",
+        "midair-winter/traj_0000.csv",
     ]
     table = pd.read_csv(files[0], sep="\t")
     assert table["camera_l"].iloc[0] == "Kite_test/cloudy/color_left/trajectory_3000/000004.JPEG"

@@ -22,8 +22,16 @@ KWARGS = dict(seed=0, resolution=64, trajectories_per_climate=2, duration_s=1.5,
 @pytest.fixture(scope="module")
 def window(tmp_path_factory):
     root = tmp_path_factory.mktemp("synthetic")
-    dm = M4DepthDataModule(kind="midair", root=root, train_split=root / "splits/train_data", val_split=None,
-                           test_split=root / "splits/test_data", image_size=(64, 64), augment=False, synthetic=KWARGS)
+    dm = M4DepthDataModule(
+        kind="midair",
+        root=root,
+        train_split=root / "splits/train_data",
+        val_split=None,
+        test_split=root / "splits/test_data",
+        image_size=(64, 64),
+        augment=False,
+        synthetic=KWARGS,
+    )
     dm.setup("fit")
     dm.setup("test")
     assert len(dm.test_dataset) > 0 and dm.test_dataset[0]["new_traj"].tolist() == [True]
@@ -35,8 +43,14 @@ def _error(sample, rotation=None, translation=None) -> float:
     for t in range(1, sample["image"].shape[0]):
         rot = sample["rotation"][t : t + 1] if rotation is None else rotation
         trans = sample["translation"][t : t + 1] if translation is None else translation
-        warped = reproject(sample["image"][t - 1 : t], sample["depth"][t : t + 1], rot, trans,
-                           sample["focal"][None], sample["principal"][None])
+        warped = reproject(
+            sample["image"][t - 1 : t],
+            sample["depth"][t : t + 1],
+            rot,
+            trans,
+            sample["focal"][None],
+            sample["principal"][None],
+        )
         errors.append((warped - sample["image"][t : t + 1]).abs().mean(1)[0, 8:-8, 8:-8].median())
     return float(torch.stack(errors).mean())
 
@@ -45,9 +59,16 @@ def test_batch_is_finite_and_sky_is_far(window):
     assert torch.isfinite(window["depth"]).all() and float(window["depth"].min()) > 0
 
 
-@pytest.mark.parametrize("draw", [AugmentationDraw(), AugmentationDraw(vertical_flip=True),
-                                  AugmentationDraw(horizontal_flip=True), AugmentationDraw(transpose=True),
-                                  AugmentationDraw(vertical_flip=True, horizontal_flip=True, transpose=True)])
+@pytest.mark.parametrize(
+    "draw",
+    [
+        AugmentationDraw(),
+        AugmentationDraw(vertical_flip=True),
+        AugmentationDraw(horizontal_flip=True),
+        AugmentationDraw(transpose=True),
+        AugmentationDraw(vertical_flip=True, horizontal_flip=True, transpose=True),
+    ],
+)
 def test_gt_motion_explains_the_images(window, draw):
     sample = apply_augmentation(window, draw)
     good = _error(sample)

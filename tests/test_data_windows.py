@@ -24,8 +24,19 @@ class StubSource(FrameSource):
         self.split = "stub"
         self.trajectories = []
         for t, n in enumerate(lengths):
-            table = pd.DataFrame(dict(id=ids[t] if ids else np.arange(n), camera_l=["x"] * n, qw=1.0, qx=0.0,
-                                      qy=0.0, qz=0.0, tx=np.arange(n) + 100.0 * t, ty=0.0, tz=1.0))
+            table = pd.DataFrame(
+                dict(
+                    id=ids[t] if ids else np.arange(n),
+                    camera_l=["x"] * n,
+                    qw=1.0,
+                    qx=0.0,
+                    qy=0.0,
+                    qz=0.0,
+                    tx=np.arange(n) + 100.0 * t,
+                    ty=0.0,
+                    tz=1.0,
+                )
+            )
             self.trajectories.append(Trajectory(csv_path=f"traj{t}.csv", table=table))
         self._motion = [self._motion_arrays(t) for t in self.trajectories]
 
@@ -138,8 +149,19 @@ def test_streaming_order_and_new_traj_from_ids():
     assert len(ds) == 11
     items = [ds[i] for i in range(len(ds))]
     assert all(it["image"].shape == (1, 3, 6, 6) for it in items)
-    assert [bool(it["new_traj"][0]) for it in items] == [True, False, False, True, False, False, False,
-                                                           True, False, False, False]
+    assert [bool(it["new_traj"][0]) for it in items] == [
+        True,
+        False,
+        False,
+        True,
+        False,
+        False,
+        False,
+        True,
+        False,
+        False,
+        False,
+    ]
     assert [int(it["depth"][0, 0, 0, 0]) for it in items] == [0, 1, 2] + [1000 + r for r in range(8)]
     assert items[4]["sample_id"] == "traj1.csv:1"
 

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 import torch
-from reference.golden import golden, nchw, to_nhwc
 
 from m4depthu import geometry as G
 from m4depthu.model.cost_volumes import parallax_sweeping_cost_volume, spatial_neighbourhood_cost_volume
 from m4depthu.model.dinl import domain_invariant_normalize
 from m4depthu.model.feature_groups import normalize_feature_groups
+from reference.golden import golden, nchw, to_nhwc
 
 REL = dict(rtol=1e-5, atol=1e-6)
 
@@ -47,14 +47,20 @@ def test_depth_to_parallax(g, motion):
     np.testing.assert_allclose(to_nhwc(para), g["d2p_para"], rtol=1e-5, atol=1e-7)
 
 
-@pytest.mark.parametrize("mode,prefix,unc_key", [("relative", "p2d_rel", "rel_u"), ("probabilistic", "p2d_inv", "sigma")])
+@pytest.mark.parametrize(
+    "mode,prefix,unc_key", [("relative", "p2d_rel", "rel_u"), ("probabilistic", "p2d_inv", "sigma")]
+)
 def test_parallax_to_depth(g, motion, mode, prefix, unc_key):
     out = G.parallax_to_depth(nchw(g["d2p_para"]), nchw(g[unc_key]), *motion, mode=mode)
     for name in ("depth", "rel_uncertainty_depth", "uncertainty_depth", "accuracy_depth"):
-        np.testing.assert_allclose(to_nhwc(getattr(out, name)), g[f"{prefix}_{name}"], rtol=2e-5, atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(
+            to_nhwc(getattr(out, name)), g[f"{prefix}_{name}"], rtol=2e-5, atol=1e-6, err_msg=name
+        )
 
 
-@pytest.mark.parametrize("mode,prefix,unc_key", [("relative", "pd2p_rel", "rel_u"), ("probabilistic", "pd2p_prob", "sigma")])
+@pytest.mark.parametrize(
+    "mode,prefix,unc_key", [("relative", "pd2p_rel", "rel_u"), ("probabilistic", "pd2p_prob", "sigma")]
+)
 def test_previous_depth_to_parallax(g, motion, mode, prefix, unc_key):
     rot, trans, f, c = motion
     out = G.previous_depth_to_parallax(nchw(g["depth"]), nchw(g[unc_key]), trans, f, c, mode=mode)
@@ -161,7 +167,9 @@ def test_quaternion_algebra_round_trip():
     back = G.rotation_matrix_to_quaternion(r)
     torch.testing.assert_close(back, torch.where(q[:, :1] < 0, -q, q))
     q2 = torch.nn.functional.normalize(torch.randn(64, 4, dtype=torch.float64), dim=-1)
-    torch.testing.assert_close(G.quaternion_to_rotation_matrix(G.quaternion_multiply(q, q2)), r @ G.quaternion_to_rotation_matrix(q2))
+    torch.testing.assert_close(
+        G.quaternion_to_rotation_matrix(G.quaternion_multiply(q, q2)), r @ G.quaternion_to_rotation_matrix(q2)
+    )
     v = torch.randn(64, 3, dtype=torch.float64)
     torch.testing.assert_close(G.quaternion_rotate(G.quaternion_conjugate(q), G.quaternion_rotate(q, v)), v)
 

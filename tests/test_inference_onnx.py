@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from tests import helpers
 from m4depthu.model.checkpoint import save_network
+from tests import helpers
 
 onnx = pytest.importorskip("onnx")
 pytest.importorskip("onnxruntime")
@@ -28,7 +28,21 @@ def exported(tmp_path_factory):
     net = helpers.tiny_net()
     folder = tmp_path_factory.mktemp("onnx")
     save_network(net, folder / "net.ckpt")
-    assert main(["--ckpt", str(folder / "net.ckpt"), "--out", str(folder / "step.onnx"), "--height", str(HEIGHT), "--width", str(WIDTH)]) == 0
+    assert (
+        main(
+            [
+                "--ckpt",
+                str(folder / "net.ckpt"),
+                "--out",
+                str(folder / "step.onnx"),
+                "--height",
+                str(HEIGHT),
+                "--width",
+                str(WIDTH),
+            ]
+        )
+        == 0
+    )
     return net, folder / "step.onnx"
 
 
@@ -92,9 +106,13 @@ def test_onnx_streamer_follows_the_stream_contract(exported):
     rng = np.random.default_rng(1)
     camera = {"focal": torch.tensor([[32.0, 32.0]]), "principal": torch.tensor([[32.0, 32.0]])}
     for t, new in enumerate([False, False, False, True, False]):  # the first frame starts one without being told
-        frame = {"image": torch.from_numpy(rng.random((1, 3, HEIGHT, WIDTH), dtype=np.float32)),
-                 "rotation": torch.tensor([[1.0, 0, 0, 0]]), "translation": torch.tensor([[0.0, 0.0, 0.5]]),
-                 "new_traj": torch.tensor([new]), **camera}
+        frame = {
+            "image": torch.from_numpy(rng.random((1, 3, HEIGHT, WIDTH), dtype=np.float32)),
+            "rotation": torch.tensor([[1.0, 0, 0, 0]]),
+            "translation": torch.tensor([[0.0, 0.0, 0.5]]),
+            "new_traj": torch.tensor([new]),
+            **camera,
+        }
         ort, ort_new = streamer.step_frame(frame)
         with torch.no_grad():
             ref, ref_new = stream.step(frame)
@@ -117,15 +135,21 @@ def test_a_calibrated_checkpoint_exports_calibrated_uncertainties(exported, tmp_
     assert main(["--ckpt", str(calibrated), "--out", str(out), "--height", str(HEIGHT), "--width", str(WIDTH)]) == 0
     meta = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
     assert json.loads(meta["uncertainty_calibration"])["log_factors"] == [-2.0, -1.0]
-    assert json.loads({p.key: p.value for p in onnx.load(str(raw_path)).metadata_props}["uncertainty_calibration"]) is None
+    assert (
+        json.loads({p.key: p.value for p in onnx.load(str(raw_path)).metadata_props}["uncertainty_calibration"]) is None
+    )
     diff = compare_with_pytorch(load_network(calibrated), out, frames=3)
     assert diff["uncertainty_per_step"] < 1e-3
     # and it is not the raw graph: its uncertainties differ from the raw network's
     raw = OnnxStreamer(raw_path)
     cal = OnnxStreamer(out)
-    frame = dict(image=np.random.default_rng(0).random((1, 3, HEIGHT, WIDTH), dtype=np.float32),
-                 rotation=np.array([[1.0, 0, 0, 0]], np.float32), translation=np.array([[0, 0, 0.5]], np.float32),
-                 focal=np.array([[32.0, 32.0]], np.float32), principal=np.array([[32.0, 32.0]], np.float32))
+    frame = dict(
+        image=np.random.default_rng(0).random((1, 3, HEIGHT, WIDTH), dtype=np.float32),
+        rotation=np.array([[1.0, 0, 0, 0]], np.float32),
+        translation=np.array([[0, 0, 0.5]], np.float32),
+        focal=np.array([[32.0, 32.0]], np.float32),
+        principal=np.array([[32.0, 32.0]], np.float32),
+    )
     for streamer in (raw, cal):
         streamer.step(**frame)
     a, b = raw.step(**frame), cal.step(**frame)

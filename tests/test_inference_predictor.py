@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from tests import helpers
 from m4depthu.geometry import resize_bilinear, resize_nearest, rotation_matrix_to_quaternion
 from m4depthu.inference import Predictor
 from m4depthu.inference.poses import make_pose, quaternion_to_matrix
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import CheckpointError, save_network
+from tests import helpers
 
 SIZE = (64, 64)
 
@@ -28,7 +28,10 @@ def frames(count: int, height: int, width: int) -> list[np.ndarray]:
     y, x = np.mgrid[:height, :width].astype(np.float64)
     out = []
     for t in range(count):
-        channels = [127 + 110 * np.sin(0.15 * (x + 2 * t) * (1 + 0.2 * c) + 0.09 * y) * np.cos(0.07 * y - 0.5 * c) for c in range(3)]
+        channels = [
+            127 + 110 * np.sin(0.15 * (x + 2 * t) * (1 + 0.2 * c) + 0.09 * y) * np.cos(0.07 * y - 0.5 * c)
+            for c in range(3)
+        ]
         out.append(np.round(np.stack(channels, -1)).astype(np.uint8))
     return out
 
@@ -79,8 +82,12 @@ def test_predictor_equals_the_evaluation_path():
         assert result.depth.shape == (96, 128) and result.depth.dtype == np.float32
         back = resize_nearest(expected[t]["depth"], (96, 128))[0, 0].numpy()
         np.testing.assert_array_equal(result.depth, back)
-        np.testing.assert_array_equal(result.rel_uncertainty, resize_nearest(expected[t]["rel_uncertainty_depth"], (96, 128))[0, 0].numpy())
-        np.testing.assert_array_equal(result.uncertainty, resize_nearest(expected[t]["uncertainty_depth"], (96, 128))[0, 0].numpy())
+        np.testing.assert_array_equal(
+            result.rel_uncertainty, resize_nearest(expected[t]["rel_uncertainty_depth"], (96, 128))[0, 0].numpy()
+        )
+        np.testing.assert_array_equal(
+            result.uncertainty, resize_nearest(expected[t]["uncertainty_depth"], (96, 128))[0, 0].numpy()
+        )
 
 
 def test_relative_motion_input_equals_pose_input():
@@ -318,11 +325,15 @@ def test_predictions_carry_the_error_models_interval_and_apply_a_stored_calibrat
     np.testing.assert_allclose(result.depth_lower, lower[0, 0].numpy(), rtol=1e-6)
     np.testing.assert_allclose(result.depth_upper, upper[0, 0].numpy(), rtol=1e-6)
     finite = np.isfinite(result.depth_upper)
-    assert np.all(result.depth_lower <= result.depth + 1e-4) and np.all(result.depth_upper[finite] >= result.depth[finite] - 1e-4)
+    assert np.all(result.depth_lower <= result.depth + 1e-4) and np.all(
+        result.depth_upper[finite] >= result.depth[finite] - 1e-4
+    )
     # a checkpoint copy with a calibration: same depth, intervals scaled by the stored factor
     source = tmp_path / "net.ckpt"
     save_network(net, source)
-    calibrated = write_calibrated_checkpoint(source, tmp_path / "net.calibrated.ckpt", UncertaintyCalibration.single_scale(mode, 0.1))
+    calibrated = write_calibrated_checkpoint(
+        source, tmp_path / "net.calibrated.ckpt", UncertaintyCalibration.single_scale(mode, 0.1)
+    )
     narrow = Predictor.from_checkpoint(calibrated, input_size=SIZE, interval_coverage=0.68)
     assert narrow.calibrated and not predictor.calibrated
     again = [narrow.step(image, intrinsics, pose=pose) for image, pose in zip(images, poses)][2]

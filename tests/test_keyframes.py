@@ -27,4 +27,6 @@ def test_keyframes_by_stride_count_frames_with_a_pose():
     centres = np.zeros((8, 3))
     # frames with a pose: 1, 2, 4, 5, 6, 7 -> every 2nd of them: 1, 4, 6; min_baseline is ignored
     np.testing.assert_array_equal(np.flatnonzero(select_keyframes(centres, has_pose, 100.0, frame_stride=2)), [1, 4, 6])
-    np.testing.assert_array_equal(np.flatnonzero(select_keyframes(centres, has_pose, frame_stride=1)), [1, 2, 4, 5, 6, 7])
+    np.testing.assert_array_equal(
+        np.flatnonzero(select_keyframes(centres, has_pose, frame_stride=1)), [1, 2, 4, 5, 6, 7]
+    )

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 import torch
-from reference.golden import golden
-from reference.inputs import golden_inputs, golden_weights
 
 from m4depthu.losses import ProbabilisticDepthLoss, RelativeParallaxLoss, level_weight
 from m4depthu.model import M4DepthU
 from m4depthu.model.reference_weights import load_reference_weights
+from reference.golden import golden
+from reference.inputs import golden_inputs, golden_weights
 
 LOSSES = {"relative": RelativeParallaxLoss, "probabilistic": ProbabilisticDepthLoss}
 # golden key -> parameter name (TF kernel layout (kh, kw, C_in, C_out) = ours.permute(2, 3, 1, 0))
@@ -30,7 +30,9 @@ def run(request):
     model = M4DepthU(uncertainty_mode=mode)
     load_reference_weights(model, golden_weights())
     batch = golden_inputs()
-    outputs = model(batch["image"], batch["rotation"], batch["translation"], batch["focal"], batch["principal"], batch["new_traj"])
+    outputs = model(
+        batch["image"], batch["rotation"], batch["translation"], batch["focal"], batch["principal"], batch["new_traj"]
+    )
     losses = LOSSES[mode](beta=0.05)(outputs, batch)
     losses["loss"].backward()
     grads = {name: p.grad.clone() for name, p in model.named_parameters()}
@@ -41,7 +43,11 @@ def run(request):
 def test_loss_values(run):
     mode, losses, _ = run
     ref = golden(f"model_golden_{mode}")
-    for ours, key in (("loss", "loss_total"), ("depth_loss", "loss_depth_term"), ("uncertainty_loss", "loss_uncert_term")):
+    for ours, key in (
+        ("loss", "loss_total"),
+        ("depth_loss", "loss_depth_term"),
+        ("uncertainty_loss", "loss_uncert_term"),
+    ):
         np.testing.assert_allclose(losses[ours].item(), ref[key], rtol=2e-4, err_msg=key)
 
 

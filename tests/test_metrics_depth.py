@@ -39,9 +39,7 @@ def test_known_values_single_image():
     exp_rmse = ((y - e) ** 2).mean().sqrt()
     exp_rmselog = ((torch.log(y + eps) - torch.log(e + eps)) ** 2).mean().sqrt()
     ratio = torch.maximum(y / e, e / y)
-    exp = [exp_absrel, exp_sqrel, exp_rmse, exp_rmselog] + [
-        (ratio < 1.25**k).double().mean() for k in (1, 2, 3)
-    ]
+    exp = [exp_absrel, exp_sqrel, exp_rmse, exp_rmselog] + [(ratio < 1.25**k).double().mean() for k in (1, 2, 3)]
     torch.testing.assert_close(out_vals[0], torch.stack(exp), rtol=1e-12, atol=1e-12)
     assert n[0].tolist() == [3.0] * 7
 

@@ -1,12 +1,11 @@
 """Metrics vs. the TensorFlow reference's golden values (golden/README.md, evaluation.md §1-3)."""
 
-
 import numpy as np
 import pytest
 import torch
 
-from reference.golden import GOLDEN_DIR
 from m4depthu.metrics import EigenDepthMetrics, SparsificationAuSE
+from reference.golden import GOLDEN_DIR
 
 GOLDEN = GOLDEN_DIR / "geometry_golden.npz"
 
@@ -23,9 +22,7 @@ def golden():
     return d, g, e, unc, valid
 
 
-@pytest.mark.parametrize(
-    "name", ["AbsRel", "SqRel", "RMSE", "RMSE_log", "Delta1", "Delta2", "Delta3"]
-)
+@pytest.mark.parametrize("name", ["AbsRel", "SqRel", "RMSE", "RMSE_log", "Delta1", "Delta2", "Delta3"])
 def test_eigen_matches_golden(golden, name):
     d, g, e, _, valid = golden
     m = EigenDepthMetrics()

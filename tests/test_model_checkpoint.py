@@ -3,11 +3,16 @@
 import numpy as np
 import pytest
 import torch
-from reference.inputs import golden_weights
 
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import CheckpointError, load_network, save_network
-from m4depthu.model.reference_weights import ReferenceWeightsError, load_reference_weights, reference_key_map, reference_keys
+from m4depthu.model.reference_weights import (
+    ReferenceWeightsError,
+    load_reference_weights,
+    reference_key_map,
+    reference_keys,
+)
+from reference.inputs import golden_weights
 
 
 def test_key_map_covers_the_reference_checkpoint_exactly():
@@ -71,7 +76,9 @@ def test_tensorflow_conversion_with_a_stand_in_reader(tmp_path, monkeypatch):
     weights = golden_weights()
     variables = {
         **weights,
-        "encoder/conv_layers_s1/0/kernel/.OPTIMIZER_SLOT/optimizer/m/.ATTRIBUTES/VARIABLE_VALUE": np.zeros((3, 3, 3, 16)),
+        "encoder/conv_layers_s1/0/kernel/.OPTIMIZER_SLOT/optimizer/m/.ATTRIBUTES/VARIABLE_VALUE": np.zeros(
+            (3, 3, 3, 16)
+        ),
         "save_counter/.ATTRIBUTES/VARIABLE_VALUE": np.zeros(()),
         "d_estimator/levels/0/prev_f/.ATTRIBUTES/VARIABLE_VALUE": np.zeros((1, 192, 192, 16)),
     }
@@ -83,7 +90,9 @@ def test_tensorflow_conversion_with_a_stand_in_reader(tmp_path, monkeypatch):
         def get_tensor(self, key):
             return variables[key]
 
-    fake_tf = types.SimpleNamespace(train=types.SimpleNamespace(latest_checkpoint=lambda d: d + "/ckpt-1", load_checkpoint=lambda p: Reader()))
+    fake_tf = types.SimpleNamespace(
+        train=types.SimpleNamespace(latest_checkpoint=lambda d: d + "/ckpt-1", load_checkpoint=lambda p: Reader())
+    )
     monkeypatch.setitem(sys.modules, "tensorflow", fake_tf)
     from m4depthu.model import convert_tf_checkpoint
 

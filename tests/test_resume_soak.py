@@ -8,6 +8,7 @@ import random
 from pathlib import Path
 
 import pytest
+
 from m4depthu import result_files
 from tests.resume_kill import assert_same, kill_at, run_folder, tiny_train, training_state
 
@@ -26,14 +27,18 @@ def test_a_run_killed_three_times_ends_as_the_uninterrupted_run(tmp_path):
     whole = tiny_train(tmp_path / "a", "whole")
     kills = _kills()
     for number, (step, where) in enumerate(kills):
-        assert tiny_train(tmp_path / "b", f"segment{number}", "ckpt_path=auto", callbacks=kill_at(step, where)) is None, (step, where)
+        assert (
+            tiny_train(tmp_path / "b", f"segment{number}", "ckpt_path=auto", callbacks=kill_at(step, where)) is None
+        ), (step, where)
         folder = run_folder(tmp_path / "b", f"segment{number}") / "checkpoints"
         if (folder / "last.ckpt").is_file():  # what a kill during its next save would leave: removed on resume
             result_files.temporary_path(folder / "last.ckpt").write_bytes(b"half a checkpoint")
     resumed = tiny_train(tmp_path / "b", "final", "ckpt_path=auto")
 
     final = run_folder(tmp_path / "b", "final") / "checkpoints" / "last.ckpt"
-    assert_same(training_state(final), training_state(run_folder(tmp_path / "a", "whole") / "checkpoints" / "last.ckpt"))
+    assert_same(
+        training_state(final), training_state(run_folder(tmp_path / "a", "whole") / "checkpoints" / "last.ckpt")
+    )
     assert training_state(final)["global_step"] == 12
     assert Path(resumed.best_checkpoint).name == Path(whole.best_checkpoint).name, kills
     assert resumed.best_score == whole.best_score

@@ -18,15 +18,25 @@ def message(pixels: np.ndarray, encoding: str, padding: int = 0, big_endian: boo
     rows = np.ascontiguousarray(pixels).reshape(pixels.shape[0], -1)
     raw = rows.view(np.uint8) if not big_endian else rows.astype(rows.dtype.newbyteorder(">")).view(np.uint8)
     raw = np.concatenate([raw, np.full((raw.shape[0], padding), 255, np.uint8)], 1)
-    return SimpleNamespace(encoding=encoding, height=pixels.shape[0], width=pixels.shape[1], step=raw.shape[1],
-                           is_bigendian=int(big_endian), data=raw.tobytes())
+    return SimpleNamespace(
+        encoding=encoding,
+        height=pixels.shape[0],
+        width=pixels.shape[1],
+        step=raw.shape[1],
+        is_bigendian=int(big_endian),
+        data=raw.tobytes(),
+    )
 
 
-@pytest.mark.parametrize("encoding, pixels", [
-    ("rgb8", RGB), ("bgr8", RGB[:, :, ::-1]),
-    ("rgba8", np.concatenate([RGB, np.full((2, 3, 1), 9, np.uint8)], 2)),
-    ("bgra8", np.concatenate([RGB[:, :, ::-1], np.full((2, 3, 1), 9, np.uint8)], 2)),
-])
+@pytest.mark.parametrize(
+    "encoding, pixels",
+    [
+        ("rgb8", RGB),
+        ("bgr8", RGB[:, :, ::-1]),
+        ("rgba8", np.concatenate([RGB, np.full((2, 3, 1), 9, np.uint8)], 2)),
+        ("bgra8", np.concatenate([RGB[:, :, ::-1], np.full((2, 3, 1), 9, np.uint8)], 2)),
+    ],
+)
 def test_colour_encodings_give_rgb(encoding, pixels):
     for padding in (0, 5):  # rows padded beyond width * channels (step)
         out = image_to_rgb(message(pixels, encoding, padding))
@@ -45,13 +55,16 @@ def test_mono_16_bit_and_float_encodings():
     np.testing.assert_array_equal(image_to_rgb(message(floats, "32FC3")), floats)
 
 
-@pytest.mark.parametrize("change, cause", [
-    (dict(encoding="yuv422"), "unsupported_encoding"),
-    (dict(encoding="16UC1"), "unsupported_encoding"),
-    (dict(step=8), "bad_image"),  # shorter than a row of 3 rgb8 pixels
-    (dict(data=b"\x00" * 10), "bad_image"),
-    (dict(height=0), "bad_image"),
-])
+@pytest.mark.parametrize(
+    "change, cause",
+    [
+        (dict(encoding="yuv422"), "unsupported_encoding"),
+        (dict(encoding="16UC1"), "unsupported_encoding"),
+        (dict(step=8), "bad_image"),  # shorter than a row of 3 rgb8 pixels
+        (dict(data=b"\x00" * 10), "bad_image"),
+        (dict(height=0), "bad_image"),
+    ],
+)
 def test_unusable_images_name_their_cause(change, cause):
     bad = message(RGB, "rgb8")
     for key, value in change.items():
@@ -93,8 +106,11 @@ def test_camera_info_intrinsics_and_mismatches():
 def pose_message(position, quaternion, sec=5, nanosec=250_000_000):
     p = SimpleNamespace(x=position[0], y=position[1], z=position[2])
     q = SimpleNamespace(x=quaternion[0], y=quaternion[1], z=quaternion[2], w=quaternion[3])
-    return SimpleNamespace(x=None, header=SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec)),
-                           pose=SimpleNamespace(position=p, orientation=q))
+    return SimpleNamespace(
+        x=None,
+        header=SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec)),
+        pose=SimpleNamespace(position=p, orientation=q),
+    )
 
 
 def test_pose_and_odometry_messages_give_world_from_camera():
@@ -105,6 +121,10 @@ def test_pose_and_odometry_messages_give_world_from_camera():
     np.testing.assert_allclose(pose, [[0, -1, 0, 1], [1, 0, 0, 2], [0, 0, 1, 3], [0, 0, 0, 1]], atol=1e-12)
     odometry = SimpleNamespace(header=stamped.header, pose=SimpleNamespace(pose=stamped.pose))  # pose.pose
     np.testing.assert_array_equal(pose_from_message(odometry, "odom")[1], pose)
-    for position, quaternion in [((np.nan, 0, 0), (0, 0, 0, 1)), ((0, 0, 0), (0, 0, 0.3, 1.0)), ((0, 0, 0), (0, 0, 0, np.inf))]:
+    for position, quaternion in [
+        ((np.nan, 0, 0), (0, 0, 0, 1)),
+        ((0, 0, 0), (0, 0, 0.3, 1.0)),
+        ((0, 0, 0), (0, 0, 0, np.inf)),
+    ]:
         with pytest.raises(PoseAssociationError):
             pose_from_message(pose_message(position, quaternion), "pose")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
 import h5py
 import numpy as np
+import pytest
 
 from m4depthu.data.synthetic import generate_synthetic_midair
 
@@ -14,14 +14,18 @@ SMALL = dict(resolution=32, trajectories_per_climate=1, duration_s=0.5, climates
 
 
 def _files(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
-            if p.is_file() and p.suffix in (".JPEG", ".PNG")}
+    return {
+        str(p.relative_to(root)): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.suffix in (".JPEG", ".PNG")
+    }
 
 
 def _gt(root: Path) -> np.ndarray:
     with h5py.File(root / "PLE_training" / "fall" / "sensor_records.hdf5", "r") as f:
-        return np.concatenate([f["trajectory_4000/groundtruth/position"][()],
-                               f["trajectory_4000/groundtruth/attitude"][()]], axis=1)
+        return np.concatenate(
+            [f["trajectory_4000/groundtruth/position"][()], f["trajectory_4000/groundtruth/attitude"][()]], axis=1
+        )
 
 
 def test_same_seed_same_bytes_different_seed_different(tmp_path: Path) -> None:

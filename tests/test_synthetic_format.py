@@ -10,8 +10,16 @@ import h5py
 import numpy as np
 import pytest
 
-from m4depthu.data.synthetic import (CLIMATES, MARKER_NAME, SKY_DEPTH_M, decode_disparity, encode_disparity,
-                                     generate_synthetic_midair, render, trajectory_scene)
+from m4depthu.data.synthetic import (
+    CLIMATES,
+    MARKER_NAME,
+    SKY_DEPTH_M,
+    decode_disparity,
+    encode_disparity,
+    generate_synthetic_midair,
+    render,
+    trajectory_scene,
+)
 from m4depthu.data.synthetic import generate as gen_module
 
 RES = 64
@@ -85,10 +93,9 @@ def test_sky_is_far_finite_never_zero_disparity() -> None:
 
 def test_every_frame_has_sky_or_finite_depth_and_no_crash(dataset: Path) -> None:
     folder = dataset / "Kite_training" / "sunny" / "stereo_disparity" / "trajectory_0001"
-    depths = np.stack([decode_disparity(cv2.imread(str(p), cv2.IMREAD_UNCHANGED))
-                       for p in sorted(folder.iterdir())])
+    depths = np.stack([decode_disparity(cv2.imread(str(p), cv2.IMREAD_UNCHANGED)) for p in sorted(folder.iterdir())])
     assert np.isfinite(depths).all()
-    assert depths.min() > 0.5          # the camera never touches anything
+    assert depths.min() > 0.5  # the camera never touches anything
     assert (depths < 200).mean() > 0.3  # mostly scene, not only sky
     assert np.isclose(depths, SKY_DEPTH_M, rtol=1e-3).mean() > 0.01  # some sky
 
@@ -104,17 +111,20 @@ def test_marker_skip_interrupt_and_parameter_change(tmp_path: Path, monkeypatch)
     # Same parameters: nothing is redone.
     def boom(*a, **k):
         raise AssertionError("should not render")
+
     monkeypatch.setattr(gen_module, "render", boom)
     generate_synthetic_midair(tmp_path, seed=1, **small)
     assert img.stat().st_mtime_ns == mtime
 
     # Interrupted regeneration (different seed): marker gone, rendering dies midway.
     calls = {"n": 0}
+
     def dies_after_two(*a, **k):
         calls["n"] += 1
         if calls["n"] > 2:
             raise KeyboardInterrupt
         return render(*a, **k)
+
     monkeypatch.setattr(gen_module, "render", dies_after_two)
     with pytest.raises(KeyboardInterrupt):
         generate_synthetic_midair(tmp_path, seed=2, **small)
@@ -137,8 +147,9 @@ def test_marker_skip_interrupt_and_parameter_change(tmp_path: Path, monkeypatch)
 def test_refuses_to_overwrite_foreign_midair_folder(tmp_path: Path) -> None:
     (tmp_path / "Kite_training" / "sunny").mkdir(parents=True)
     with pytest.raises(FileExistsError):
-        generate_synthetic_midair(tmp_path, resolution=32, trajectories_per_climate=1, duration_s=0.5,
-                                  climates=("sunny",), workers=1)
+        generate_synthetic_midair(
+            tmp_path, resolution=32, trajectories_per_climate=1, duration_s=0.5, climates=("sunny",), workers=1
+        )
 
 
 def test_generator_workers_do_not_import_lightning() -> None:
@@ -147,8 +158,10 @@ def test_generator_workers_do_not_import_lightning() -> None:
     import subprocess
     import sys
 
-    code = ("import sys, m4depthu.data.synthetic.generate; "
-            "print(sorted(m for m in ('lightning', 'pandas', 'm4depthu.data.datamodule') if m in sys.modules))")
+    code = (
+        "import sys, m4depthu.data.synthetic.generate; "
+        "print(sorted(m for m in ('lightning', 'pandas', 'm4depthu.data.datamodule') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
     from m4depthu.data import M4DepthDataModule, SplitError  # the package's names still resolve, lazily

@@ -32,28 +32,39 @@ def _split_row_motion(att: np.ndarray, pos: np.ndarray, k: int) -> tuple[np.ndar
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
-    return generate_synthetic_midair(tmp_path_factory.mktemp("synwarp"), seed=5, resolution=RES,
-                                     trajectories_per_climate=1, duration_s=1.5, climates=("sunny", "fall"),
-                                     workers=1)
+    return generate_synthetic_midair(
+        tmp_path_factory.mktemp("synwarp"),
+        seed=5,
+        resolution=RES,
+        trajectories_per_climate=1,
+        duration_s=1.5,
+        climates=("sunny", "fall"),
+        workers=1,
+    )
 
 
 def _load(base: Path, name: str, frame: int) -> tuple[torch.Tensor, torch.Tensor]:
     img = cv2.imread(str(base / "color_left" / name / f"{frame:06d}.JPEG"))[..., ::-1] / 255.0
     png = cv2.imread(str(base / "stereo_disparity" / name / f"{frame:06d}.PNG"), cv2.IMREAD_UNCHANGED)
-    return (torch.tensor(img.copy(), dtype=torch.float32).permute(2, 0, 1)[None],
-            torch.tensor(decode_disparity(png))[None, None])
+    return (
+        torch.tensor(img.copy(), dtype=torch.float32).permute(2, 0, 1)[None],
+        torch.tensor(decode_disparity(png))[None, None],
+    )
 
 
 def _blur(img: torch.Tensor) -> torch.Tensor:
     """3x3 binomial blur: removes the resampling noise of pixel-scale texture, keeps misalignments."""
     k = torch.tensor([1.0, 2.0, 1.0])
     k = (k[:, None] * k[None, :] / 16.0).expand(img.shape[1], 1, 3, 3)
-    return torch.nn.functional.conv2d(torch.nn.functional.pad(img, (1, 1, 1, 1), mode="replicate"), k,
-                                      groups=img.shape[1])
+    return torch.nn.functional.conv2d(
+        torch.nn.functional.pad(img, (1, 1, 1, 1), mode="replicate"), k, groups=img.shape[1]
+    )
 
 
-@pytest.mark.parametrize("set_name,climate,name", [("Kite_training", "sunny", "trajectory_0000"),
-                                                   ("PLE_training", "fall", "trajectory_4000")])
+@pytest.mark.parametrize(
+    "set_name,climate,name",
+    [("Kite_training", "sunny", "trajectory_0000"), ("PLE_training", "fall", "trajectory_4000")],
+)
 def test_warp_with_gt_depth_and_motion_beats_wrong_depth(dataset: Path, set_name, climate, name) -> None:
     """Previous frame warped into the current one (split-row motion, pixel centres at +0.5)."""
     base = dataset / set_name / climate
@@ -92,8 +103,9 @@ def _flat_scene() -> Scene:
     rng = np.random.default_rng(0)
     terrain = Terrain(grid=np.zeros((64, 64), np.float32), cell=1.0, h_min=0.0, h_max=0.0)
     z = np.zeros((0,))
-    objects = Objects(np.zeros((0, 2)), z, z, z, z, z, np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 2)),
-                      z, z, z, np.zeros((0, 3)))
+    objects = Objects(
+        np.zeros((0, 2)), z, z, z, z, z, np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 2)), z, z, z, np.zeros((0, 3))
+    )
     return Scene(terrain, objects, CLIMATES["sunny"], *make_textures(rng))
 
 
@@ -161,7 +173,10 @@ def test_nearest_hit_is_the_painters_choice_ties_included() -> None:
     for r in range(12):  # one object per rank; an object covers each pixel at most once
         for j in np.nonzero(rank == r)[0]:
             p = pixels[j]
-            if depth[j] < painter.depth[p] and not ((pixels[:j] == p) & (rank[:j] == r) & (depth[:j] <= depth[j])).any():
+            if (
+                depth[j] < painter.depth[p]
+                and not ((pixels[:j] == p) & (rank[:j] == r) & (depth[:j] <= depth[j])).any()
+            ):
                 painter.depth[p], painter.normal[p], painter.material[p] = depth[j], normal[j], material[j]
                 painter.tint[p], painter.wall_u[p] = tint[j], wall_u[j]
     assert (batched.depth != terrain).any() and (batched.depth == terrain).any()

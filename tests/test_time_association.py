@@ -71,11 +71,14 @@ def test_pose_from_ros_quaternion_order_and_its_refusals():
         pose_from_position_quaternion([0, 0, 0], [0.0, 0.0, math.inf, 1.0], "pose msg")
 
 
-@pytest.mark.parametrize("name, change", [
-    ("scaled", lambda p: p @ np.diag([1.001, 1.0, 1.0, 1.0])),
-    ("mirrored", lambda p: p @ np.diag([-1.0, 1.0, 1.0, 1.0])),
-    ("last row", lambda p: p + np.array([[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0.5, 0, 0]])),
-])
+@pytest.mark.parametrize(
+    "name, change",
+    [
+        ("scaled", lambda p: p @ np.diag([1.001, 1.0, 1.0, 1.0])),
+        ("mirrored", lambda p: p @ np.diag([-1.0, 1.0, 1.0, 1.0])),
+        ("last row", lambda p: p + np.array([[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0.5, 0, 0]])),
+    ],
+)
 def test_check_rigid_pose_refuses_what_is_not_rigid(name, change):
     pose = rotation_z(30.0, (1.0, 2.0, 3.0))
     check_rigid_pose(pose, name)

@@ -15,7 +15,9 @@ def test_members_are_their_strings_and_carry_their_meaning():
     assert UncertaintyMode.parse("relative").evaluated_key == "rel_uncertainty_depth"
     assert UncertaintyMode.parse("probabilistic").evaluated_key == "uncertainty_depth"
     assert UncertaintyMode.RELATIVE.method_label == "M4Depth+U_rho" and UncertaintyMode.PROBABILISTIC.unit == "σ_z [m]"
-    with pytest.raises(ValueError, match=r"uncertainty_mode='laplace'; expected one of \['relative', 'probabilistic'\]"):
+    with pytest.raises(
+        ValueError, match=r"uncertainty_mode='laplace'; expected one of \['relative', 'probabilistic'\]"
+    ):
         UncertaintyMode.parse("laplace")
 
 
@@ -23,9 +25,14 @@ def test_losses_know_their_mode_and_the_pairing_is_checked_once():
     assert RelativeParallaxLoss().uncertainty_mode is UncertaintyMode.RELATIVE
     assert ProbabilisticDepthLoss().uncertainty_mode is UncertaintyMode.PROBABILISTIC
     assert check_pairing("probabilistic", UncertaintyMode.PROBABILISTIC) is UncertaintyMode.PROBABILISTIC
-    with pytest.raises(ValueError, match=r"trains the 'relative' uncertainty mode but the network is built in 'probabilistic'"):
+    with pytest.raises(
+        ValueError, match=r"trains the 'relative' uncertainty mode but the network is built in 'probabilistic'"
+    ):
         check_pairing(RelativeParallaxLoss().uncertainty_mode, "probabilistic")
-    with pytest.raises(ValueError, match="RelativeParallaxLoss trains the 'relative' uncertainty mode, got uncertainty_mode='probabilistic'"):
+    with pytest.raises(
+        ValueError,
+        match="RelativeParallaxLoss trains the 'relative' uncertainty mode, got uncertainty_mode='probabilistic'",
+    ):
         RelativeParallaxLoss(uncertainty_mode="probabilistic")
 
 

@@ -49,8 +49,11 @@ def train_main(cfg: DictConfig) -> float | None:
         exit_if_disk_full("train.py", error)
         raise
     except KeyboardInterrupt:
-        print("train.py: interrupted (checkpoints and result files are written atomically: none is left half-written; "
-              "resume with ckpt_path=auto)", file=sys.stderr)
+        print(
+            "train.py: interrupted (checkpoints and result files are written atomically: none is left half-written; "
+            "resume with ckpt_path=auto)",
+            file=sys.stderr,
+        )
         sys.exit(130)
     return None
 
@@ -80,14 +83,20 @@ def predict_main(cfg: DictConfig) -> None:
     try:
         run(cfg)
     except MissingMandatoryValue as error:
-        exit_with_user_error("predict.py", f"missing required argument {error.full_key}=... (see conf/predict.yaml or docs/predict.md)",
-                             hydra_run_dir())
+        exit_with_user_error(
+            "predict.py",
+            f"missing required argument {error.full_key}=... (see conf/predict.yaml or docs/predict.md)",
+            hydra_run_dir(),
+        )
     except UserError as error:
         exit_with_user_error("predict.py", error, hydra_run_dir())
     except OSError as error:
         exit_if_disk_full("predict.py", error)
         raise
     except KeyboardInterrupt:
-        print("predict.py: interrupted (output_dir holds no partial results: the outputs are moved there only once every "
-              "frame is done)", file=sys.stderr)
+        print(
+            "predict.py: interrupted (output_dir holds no partial results: the outputs are moved there only once every "
+            "frame is done)",
+            file=sys.stderr,
+        )
         sys.exit(130)

@@ -19,7 +19,6 @@ from pathlib import Path
 USER_ERROR_STATUS = 2
 
 
-
 class UserError(Exception):
     """Bad input: the message names the file, key or value at fault and what to do."""
 

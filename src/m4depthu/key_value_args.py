@@ -47,7 +47,9 @@ class KeyValueArgumentParser(argparse.ArgumentParser):
         positional = bool(name_or_flags) and name_or_flags[0][:1] not in self.prefix_chars
         required = False
         if key is not None:
-            required = kwargs.pop("required", False) or (positional and "nargs" not in kwargs and "default" not in kwargs)
+            required = kwargs.pop("required", False) or (
+                positional and "nargs" not in kwargs and "default" not in kwargs
+            )
             if positional and required:
                 kwargs["nargs"] = "?"  # given either as a token or by key
             if kwargs.get("help") != argparse.SUPPRESS:
@@ -122,7 +124,11 @@ class KeyValueArgumentParser(argparse.ArgumentParser):
             key, value = match.groups()
             action = self.key_actions.get(key)
             if action is None:
-                hint = f" (if it is a path, write ./{token})" if self.positional_actions() or self.unkeyed_positionals else ""
+                hint = (
+                    f" (if it is a path, write ./{token})"
+                    if self.positional_actions() or self.unkeyed_positionals
+                    else ""
+                )
                 self.error(f"unknown key {key!r} in {token!r}: expected one of {self.key_list()}{hint}")
             if value == "":
                 self.error(f"malformed argument {token!r}: no value after '='")

@@ -58,7 +58,9 @@ def hparam_metric_names(test: bool, monitor: str | None) -> list[str]:
     return found + ([f"{HPARAM_METRIC_PREFIX}test/{name}" for name in HPARAM_TEST_METRICS] if test else [])
 
 
-def hparam_metrics(test_metrics: Mapping[str, float], best_score: float | None, monitor: str | None) -> dict[str, float]:
+def hparam_metrics(
+    test_metrics: Mapping[str, float], best_score: float | None, monitor: str | None
+) -> dict[str, float]:
     """The values of :func:`hparam_metric_names` at the end of a run (those it measured)."""
     values = {f"{HPARAM_METRIC_PREFIX}test/{k}": float(v) for k, v in test_metrics.items() if k in HPARAM_TEST_METRICS}
     if monitor and best_score is not None:
@@ -98,7 +100,11 @@ def finish_loggers(loggers: Iterable[Any], final_metrics: Mapping[str, float], s
 def wandb_online_requested(section: DictConfig | Mapping[str, Any] | None) -> bool:
     """Whether a wandb logger of ``cfg.logger`` is configured online (``offline: false``)."""
     for entry in (section or {}).values():
-        if entry is not None and str(entry.get("_target_", "")).endswith("WandbLogger") and not entry.get("offline", False):
+        if (
+            entry is not None
+            and str(entry.get("_target_", "")).endswith("WandbLogger")
+            and not entry.get("offline", False)
+        ):
             return True
     return False
 

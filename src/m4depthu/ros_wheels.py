@@ -23,8 +23,9 @@ ROS_WHEELS_MARKER = "sys_platform == 'linux' and platform_machine == 'x86_64' an
 ROS_WHEELS_COVER = "CPython 3.10-3.14 on Linux x86_64 (glibc 2.28 or newer)"
 
 
-def ros_wheels_cover(platform_name: str | None = None, machine: str | None = None,
-                     version: tuple[int, int] | None = None) -> bool:
+def ros_wheels_cover(
+    platform_name: str | None = None, machine: str | None = None, version: tuple[int, int] | None = None
+) -> bool:
     """Whether :data:`ROS_WHEELS_MARKER` holds: for this interpreter, or the one described."""
     platform_name = sys.platform if platform_name is None else platform_name
     machine = platform.machine() if machine is None else machine
@@ -37,15 +38,21 @@ def rclpy_failure_message(error: BaseException) -> str:
     here = f"CPython {sys.version_info.major}.{sys.version_info.minor} on {sys.platform} {platform.machine()}"
     distro = os.environ.get("ROS_DISTRO")
     if distro:
-        return (f"rclpy cannot be imported ({error}) although ROS 2 {distro} is sourced: its rclpy is built "
-                f"for the Python of that installation, not this {here}; run m4depthu-ros with that Python "
-                f"(e.g. a venv made with --system-site-packages from it)")
+        return (
+            f"rclpy cannot be imported ({error}) although ROS 2 {distro} is sourced: its rclpy is built "
+            f"for the Python of that installation, not this {here}; run m4depthu-ros with that Python "
+            f"(e.g. a venv made with --system-site-packages from it)"
+        )
     if not ros_wheels_cover():
-        return (f"rclpy cannot be imported ({error}): the ROS 2 wheels of the ros extra (ros-rclpy) cover "
-                f"{ROS_WHEELS_COVER}; this is {here}: source a ROS 2 installation (Jazzy or later, e.g. "
-                f"source /opt/ros/jazzy/setup.bash) and start m4depthu-ros again")
-    return (f"rclpy cannot be imported ({error}): install the ROS 2 wheels with pip install \"m4depthu[ros]\" "
-            f"(in a clone: pip install -e \".[ros]\"), or source a ROS 2 installation (Jazzy or later)")
+        return (
+            f"rclpy cannot be imported ({error}): the ROS 2 wheels of the ros extra (ros-rclpy) cover "
+            f"{ROS_WHEELS_COVER}; this is {here}: source a ROS 2 installation (Jazzy or later, e.g. "
+            f"source /opt/ros/jazzy/setup.bash) and start m4depthu-ros again"
+        )
+    return (
+        f"rclpy cannot be imported ({error}): install the ROS 2 wheels with pip install \"m4depthu[ros]\" "
+        f"(in a clone: pip install -e \".[ros]\"), or source a ROS 2 installation (Jazzy or later)"
+    )
 
 
 def require_rclpy() -> ModuleType:

@@ -30,7 +30,9 @@ def colorize(values: np.ndarray, cmap: str, invalid: np.ndarray | None = None) -
     return (rgb * 255 + 0.5).astype(np.uint8)
 
 
-def colorize_depth(depth: torch.Tensor | np.ndarray, depth_range: tuple[float, float] = DEPTH_RANGE, cmap: str = DEPTH_COLORMAP) -> np.ndarray:
+def colorize_depth(
+    depth: torch.Tensor | np.ndarray, depth_range: tuple[float, float] = DEPTH_RANGE, cmap: str = DEPTH_COLORMAP
+) -> np.ndarray:
     """Depth (H, W) in metres, log-scaled over ``depth_range``; 0 (invalid) is black. Near = bright."""
     d = _as_numpy(depth)
     lo, hi = depth_range
@@ -38,7 +40,9 @@ def colorize_depth(depth: torch.Tensor | np.ndarray, depth_range: tuple[float, f
     return colorize(scaled, cmap, invalid=d <= 0)
 
 
-def colorize_uncertainty(uncertainty: torch.Tensor | np.ndarray, scale: float | None = None, cmap: str = UNCERTAINTY_COLORMAP) -> np.ndarray:
+def colorize_uncertainty(
+    uncertainty: torch.Tensor | np.ndarray, scale: float | None = None, cmap: str = UNCERTAINTY_COLORMAP
+) -> np.ndarray:
     """Uncertainty (H, W) scaled by ``scale`` (default its 99th percentile); bright = uncertain."""
     u = _as_numpy(uncertainty)
     finite = u[np.isfinite(u)]
@@ -46,7 +50,12 @@ def colorize_uncertainty(uncertainty: torch.Tensor | np.ndarray, scale: float | 
     return colorize(u / scale, cmap)
 
 
-def colorize_error(estimate: torch.Tensor | np.ndarray, gt: torch.Tensor | np.ndarray, max_rel_error: float = 0.5, cmap: str = ERROR_COLORMAP) -> np.ndarray:
+def colorize_error(
+    estimate: torch.Tensor | np.ndarray,
+    gt: torch.Tensor | np.ndarray,
+    max_rel_error: float = 0.5,
+    cmap: str = ERROR_COLORMAP,
+) -> np.ndarray:
     """|est - gt| / gt (H, W) clipped at ``max_rel_error``; invalid gt is black."""
     e, g = _as_numpy(estimate), _as_numpy(gt)
     valid = g > 0
@@ -74,8 +83,9 @@ def side_by_side(pictures: list[np.ndarray], gap: int = 2) -> np.ndarray:
     return np.concatenate(parts, axis=1)
 
 
-def colour_bar(height: int, cmap: str, low: float, high: float, unit: str, log: bool = True,
-               width: int = COLOUR_BAR_WIDTH) -> np.ndarray:
+def colour_bar(
+    height: int, cmap: str, low: float, high: float, unit: str, log: bool = True, width: int = COLOUR_BAR_WIDTH
+) -> np.ndarray:
     """A vertical colour bar (height, width, 3) uint8 for ``cmap`` from ``low`` (bottom) to
     ``high`` (top), labelled with both ends and ``unit``, for pictures drawn without matplotlib."""
     import cv2
@@ -87,7 +97,9 @@ def colour_bar(height: int, cmap: str, low: float, high: float, unit: str, log: 
     scale = max(0.3, min(0.45, height / 400))
     x = bar.shape[1] + 3
     cv2.putText(panel, f"{high:.3g}", (x, 12), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(panel, f"{low:.3g}", (x, max(height, 2) - 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(
+        panel, f"{low:.3g}", (x, max(height, 2) - 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA
+    )
     label = unit + (" (log)" if log else "")
     cv2.putText(panel, label, (x, max(height, 2) // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
     return panel

@@ -25,7 +25,12 @@ from torch import nn
 from m4depthu.uncertainty_mode import UncertaintyMode
 
 #: The outputs multiplied by the calibration factor.
-UNCERTAINTY_OUTPUT_KEYS: tuple[str, ...] = ("rel_uncertainty_depth", "rel_uncertainty_para", "uncertainty_depth", "uncertainty_para")
+UNCERTAINTY_OUTPUT_KEYS: tuple[str, ...] = (
+    "rel_uncertainty_depth",
+    "rel_uncertainty_para",
+    "uncertainty_depth",
+    "uncertainty_para",
+)
 CALIBRATION_METHODS: tuple[str, ...] = ("scale", "monotone")
 _TINY = 1e-12
 
@@ -60,20 +65,26 @@ class UncertaintyCalibration(nn.Module):
         knots = [float(x) for x in log_u_knots]
         factors = [float(y) for y in log_factors]
         if not knots or len(knots) != len(factors):
-            raise CalibrationError(f"log_u_knots ({len(knots)}) and log_factors ({len(factors)}) need the same length >= 1")
+            raise CalibrationError(
+                f"log_u_knots ({len(knots)}) and log_factors ({len(factors)}) need the same length >= 1"
+            )
         if not all(math.isfinite(v) for v in knots + factors):
             raise CalibrationError("log_u_knots and log_factors must be finite")
         if any(b <= a for a, b in zip(knots, knots[1:])):
             raise CalibrationError("log_u_knots must be strictly increasing")
         mapped = [x + y for x, y in zip(knots, factors)]
         if any(b <= a for a, b in zip(mapped, mapped[1:])):
-            raise CalibrationError("the calibrated uncertainty must increase with the raw one (log u + log m strictly increasing)")
+            raise CalibrationError(
+                "the calibrated uncertainty must increase with the raw one (log u + log m strictly increasing)"
+            )
         self.method = method
         self._knots, self._factors = knots, factors
         self.info = dict(info or {})
 
     @classmethod
-    def single_scale(cls, uncertainty_mode: str, factor: float, info: Mapping[str, Any] | None = None) -> "UncertaintyCalibration":
+    def single_scale(
+        cls, uncertainty_mode: str, factor: float, info: Mapping[str, Any] | None = None
+    ) -> "UncertaintyCalibration":
         if not (math.isfinite(factor) and factor > 0):
             raise CalibrationError(f"a calibration scale factor must be finite and > 0, got {factor}")
         return cls(uncertainty_mode, [0.0], [math.log(factor)], "scale", info)
@@ -122,8 +133,13 @@ class UncertaintyCalibration(nn.Module):
         if missing:
             raise CalibrationError(f"uncertainty_calibration lacks {missing}")
         try:
-            return cls(stored["uncertainty_mode"], stored["log_u_knots"], stored["log_factors"],
-                       stored.get("method", "monotone"), stored.get("info"))
+            return cls(
+                stored["uncertainty_mode"],
+                stored["log_u_knots"],
+                stored["log_factors"],
+                stored.get("method", "monotone"),
+                stored.get("info"),
+            )
         except (TypeError, ValueError) as error:
             raise CalibrationError(f"uncertainty_calibration: {error}") from error
 

@@ -29,7 +29,9 @@ def check_flight_lengths(source: FrameSource, needed: int, split: str, why: str)
     if not short:
         return
     first = short[0]
-    others = f" ({len(short)} of the split's {len(source.trajectories)} flights are that short)" if len(short) > 1 else ""
+    others = (
+        f" ({len(short)} of the split's {len(source.trajectories)} flights are that short)" if len(short) > 1 else ""
+    )
     every = " none of its flights can be used, so" if len(short) == len(source.trajectories) else ""
     raise SplitError(
         f"the {split} split {source.split}:{every} flight {first.csv_path} has {len(first)} "

@@ -33,8 +33,13 @@ def contiguous_shards(group_sizes: Sequence[int], num_replicas: int) -> list[ran
 class StreamShardSampler(Sampler[int]):
     """This rank's contiguous share of whole groups (rank/world size from torch.distributed)."""
 
-    def __init__(self, group_sizes: Sequence[int], num_replicas: int | None = None, rank: int | None = None,
-                 frames_per_item: int = 1) -> None:
+    def __init__(
+        self,
+        group_sizes: Sequence[int],
+        num_replicas: int | None = None,
+        rank: int | None = None,
+        frames_per_item: int = 1,
+    ) -> None:
         distributed = dist.is_available() and dist.is_initialized()
         self.num_replicas = num_replicas if num_replicas is not None else (dist.get_world_size() if distributed else 1)
         self.rank = rank if rank is not None else (dist.get_rank() if distributed else 0)

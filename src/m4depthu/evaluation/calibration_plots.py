@@ -17,8 +17,12 @@ from m4depthu.metrics.calibration import NOMINAL_COVERAGES
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
-def plot_reliability_diagram(curves: Mapping[str, Mapping[str, Sequence[float]]], miscalibration: Mapping[str, float],
-                             path: str | Path, title: str) -> None:
+def plot_reliability_diagram(
+    curves: Mapping[str, Mapping[str, Sequence[float]]],
+    miscalibration: Mapping[str, float],
+    path: str | Path,
+    title: str,
+) -> None:
     """Observed against nominal coverage of the central depth intervals, one line per method,
     with the diagonal (calibrated); the legend gives each method's miscalibration area.
 
@@ -32,10 +36,19 @@ def plot_reliability_diagram(curves: Mapping[str, Mapping[str, Sequence[float]]]
     for k, (label, curve) in enumerate(curves.items()):
         nominal = np.concatenate([[0.0], np.asarray(curve["nominal"], dtype=float), [1.0]])
         observed = np.concatenate([[0.0], np.asarray(curve["observed"], dtype=float), [1.0]])
-        ax.plot(nominal, observed, color=_COLOURS[k % len(_COLOURS)],
-                label=f"{label} (miscalibration area {miscalibration.get(label, float('nan')):.3f})")
-    ax.set(xlim=(0, 1), ylim=(0, 1), xlabel="nominal coverage of the central interval",
-           ylabel="observed fraction of pixels inside", title="Reliability diagram")
+        ax.plot(
+            nominal,
+            observed,
+            color=_COLOURS[k % len(_COLOURS)],
+            label=f"{label} (miscalibration area {miscalibration.get(label, float('nan')):.3f})",
+        )
+    ax.set(
+        xlim=(0, 1),
+        ylim=(0, 1),
+        xlabel="nominal coverage of the central interval",
+        ylabel="observed fraction of pixels inside",
+        title="Reliability diagram",
+    )
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
@@ -60,7 +73,9 @@ def plot_coverage_by_depth(rows: Mapping[str, Sequence[Mapping[str, float]]], pa
         width = 0.8 / max(len(methods), 1)
         for k, method in enumerate(methods):
             values = [r[key] for r in rows[method]]
-            ax.bar(x + (k - (len(methods) - 1) / 2) * width, values, width, color=_COLOURS[k % len(_COLOURS)], label=method)
+            ax.bar(
+                x + (k - (len(methods) - 1) / 2) * width, values, width, color=_COLOURS[k % len(_COLOURS)], label=method
+            )
         ax.axhline(p, color="black", linestyle="--", linewidth=1)
         ax.set_xticks(x, [f"{r['depth_min']:g}–{r['depth_max']:g}" for r in ranges], rotation=30, fontsize=7)
         ax.set(ylim=(0, 1), xlabel="ground-truth depth [m]", title=f"nominal {round(p * 100)} %")

@@ -26,8 +26,12 @@ def metric_key(label: str, metric: str) -> str:
 def log_evaluation(cfg: DictConfig, results: Mapping[str, Mapping[str, float]], written: list[Path]) -> list[Any]:
     """Send ``results`` and the PNGs among ``written`` to each configured logger; returns the loggers."""
     loggers = instantiate_list(cfg.get("logger"))
-    metrics = {metric_key(label, name): value for label, values in results.items() for name, value in values.items()
-               if isinstance(value, (int, float)) and math.isfinite(value)}
+    metrics = {
+        metric_key(label, name): value
+        for label, values in results.items()
+        for name, value in values.items()
+        if isinstance(value, (int, float)) and math.isfinite(value)
+    }
     pictures = {}
     for path in written:
         if path.suffix == ".png":

@@ -18,8 +18,8 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullLocator
 
-from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu import result_files
+from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.visualization import DEPTH_COLORMAP, ERROR_COLORMAP, UNCERTAINTY_COLORMAP, to_rgb8
 
 #: Display name, y-axis label of the curves, and the AuSE key of each sparsification metric.
@@ -30,8 +30,6 @@ CURVE_METRICS: dict[str, tuple[str, str, str]] = {
 }
 INVALID_COLOUR = "#9a9a9a"  # grey: distinct from both ends of the depth and error colour maps
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
-
-
 
 
 def _np(x: torch.Tensor | np.ndarray) -> np.ndarray:
@@ -97,7 +95,9 @@ class SampleEstimate:
     uncertainty_mode: str
 
 
-def _robust_range(values: np.ndarray, lo_pct: float, hi_pct: float, fallback: tuple[float, float]) -> tuple[float, float]:
+def _robust_range(
+    values: np.ndarray, lo_pct: float, hi_pct: float, fallback: tuple[float, float]
+) -> tuple[float, float]:
     finite = values[np.isfinite(values)]
     if finite.size == 0:
         return fallback
@@ -147,7 +147,9 @@ def plot_sample(
     axes = np.atleast_2d(fig.subplots(rows, 5))
 
     def show(ax, data, cmap, norm, label, bar_label=None, extend="neither"):
-        mappable = ax.imshow(data, cmap=colormaps[cmap].with_extremes(bad=INVALID_COLOUR), norm=norm, interpolation="nearest")
+        mappable = ax.imshow(
+            data, cmap=colormaps[cmap].with_extremes(bad=INVALID_COLOUR), norm=norm, interpolation="nearest"
+        )
         ax.set_title(label, fontsize=9)
         ax.set_xticks([])
         ax.set_yticks([])
@@ -165,15 +167,33 @@ def plot_sample(
         axes[r, 0].set_xticks([])
         axes[r, 0].set_yticks([])
         axes[r, 0].set_ylabel(est.label, fontsize=10)
-        show(axes[r, 1], gt_masked, DEPTH_COLORMAP, depth_norm, "ground-truth depth (grey: invalid)", "depth [m]", "both")
+        show(
+            axes[r, 1], gt_masked, DEPTH_COLORMAP, depth_norm, "ground-truth depth (grey: invalid)", "depth [m]", "both"
+        )
         e = np.clip(np.asarray(est.depth, dtype=np.float64), min_depth, max_depth)
         show(axes[r, 2], e, DEPTH_COLORMAP, depth_norm, f"{est.label}: depth", "depth [m]", "both")
         u = np.asarray(est.uncertainty, dtype=np.float64)
         _, u_hi = _robust_range(u, 0, 99, (0.0, 1.0))
         unit = UncertaintyMode.parse(est.uncertainty_mode).unit
-        show(axes[r, 3], u, UNCERTAINTY_COLORMAP, Normalize(0.0, max(u_hi, 1e-12)), f"{est.label}: uncertainty", unit, "max")
+        show(
+            axes[r, 3],
+            u,
+            UNCERTAINTY_COLORMAP,
+            Normalize(0.0, max(u_hi, 1e-12)),
+            f"{est.label}: uncertainty",
+            unit,
+            "max",
+        )
         g = np.clip(gt, min_depth, max_depth)
         err = np.ma.masked_where(~valid, np.abs(e - g) / g)
-        show(axes[r, 4], err, ERROR_COLORMAP, Normalize(0.0, max_rel_error), f"{est.label}: |ẑ − z| / z", "relative error", "max")
+        show(
+            axes[r, 4],
+            err,
+            ERROR_COLORMAP,
+            Normalize(0.0, max_rel_error),
+            f"{est.label}: |ẑ − z| / z",
+            "relative error",
+            "max",
+        )
     fig.suptitle(title, fontsize=10)
     result_files.save_figure(fig, path)

@@ -34,7 +34,9 @@ def size_warning(
     protocol = None if protocol_size is None else tuple(protocol_size)
     if evaluated in (trained, protocol):
         return None
-    message = f"warning: {ckpt_path} was trained at {list(trained)} but is evaluated at data.image_size={list(evaluated)}"
+    message = (
+        f"warning: {ckpt_path} was trained at {list(trained)} but is evaluated at data.image_size={list(evaluated)}"
+    )
     hint = f"pass data.image_size={list(trained)} to evaluate it as trained"
     if protocol is None:
         return f"{message}; {hint}"

@@ -12,10 +12,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.decode import DecodeError
+from m4depthu.evaluation.models import CapturedSample, EvaluatedModel, EvaluationError, _short, trajectory_key
 from m4depthu.evaluation.plots import SampleEstimate
 from m4depthu.model.stream import frame_at
-
-from m4depthu.evaluation.models import CapturedSample, EvaluatedModel, EvaluationError, _short, trajectory_key
 
 
 def sample_targets(num_frames: int, num_samples: int) -> list[int]:
@@ -56,8 +55,13 @@ def stream(
     targets = sample_targets(num_frames, num_samples)
     samples: list[CapturedSample] = []
     columns = (
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("{task.fields[fps]} frames/s"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[fps]} frames/s"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
     )
     count = 0
     with Progress(*columns, disable=not progress) as bar, torch.inference_mode():
@@ -65,7 +69,9 @@ def stream(
         try:
             for batch in _frames(loader, num_frames):
                 if batch["image"].shape[:2] != (1, 1):
-                    raise ValueError(f"the test stream must yield B = 1, T = 1 batches, got image {tuple(batch['image'].shape)}")
+                    raise ValueError(
+                        f"the test stream must yield B = 1, T = 1 batches, got image {tuple(batch['image'].shape)}"
+                    )
                 frame = frame_at(batch, 0, device)
                 gt_metrics = batch["depth"][:, 0].to(metrics_device or device, non_blocking=True)
                 sample_id = str(batch["sample_id"][0])
@@ -83,19 +89,38 @@ def stream(
                     if metrics_device is not None:
                         depth, uncertainty = depth.to(metrics_device), uncertainty.to(metrics_device)
                         outputs = {k: v.to(metrics_device) for k, v in outputs.items()}
-                    (row,) = model.protocol.update(depth, uncertainty, gt_metrics, new_traj, traj_key=key,
-                                                   return_frame_metrics=True, outputs=outputs)
+                    (row,) = model.protocol.update(
+                        depth,
+                        uncertainty,
+                        gt_metrics,
+                        new_traj,
+                        traj_key=key,
+                        return_frame_metrics=True,
+                        outputs=outputs,
+                    )
                     if row is not None:
                         model.frame_rows.append({"frame": count, "sample_id": sample_id, "trajectory": key, **row})
                     frame_rows.append(row)
                     outputs_per_model.append((depth, uncertainty))
                 if targets and count >= targets[0] and frame_rows[0] is not None:
                     targets.pop(0)
-                    samples.append(CapturedSample(
-                        count, sample_id, batch["image"][0, 0].numpy(), batch["depth"][0, 0, 0].numpy(),
-                        [SampleEstimate(m.label, d[0, 0].float().cpu().numpy(), u[0, 0].float().cpu().numpy(), m.net.uncertainty_mode)
-                         for m, (d, u) in zip(models, outputs_per_model)],
-                    ))
+                    samples.append(
+                        CapturedSample(
+                            count,
+                            sample_id,
+                            batch["image"][0, 0].numpy(),
+                            batch["depth"][0, 0, 0].numpy(),
+                            [
+                                SampleEstimate(
+                                    m.label,
+                                    d[0, 0].float().cpu().numpy(),
+                                    u[0, 0].float().cpu().numpy(),
+                                    m.net.uncertainty_mode,
+                                )
+                                for m, (d, u) in zip(models, outputs_per_model)
+                            ],
+                        )
+                    )
                 count += 1
                 speed = bar.tasks[0].speed
                 bar.update(task, advance=1, fps=f"{speed:.1f}" if speed else "–")

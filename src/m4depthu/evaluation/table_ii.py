@@ -79,14 +79,23 @@ def table_ii_markdown(
         "|---|---|---|---|---|---|",
     ]
     for name, causal, absrel, ause, ms in PAPER_ROWS:
-        lines.append(f"| {name} | {'yes' if causal else 'no'} | {absrel:.3f} | {ause:.3f} | {ms:g} | paper"
-                     f"{' (V100)' if causal else ''} |")
+        lines.append(
+            f"| {name} | {'yes' if causal else 'no'} | {absrel:.3f} | {ause:.3f} | {ms:g} | paper"
+            f"{' (V100)' if causal else ''} |"
+        )
     for label, metrics in rows.items():
-        lines.append(f"| {label} (this run) | yes | {_cell(metrics.get('RMVD_AbsRel'), 3)} | "
-                     f"{_cell(metrics.get('RMVD_AuSE'), 3)} | {_cell(times_ms.get(label), 1)} | this run |")
-    lines += ["", "This run, both definitions side by side (Eigen: this project's, valid 1e-3 < gt < 80 m, pooled AuSE; "
-              "RMVD: the benchmark's):", "",
-              "| Method | " + " | ".join(SIDE_BY_SIDE) + " |", "|---" * (len(SIDE_BY_SIDE) + 1) + "|"]
+        lines.append(
+            f"| {label} (this run) | yes | {_cell(metrics.get('RMVD_AbsRel'), 3)} | "
+            f"{_cell(metrics.get('RMVD_AuSE'), 3)} | {_cell(times_ms.get(label), 1)} | this run |"
+        )
+    lines += [
+        "",
+        "This run, both definitions side by side (Eigen: this project's, valid 1e-3 < gt < 80 m, pooled AuSE; "
+        "RMVD: the benchmark's):",
+        "",
+        "| Method | " + " | ".join(SIDE_BY_SIDE) + " |",
+        "|---" * (len(SIDE_BY_SIDE) + 1) + "|",
+    ]
     for label, metrics in rows.items():
         lines.append(f"| {label} | " + " | ".join(_cell(metrics.get(k), 3) for k in SIDE_BY_SIDE) + " |")
     images = {label: metrics.get("RMVD_num_images") for label, metrics in rows.items()}
@@ -105,4 +114,6 @@ def table_ii_markdown(
 def append_table_ii(metrics_md: Path, text: str) -> Path:
     """Append the Table II section to metrics.md (rewritten atomically)."""
     before = metrics_md.read_text() if metrics_md.is_file() else ""
-    return write_text_atomic(metrics_md, before + "\n## Table II — Robust MVD benchmark, KITTI (93 key frames)\n\n" + text)
+    return write_text_atomic(
+        metrics_md, before + "\n## Table II — Robust MVD benchmark, KITTI (93 key frames)\n\n" + text
+    )

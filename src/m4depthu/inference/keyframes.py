@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def select_keyframes(camera_centres: np.ndarray, has_pose: np.ndarray, min_baseline: float = 0.0,
-                     frame_stride: int | None = None) -> np.ndarray:
+def select_keyframes(
+    camera_centres: np.ndarray, has_pose: np.ndarray, min_baseline: float = 0.0, frame_stride: int | None = None
+) -> np.ndarray:
     """Keyframe mask (N,) over frames with camera centres (N, 3) (world, metres).
 
     Args:

@@ -3,11 +3,9 @@ state (the graph itself: ``onnx_export``; a driver: ``onnx_streamer``)."""
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from m4depthu.model.network import M4DepthU
-
 
 OPSET = 17
 MOTION_INPUT_NAMES: tuple[str, ...] = ("image", "rotation", "translation", "focal", "principal", "new_traj")

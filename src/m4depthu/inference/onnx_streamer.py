@@ -9,9 +9,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from m4depthu.model.stream import FRAME_KEYS, says_new_trajectory
-
 from m4depthu.inference.onnx_interface import MOTION_INPUT_NAMES, OUTPUT_NAMES, _initial_values, state_names
+from m4depthu.model.stream import FRAME_KEYS, says_new_trajectory
 
 
 class OnnxStreamer:

@@ -70,7 +70,7 @@ def _staging_pid(entry: Path) -> int | None:
     if not entry.name.startswith(STAGING_PREFIX):
         return None
     try:
-        return int(entry.name[len(STAGING_PREFIX):].split("-")[0])
+        return int(entry.name[len(STAGING_PREFIX) :].split("-")[0])
     except ValueError:
         return None
 
@@ -104,8 +104,10 @@ def check_output_dir(folder: Path, overwrite: bool, names: Iterable[str]) -> fro
         pid = _staging_pid(entry)
         if pid is not None:
             if pid != os.getpid() and _process_alive(pid):
-                raise OutputFolderError(f"output_dir={folder}: another predict.py (process {pid}) is writing there now "
-                                        f"({entry.name}; if no predict.py runs, delete that folder); choose another output_dir")
+                raise OutputFolderError(
+                    f"output_dir={folder}: another predict.py (process {pid}) is writing there now "
+                    f"({entry.name}; if no predict.py runs, delete that folder); choose another output_dir"
+                )
             shutil.rmtree(entry, ignore_errors=True)  # left by a killed run
         elif not is_hydra_bookkeeping(entry):
             entries.append(entry)
@@ -164,7 +166,9 @@ def commit(staging: Path, folder: Path, previous: frozenset[str]) -> list[str]:
         path = folder / name
         if path.is_file() or path.is_symlink():
             path.unlink()
-    parents = sorted({p for name in stale for p in PurePosixPath(name).parents if str(p) != "."}, key=lambda p: -len(p.parts))
+    parents = sorted(
+        {p for name in stale for p in PurePosixPath(name).parents if str(p) != "."}, key=lambda p: -len(p.parts)
+    )
     for parent in parents:  # folders the previous run created and that are empty now
         try:
             (folder / parent).rmdir()

@@ -47,8 +47,7 @@ TIME_UNITS: dict[str, int] = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}
 #: The columns a ``csv`` pose file must name (``pose_columns`` maps each to the file's header).
 CSV_FIELDS: tuple[str, ...] = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 #: EuRoC/ASL column order: ``#timestamp [ns], p_RS_R_x, p_RS_R_y, p_RS_R_z, q_RS_w, q_RS_x, q_RS_y, q_RS_z``.
-EUROC_HEADER: str = ("#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],"
-                     "q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []")
+EUROC_HEADER: str = "#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []"
 
 
 @dataclass(frozen=True)
@@ -119,12 +118,14 @@ def _text_lines(path: Path, kind: str) -> list[tuple[int, str]]:
     return [(n, line) for n, line in enumerate(text.splitlines(), start=1) if line.strip()]
 
 
-def _rows_to_poses(stamps: list[int], position: list[list[float]], quaternion_xyzw: list[list[float]],
-                   source: str) -> TimedPoses:
+def _rows_to_poses(
+    stamps: list[int], position: list[list[float]], quaternion_xyzw: list[list[float]], source: str
+) -> TimedPoses:
     if not stamps:
         raise PoseFileError(f"{source} holds no pose")
-    rows = np.column_stack([np.zeros(len(stamps)), np.asarray(position, dtype=np.float64),
-                            np.asarray(quaternion_xyzw, dtype=np.float64)])
+    rows = np.column_stack(
+        [np.zeros(len(stamps)), np.asarray(position, dtype=np.float64), np.asarray(quaternion_xyzw, dtype=np.float64)]
+    )
     _, poses = tum_to_poses(rows, source)
     return TimedPoses(poses, np.asarray(stamps, dtype=np.int64))
 
@@ -165,8 +166,10 @@ def load_euroc(path: str | Path) -> TimedPoses:
         tokens = [t.strip() for t in line.split(",")]
         where = f"euroc pose file {path}, line {number}"
         if len(tokens) < 8:
-            raise PoseFileError(f"{where}: {len(tokens)} comma-separated values, expected at least 8 "
-                                "(timestamp [ns], p_RS_R_x, p_RS_R_y, p_RS_R_z, q_RS_w, q_RS_x, q_RS_y, q_RS_z)")
+            raise PoseFileError(
+                f"{where}: {len(tokens)} comma-separated values, expected at least 8 "
+                "(timestamp [ns], p_RS_R_x, p_RS_R_y, p_RS_R_z, q_RS_w, q_RS_x, q_RS_y, q_RS_z)"
+            )
         stamps.append(parse_stamp_ns(tokens[0], "ns", where))
         values = _numbers(tokens[1:8], where)
         position.append(values[:3])
@@ -183,8 +186,10 @@ def csv_columns(value) -> dict[str, str]:
     unknown = sorted(set(mapping) - set(CSV_FIELDS))
     missing = [f for f in CSV_FIELDS if f not in mapping]
     if unknown or missing:
-        raise PoseFileError(f"pose_columns: fields {unknown or missing} {'unknown' if unknown else 'missing'}; "
-                            f"expected exactly {list(CSV_FIELDS)}")
+        raise PoseFileError(
+            f"pose_columns: fields {unknown or missing} {'unknown' if unknown else 'missing'}; "
+            f"expected exactly {list(CSV_FIELDS)}"
+        )
     return mapping
 
 
@@ -207,7 +212,8 @@ def load_csv(path: str | Path, columns: dict[str, str], time_unit: str) -> Timed
     if missing:
         raise PoseFileError(
             f"csv pose file {path}: no column {', '.join(missing)} in its header {header}; name the columns "
-            "with pose_columns={t: <time>, x: ..., y: ..., z: ..., qx: ..., qy: ..., qz: ..., qw: ...}")
+            "with pose_columns={t: <time>, x: ..., y: ..., z: ..., qx: ..., qy: ..., qz: ..., qw: ...}"
+        )
     where_of = {field: header.index(name) for field, name in columns.items()}
     stamps, position, quaternion = [], [], []
     for number, line in lines[1:]:
@@ -224,8 +230,9 @@ def load_csv(path: str | Path, columns: dict[str, str], time_unit: str) -> Timed
     return _rows_to_poses(stamps, position, quaternion, str(path))
 
 
-def read_pose_file(path: str | Path, pose_format: str, columns: dict[str, str] | None = None,
-                   time_unit: str = "s") -> TimedPoses:
+def read_pose_file(
+    path: str | Path, pose_format: str, columns: dict[str, str] | None = None, time_unit: str = "s"
+) -> TimedPoses:
     """Any of :data:`ALL_POSE_FORMATS` -> :class:`TimedPoses` (stamps None for kitti, matrices)."""
     if pose_format == "tum":
         return load_tum_timed(path)
@@ -258,19 +265,23 @@ def parse_extrinsic(value, key: str) -> np.ndarray | None:
         quaternion = numbers[3:]
         norm = float(np.linalg.norm(quaternion))
         if not np.isfinite(numbers).all() or abs(norm - 1.0) > 1e-3:
-            raise PoseFileError(f"{key}={list(numbers)}: [tx, ty, tz, qx, qy, qz, qw] needs a finite unit quaternion "
-                                f"(norm {norm:.6f})")
+            raise PoseFileError(
+                f"{key}={list(numbers)}: [tx, ty, tz, qx, qy, qz, qw] needs a finite unit quaternion (norm {norm:.6f})"
+            )
         matrix = make_pose(quaternion_to_matrix(quaternion[[3, 0, 1, 2]] / norm), numbers[:3])
     else:
-        raise PoseFileError(f"{key}: {numbers.size} numbers; expected a 4x4 matrix (16) or [tx, ty, tz, qx, qy, qz, qw] (7)")
+        raise PoseFileError(
+            f"{key}: {numbers.size} numbers; expected a 4x4 matrix (16) or [tx, ty, tz, qx, qy, qz, qw] (7)"
+        )
     try:
         return check_poses(matrix[None], key)[0]
     except ValueError as error:
         raise PoseFileError(str(error)) from error
 
 
-def to_camera(timed: TimedPoses, camera_from_body: np.ndarray | None, time_offset_ns: int,
-              camera_axes: str) -> TimedPoses:
+def to_camera(
+    timed: TimedPoses, camera_from_body: np.ndarray | None, time_offset_ns: int, camera_axes: str
+) -> TimedPoses:
     """The file's poses and stamps -> world-from-camera poses (OpenCV axes) at camera-clock stamps.
 
     ``T_wc = T_wb @ inv(camera_from_body)`` (identity when None: the file holds camera poses), then
@@ -295,8 +306,13 @@ def estimated_poses_name(pose_format: str, poses_path: str | Path) -> str:
     return "poses_estimated.csv" if pose_format in ("euroc", "csv") else "poses_estimated.txt"
 
 
-def format_poses(pose_format: str, poses: np.ndarray, stamps_ns: np.ndarray | None,
-                 columns: dict[str, str] | None = None, time_unit: str = "s") -> str:
+def format_poses(
+    pose_format: str,
+    poses: np.ndarray,
+    stamps_ns: np.ndarray | None,
+    columns: dict[str, str] | None = None,
+    time_unit: str = "s",
+) -> str:
     """Text of a pose file of ``pose_format`` (not ``.npy`` matrices) holding ``poses`` (N, 4, 4)."""
     poses = np.asarray(poses, dtype=np.float64)
     quaternion_wxyz = matrix_to_quaternion(poses[:, :3, :3]) if len(poses) else np.zeros((0, 4))
@@ -304,7 +320,9 @@ def format_poses(pose_format: str, poses: np.ndarray, stamps_ns: np.ndarray | No
     if pose_format == "tum":
         lines.append("# timestamp tx ty tz qx qy qz qw")
         for stamp, pose, q in zip(stamps_ns, poses, quaternion_wxyz):
-            lines.append(" ".join([format_seconds(stamp), *(f"{v:.9f}" for v in (*pose[:3, 3], q[1], q[2], q[3], q[0]))]))
+            lines.append(
+                " ".join([format_seconds(stamp), *(f"{v:.9f}" for v in (*pose[:3, 3], q[1], q[2], q[3], q[0]))])
+            )
     elif pose_format == "euroc":
         lines.append(EUROC_HEADER)
         for stamp, pose, q in zip(stamps_ns, poses, quaternion_wxyz):
@@ -313,7 +331,11 @@ def format_poses(pose_format: str, poses: np.ndarray, stamps_ns: np.ndarray | No
         columns = columns or {f: f for f in CSV_FIELDS}
         lines.append(",".join(columns[f] for f in CSV_FIELDS))
         for stamp, pose, q in zip(stamps_ns, poses, quaternion_wxyz):
-            lines.append(",".join([format_stamp(stamp, time_unit), *(f"{v:.9f}" for v in (*pose[:3, 3], q[1], q[2], q[3], q[0]))]))
+            lines.append(
+                ",".join(
+                    [format_stamp(stamp, time_unit), *(f"{v:.9f}" for v in (*pose[:3, 3], q[1], q[2], q[3], q[0]))]
+                )
+            )
     elif pose_format in ("kitti", "matrices"):
         width = 12 if pose_format == "kitti" else 16
         for pose in poses:

@@ -176,7 +176,9 @@ def relative_motions(poses: np.ndarray) -> RelativeMotions:
     return RelativeMotions(rotation, translation, new_traj)
 
 
-def integrate_motions(rotation: np.ndarray, translation: np.ndarray, first_pose: np.ndarray | None = None) -> np.ndarray:
+def integrate_motions(
+    rotation: np.ndarray, translation: np.ndarray, first_pose: np.ndarray | None = None
+) -> np.ndarray:
     """Inverse of :func:`relative_motions`: chain motions (N, 4) / (N, 3) into poses (N, 4, 4).
 
     ``T_wc[0] = first_pose`` (identity by default; the motion of frame 0 is ignored) and
@@ -232,7 +234,9 @@ def load_matrices(path: str | Path) -> np.ndarray:
         except Exception as error:  # noqa: BLE001 - numpy raises several types for bad files
             raise PoseFileError(f"cannot read matrices pose file {path}: {error}") from error
         if array.ndim != 3 or array.shape[1:] not in ((4, 4), (3, 4)):
-            raise PoseFileError(f"matrices pose file {path}: expected an array (N, 4, 4) or (N, 3, 4), got {array.shape}")
+            raise PoseFileError(
+                f"matrices pose file {path}: expected an array (N, 4, 4) or (N, 3, 4), got {array.shape}"
+            )
     else:
         rows = _read_rows(path, (16, 12), "matrices")
         array = rows.reshape(len(rows), -1, 4)
@@ -271,7 +275,9 @@ def poses_to_tum(timestamps: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """(timestamps (N,), poses (N, 4, 4)) -> TUM rows (N, 8) ``timestamp tx ty tz qx qy qz qw``."""
     poses = np.asarray(poses, dtype=np.float64)
     quaternion_wxyz = matrix_to_quaternion(poses[:, :3, :3])
-    return np.column_stack([np.asarray(timestamps, dtype=np.float64), poses[:, :3, 3], quaternion_wxyz[:, [1, 2, 3, 0]]])
+    return np.column_stack(
+        [np.asarray(timestamps, dtype=np.float64), poses[:, :3, 3], quaternion_wxyz[:, [1, 2, 3, 0]]]
+    )
 
 
 def load_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:

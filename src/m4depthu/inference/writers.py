@@ -143,7 +143,9 @@ class PreviewVideo:
             self._size = (panel.shape[1] // 2 * 2, panel.shape[0] // 2 * 2)  # even sizes for codecs
             self._writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, self._size)
             if not self._writer.isOpened():
-                raise OSError(f"OpenCV cannot write an mp4v video to {self.path} (no video encoder in this OpenCV build?)")
+                raise OSError(
+                    f"OpenCV cannot write an mp4v video to {self.path} (no video encoder in this OpenCV build?)"
+                )
         if (panel.shape[1], panel.shape[0]) != self._size:
             panel = cv2.resize(panel, self._size, interpolation=cv2.INTER_AREA)
         self._writer.write(cv2.cvtColor(panel, cv2.COLOR_RGB2BGR))

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import torch
 
-from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.losses.targets import downscale_map, masked_mean
+from m4depthu.uncertainty_mode import UncertaintyMode
 
 
 class ProbabilisticDepthLoss(MultiLevelLoss):
@@ -23,7 +23,9 @@ class ProbabilisticDepthLoss(MultiLevelLoss):
         super().__init__(*args, **kwargs)
         self.linear_clip = linear_clip
 
-    def uncertainty_term(self, pred: dict, frame: dict, size: tuple[int, int], full_size: tuple[int, int]) -> torch.Tensor:
+    def uncertainty_term(
+        self, pred: dict, frame: dict, size: tuple[int, int], full_size: tuple[int, int]
+    ) -> torch.Tensor:
         linear = lambda d: torch.clamp(d, self.min_depth, self.linear_clip)  # noqa: E731
         gt = linear(frame["depth"])
         if self.sparse_depth:

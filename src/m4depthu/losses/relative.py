@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import torch
 
-from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.losses.targets import downscale_map, ground_truth_parallax, masked_mean
+from m4depthu.uncertainty_mode import UncertaintyMode
 
 
 class RelativeParallaxLoss(MultiLevelLoss):
@@ -19,15 +19,22 @@ class RelativeParallaxLoss(MultiLevelLoss):
     def frame_targets(self, batch: dict, t: int) -> dict:
         frame = super().frame_targets(batch, t)
         para = ground_truth_parallax(
-            batch["depth"][:, t], batch["rotation"][:, t], batch["translation"][:, t],
-            batch["focal"], batch["principal"], self.min_depth, self.max_depth,
+            batch["depth"][:, t],
+            batch["rotation"][:, t],
+            batch["translation"][:, t],
+            batch["focal"],
+            batch["principal"],
+            self.min_depth,
+            self.max_depth,
         )
         if self.sparse_depth:
             para = para * (batch["depth"][:, t] > 0)
         frame["parallax"] = para
         return frame
 
-    def uncertainty_term(self, pred: dict, frame: dict, size: tuple[int, int], full_size: tuple[int, int]) -> torch.Tensor:
+    def uncertainty_term(
+        self, pred: dict, frame: dict, size: tuple[int, int], full_size: tuple[int, int]
+    ) -> torch.Tensor:
         gt_para, mask = downscale_map(frame["parallax"], size, self.sparse_depth)
         gt_para = gt_para * (size[0] / full_size[0])  # full-resolution pixels -> level pixels
         error = (gt_para - pred["para"].detach()).detach()

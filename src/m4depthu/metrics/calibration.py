@@ -34,8 +34,11 @@ from m4depthu.uncertainty_mode import UncertaintyMode
 NOMINAL_COVERAGES: tuple[float, ...] = (0.5, 0.68, 0.9, 0.95)
 DEPTH_RANGE_EDGES: tuple[float, ...] = (0.0, 5.0, 10.0, 20.0, 40.0, 80.0)
 CALIBRATION_METRIC_NAMES: tuple[str, ...] = (
-    "NLL", *(f"Coverage{round(p * 100)}" for p in NOMINAL_COVERAGES), "MiscalibrationArea",
-    *(f"Width{round(p * 100)}" for p in NOMINAL_COVERAGES), "Unbounded90",
+    "NLL",
+    *(f"Coverage{round(p * 100)}" for p in NOMINAL_COVERAGES),
+    "MiscalibrationArea",
+    *(f"Width{round(p * 100)}" for p in NOMINAL_COVERAGES),
+    "Unbounded90",
 )
 
 
@@ -79,7 +82,9 @@ class CalibrationMetrics(Metric):
         self.curve_half_widths = [laplace_half_width(p) for p in CURVE_LEVELS]
         self.nominal_half_widths = [laplace_half_width(p) for p in NOMINAL_COVERAGES]
         # Built once, moved with the metric (.to(device)); not part of its state_dict.
-        self.register_buffer("curve_half_width_table", torch.tensor(self.curve_half_widths, dtype=torch.float64), persistent=False)
+        self.register_buffer(
+            "curve_half_width_table", torch.tensor(self.curve_half_widths, dtype=torch.float64), persistent=False
+        )
         self.register_buffer("depth_inner_edges", torch.tensor(edges[1:-1], dtype=torch.float64), persistent=False)
         zeros = lambda *shape: torch.zeros(*shape, dtype=torch.float64)  # noqa: E731
         self.add_state("count", default=zeros(()), dist_reduce_fx="sum")
@@ -161,7 +166,9 @@ class CalibrationMetrics(Metric):
             return values[0], values[1]
 
     def _synced(self):
-        return self.sync_context(dist_sync_fn=self.dist_sync_fn, should_sync=self._to_sync, should_unsync=self._should_unsync)
+        return self.sync_context(
+            dist_sync_fn=self.dist_sync_fn, should_sync=self._to_sync, should_unsync=self._should_unsync
+        )
 
     def calibration_curve(self) -> dict[str, list[float]]:
         """``{"nominal": [0.01 ... 0.99], "observed": [...]}`` for the reliability diagram

@@ -33,8 +33,7 @@ def _check_depth_pair(depth_est: Tensor, depth_gt: Tensor) -> None:
         raise ValueError(f"depth_est must have shape (B, 1, H, W), got {tuple(depth_est.shape)}")
     if depth_gt.shape != depth_est.shape:
         raise ValueError(
-            f"depth_gt shape {tuple(depth_gt.shape)} does not match depth_est shape "
-            f"{tuple(depth_est.shape)}"
+            f"depth_gt shape {tuple(depth_gt.shape)} does not match depth_est shape {tuple(depth_est.shape)}"
         )
 
 

@@ -15,8 +15,17 @@ TABLE_I: tuple[str, ...] = ("AbsRel", "AuSE_AbsRel", "RMSE_log", "AuSE_RMSE_log"
 #: The other Eigen metrics, shown after Table I's columns in the terminal.
 OTHER_DEPTH: tuple[str, ...] = ("SqRel", "RMSE", "Delta2", "Delta3")
 #: The calibration table's columns (m4depthu.metrics.calibration).
-CALIBRATION: tuple[str, ...] = ("NLL", "Coverage50", "Coverage68", "Coverage90", "Coverage95",
-                                "MiscalibrationArea", "Width68", "Width90", "Unbounded90")
+CALIBRATION: tuple[str, ...] = (
+    "NLL",
+    "Coverage50",
+    "Coverage68",
+    "Coverage90",
+    "Coverage95",
+    "MiscalibrationArea",
+    "Width68",
+    "Width90",
+    "Unbounded90",
+)
 
 DESCRIPTIONS: dict[str, str] = {
     "AbsRel": "mean |ẑ − z| / z (per image, then averaged)",

@@ -94,9 +94,7 @@ def rmvd_sparsification(
         raise ValueError(f"depth_est must have shape (H, W), got {tuple(depth_est.shape)}")
     for name, t in (("depth_gt", depth_gt), ("uncertainty", uncertainty)):
         if t.shape != depth_est.shape:
-            raise ValueError(
-                f"{name} shape {tuple(t.shape)} does not match depth_est shape {tuple(depth_est.shape)}"
-            )
+            raise ValueError(f"{name} shape {tuple(t.shape)} does not match depth_est shape {tuple(depth_est.shape)}")
     m = depth_gt > 0
     if mask is not None:
         if mask.shape != depth_est.shape:
@@ -165,9 +163,7 @@ class RobustMVDAuSE(Metric):
         gt, unc = depth_gt.detach().cpu(), uncertainty.detach().cpu()
         vm = None if valid_mask is None else valid_mask.detach().cpu()
         for b in range(est.shape[0]):
-            ause, cp, co = rmvd_sparsification(
-                est[b, 0], gt[b, 0], unc[b, 0], None if vm is None else vm[b, 0]
-            )
+            ause, cp, co = rmvd_sparsification(est[b, 0], gt[b, 0], unc[b, 0], None if vm is None else vm[b, 0])
             if np.isfinite(ause):
                 self.ause_sum += ause
                 self.n_finite += 1
@@ -250,7 +246,9 @@ class RobustMVDMetrics(Metric):
             raise ValueError(f"depth_est must have shape (B, 1, H, W), got {tuple(depth_est.shape)}")
         for name, t in (("depth_gt", depth_gt), ("uncertainty", uncertainty)):
             if t.shape != depth_est.shape:
-                raise ValueError(f"{name} shape {tuple(t.shape)} does not match depth_est shape {tuple(depth_est.shape)}")
+                raise ValueError(
+                    f"{name} shape {tuple(t.shape)} does not match depth_est shape {tuple(depth_est.shape)}"
+                )
         est = depth_est.detach().cpu().float()
         if self.clip_pred is not None:
             est = est.clamp(self.clip_pred[0], self.clip_pred[1])
@@ -258,8 +256,11 @@ class RobustMVDMetrics(Metric):
         for b in range(est.shape[0]):
             absrel, inliers = rmvd_depth_metrics(est[b, 0], gt[b, 0])
             ause, _, _ = rmvd_sparsification(est[b, 0], gt[b, 0], unc[b, 0])
-            for value, total, count in ((absrel, "absrel_sum", "absrel_n"), (inliers, "inliers_sum", "inliers_n"),
-                                        (ause, "ause_sum", "ause_n")):
+            for value, total, count in (
+                (absrel, "absrel_sum", "absrel_n"),
+                (inliers, "inliers_sum", "inliers_n"),
+                (ause, "ause_sum", "ause_n"),
+            ):
                 if np.isfinite(value):
                     setattr(self, total, getattr(self, total) + value)
                     setattr(self, count, getattr(self, count) + 1)

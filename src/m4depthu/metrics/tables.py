@@ -11,7 +11,6 @@ from rich.table import Table
 
 from m4depthu.metrics import names
 
-
 # Column headers are the metric keys themselves (m4depthu.metrics.names): the same names as in
 # metrics.json, the logger and the CSV files; metrics.md explains them in a legend.
 HEADLINE_METRICS = names.TABLE_I
@@ -107,4 +106,3 @@ def print_table(rows: Mapping[str, Mapping[str, float]], title: str) -> None:
     console.print(metrics_table(rows, title))
     if _has_calibration(rows):
         console.print(calibration_table(rows, f"{title}: uncertainty calibration"))
-

@@ -34,12 +34,15 @@ INPUT_NAMES = ("image", "rotation", "translation", "focal", "principal")
 
 
 def _same_storage(a: StreamingState, b: StreamingState) -> bool:
-    return len(a) == len(b) and all(x.data_ptr() == y.data_ptr() and x.shape == y.shape
-                                    for sa, sb in zip(a, b) for x, y in zip(sa, sb))
+    return len(a) == len(b) and all(
+        x.data_ptr() == y.data_ptr() and x.shape == y.shape for sa, sb in zip(a, b) for x, y in zip(sa, sb)
+    )
 
 
 def _same_storage_shapes(a: StreamingState, b: StreamingState) -> bool:
-    return len(a) == len(b) and all(x.shape == y.shape and x.dtype == y.dtype for sa, sb in zip(a, b) for x, y in zip(sa, sb))
+    return len(a) == len(b) and all(
+        x.shape == y.shape and x.dtype == y.dtype for sa, sb in zip(a, b) for x, y in zip(sa, sb)
+    )
 
 
 def _clone_state(state: StreamingState) -> StreamingState:
@@ -78,8 +81,10 @@ class GraphedStep:
     # ------------------------------------------------------------------ buffers
     def _shapes_match(self, tensors: Sequence[torch.Tensor]) -> bool:
         assert self._inputs is not None
-        return all(self._inputs[n].shape == t.shape and self._inputs[n].dtype == t.dtype and self._inputs[n].device == t.device
-                   for n, t in zip(INPUT_NAMES, tensors))
+        return all(
+            self._inputs[n].shape == t.shape and self._inputs[n].dtype == t.dtype and self._inputs[n].device == t.device
+            for n, t in zip(INPUT_NAMES, tensors)
+        )
 
     def _allocate(self, tensors: Sequence[torch.Tensor], state: StreamingState) -> None:
         self._inputs = {n: t.detach().clone() for n, t in zip(INPUT_NAMES, tensors)}
@@ -142,15 +147,26 @@ class GraphedStep:
 
     # ------------------------------------------------------------------ the step
     @torch.inference_mode()
-    def __call__(self, image: torch.Tensor, rotation: torch.Tensor, translation: torch.Tensor, focal: torch.Tensor,
-                 principal: torch.Tensor, new_traj: bool, state: StreamingState | None
-                 ) -> tuple[dict[str, torch.Tensor], StreamingState]:
+    def __call__(
+        self,
+        image: torch.Tensor,
+        rotation: torch.Tensor,
+        translation: torch.Tensor,
+        focal: torch.Tensor,
+        principal: torch.Tensor,
+        new_traj: bool,
+        state: StreamingState | None,
+    ) -> tuple[dict[str, torch.Tensor], StreamingState]:
         tensors = (image, rotation, translation, focal, principal)
         if new_traj or state is None:
             if state is None and not new_traj:
                 raise ValueError("step() without a state must start a trajectory (new_traj=True)")
             outputs, first = self.net.step(*tensors, True, None)
-            if self._inputs is None or not self._shapes_match(tensors) or not _same_storage_shapes(self._states[0], first):
+            if (
+                self._inputs is None
+                or not self._shapes_match(tensors)
+                or not _same_storage_shapes(self._states[0], first)
+            ):
                 self._allocate(tensors, first)
             _copy_state(self._states[0], first)
             return outputs, self._states[0]

@@ -16,14 +16,14 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
+from m4depthu.calibration.uncertainty_map import UncertaintyCalibration
 from m4depthu.geometry.camera import level_intrinsics
 from m4depthu.geometry.resize import resize_nearest
 from m4depthu.geometry.rotation import as_rotation_matrix
-from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.model.encoder import DEFAULT_ENCODER_CHANNELS, FeaturePyramidEncoder
 from m4depthu.model.feature_groups import feature_groups_for_level, normalize_feature_groups
 from m4depthu.model.level import DecoderLevel, recurrent_depth_uncertainty
-from m4depthu.calibration.uncertainty_map import UncertaintyCalibration
+from m4depthu.uncertainty_mode import UncertaintyMode
 
 LevelOutputs = list[dict[str, torch.Tensor]]  # one dict per level, finest (level 1) first
 
@@ -190,7 +190,9 @@ class M4DepthU(nn.Module):
         for t in range(frames):
             features = [f[:, t] for f in encoded]
             starts = t == 0 or (new_traj is not None and bool(new_traj[0, t]))
-            outputs = self._decode(features, None if starts else state, rotation[:, t], translation[:, t], focal, principal)
+            outputs = self._decode(
+                features, None if starts else state, rotation[:, t], translation[:, t], focal, principal
+            )
             state = self._state_after(features, outputs)
             sequence_outputs.append(outputs)
         return sequence_outputs

@@ -43,7 +43,9 @@ def reference_key_map(model: M4DepthU) -> dict[str, str]:
         ):
             for j in range(len(getattr(refiner, attr))):
                 for var, param in (("kernel", "weight"), ("bias", "bias")):
-                    mapping[f"d_estimator/levels/{i}/disp_refiner/{group}/{j}/{var}{_SUFFIX}"] = f"levels.{i}.refiner.{attr}.{j}.{param}"
+                    mapping[f"d_estimator/levels/{i}/disp_refiner/{group}/{j}/{var}{_SUFFIX}"] = (
+                        f"levels.{i}.refiner.{attr}.{j}.{param}"
+                    )
     return mapping
 
 
@@ -77,9 +79,7 @@ def load_reference_weights(model: M4DepthU, weights: Mapping[str, np.ndarray]) -
             lines.append(f"{len(missing)} missing key(s), e.g. {missing[:3]}")
         if unexpected:
             lines.append(f"{len(unexpected)} unexpected key(s), e.g. {unexpected[:3]}")
-        raise ReferenceWeightsError(
-            "reference weights do not match the network configuration: " + "; ".join(lines)
-        )
+        raise ReferenceWeightsError("reference weights do not match the network configuration: " + "; ".join(lines))
     params = dict(model.named_parameters())
     converted = {name: _to_torch_layout(key, weights[key], params[name].shape) for key, name in mapping.items()}
     with torch.no_grad():

@@ -32,7 +32,9 @@ class ParallaxRefiner(nn.Module):
         super().__init__()
         n = uncertainty_head_layers + 1
         if not 1 <= n <= len(_BASE_CHANNELS):
-            raise ValueError(f"uncertainty_head_layers must be in [0, {len(_BASE_CHANNELS) - 1}], got {uncertainty_head_layers}")
+            raise ValueError(
+                f"uncertainty_head_layers must be in [0, {len(_BASE_CHANNELS) - 1}], got {uncertainty_head_layers}"
+            )
         widths = list(_BASE_CHANNELS)
         self.trunk = _convs(in_channels, widths[: 7 - n])
         trunk_out = widths[6 - n]

@@ -104,7 +104,9 @@ class DepthStream:
         self.state = state
         return outputs, new_traj
 
-    def frames(self, batch: Mapping[str, Any], device: torch.device | str | None = None) -> Iterator[tuple[int, dict[str, torch.Tensor], bool]]:
+    def frames(
+        self, batch: Mapping[str, Any], device: torch.device | str | None = None
+    ) -> Iterator[tuple[int, dict[str, torch.Tensor], bool]]:
         """Stream the T frames of a batch of sequences in order: ``(t, outputs, new_traj)``."""
         for t in range(batch["image"].shape[1]):
             outputs, new_traj = self.step(frame_at(batch, t, device))

@@ -24,8 +24,9 @@ def intrinsics_for_image(info: Any, width: int, height: int) -> np.ndarray:
             ``bad_camera_info`` (K not finite, fx or fy not positive).
     """
     if (int(info.width), int(info.height)) != (int(width), int(height)):
-        raise CameraInfoError("camera_info_size", f"camera_info is for {info.width}x{info.height} images, "
-                                                  f"the image is {width}x{height}")
+        raise CameraInfoError(
+            "camera_info_size", f"camera_info is for {info.width}x{info.height} images, the image is {width}x{height}"
+        )
     k = [float(v) for v in info.k]
     fx, fy, cx, cy = k[0], k[4], k[2], k[5]
     if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:

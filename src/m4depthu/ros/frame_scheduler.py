@@ -86,8 +86,10 @@ class FrameScheduler:
         """A new frame: associated now, or waiting for its pose."""
         outcomes: list[Outcome] = []
         if self._newest_stamp is not None and frame.stamp < self._newest_stamp:
-            outcomes += [Outcome("dropped", f, "restart", "the stream restarted (a frame stamped earlier arrived)")
-                         for f in self._waiting + ([self._ready] if self._ready is not None else [])]
+            outcomes += [
+                Outcome("dropped", f, "restart", "the stream restarted (a frame stamped earlier arrived)")
+                for f in self._waiting + ([self._ready] if self._ready is not None else [])
+            ]
             self._waiting, self._ready = [], None
             if not self._poses_restarted:
                 self.poses.clear()  # the old run's poses: none may be associated with the new run's frames
@@ -102,7 +104,9 @@ class FrameScheduler:
         elif lookup.status == "wait":
             self._waiting.append(frame)
             if len(self._waiting) > self.max_waiting:
-                outcomes.append(Outcome("dropped", self._waiting.pop(0), "overflow", "too many frames waiting for poses"))
+                outcomes.append(
+                    Outcome("dropped", self._waiting.pop(0), "overflow", "too many frames waiting for poses")
+                )
         else:
             outcomes.append(self._no_pose(frame, lookup.reason))
         return outcomes
@@ -150,8 +154,11 @@ class FrameScheduler:
         return frame
 
     def _make_ready(self, frame: Frame) -> list[Outcome]:
-        outcomes = [Outcome("dropped", f, "superseded", "a newer frame was complete")
-                    for f in self._waiting if f.stamp < frame.stamp]
+        outcomes = [
+            Outcome("dropped", f, "superseded", "a newer frame was complete")
+            for f in self._waiting
+            if f.stamp < frame.stamp
+        ]
         self._waiting = [f for f in self._waiting if f.stamp >= frame.stamp]
         if self._ready is not None and self._ready.stamp > frame.stamp:
             return outcomes + [Outcome("dropped", frame, "superseded", "a newer frame was complete")]
@@ -162,5 +169,9 @@ class FrameScheduler:
 
     def _no_pose(self, frame: Frame, reason: str) -> Outcome:
         bad = any(abs(s - frame.stamp) <= self.poses.max_delay for s in self._rejected_pose_stamps)
-        return Outcome("skipped", frame, "bad_pose" if bad else "no_pose",
-                       ("a pose near its stamp was refused; " if bad else "") + reason)
+        return Outcome(
+            "skipped",
+            frame,
+            "bad_pose" if bad else "no_pose",
+            ("a pose near its stamp was refused; " if bad else "") + reason,
+        )

@@ -45,15 +45,18 @@ def image_to_rgb(message: Any) -> np.ndarray:
     """
     encoding = message.encoding
     if encoding not in ENCODINGS:
-        raise ImageConversionError("unsupported_encoding",
-                                   f"encoding {encoding!r} is not supported (use one of {', '.join(ENCODINGS)})")
+        raise ImageConversionError(
+            "unsupported_encoding", f"encoding {encoding!r} is not supported (use one of {', '.join(ENCODINGS)})"
+        )
     channels, dtype, order = ENCODINGS[encoding]
     height, width, step = int(message.height), int(message.width), int(message.step)
     row_bytes = width * channels * dtype.itemsize
     if height <= 0 or width <= 0:
         raise ImageConversionError("bad_image", f"empty image ({width}x{height})")
     if step < row_bytes:
-        raise ImageConversionError("bad_image", f"step {step} is shorter than a row of {width} {encoding} pixels ({row_bytes} bytes)")
+        raise ImageConversionError(
+            "bad_image", f"step {step} is shorter than a row of {width} {encoding} pixels ({row_bytes} bytes)"
+        )
     data = np.frombuffer(message.data, dtype=np.uint8)
     if data.size < step * height:
         raise ImageConversionError("bad_image", f"{data.size} data bytes for {height} rows of step {step}")

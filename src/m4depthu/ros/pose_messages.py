@@ -29,4 +29,6 @@ def pose_from_message(message: Any, pose_type: str) -> tuple[float, np.ndarray]:
     pose = message.pose if pose_type == "pose" else message.pose.pose
     stamp = stamp_seconds(message.header.stamp)
     p, q = pose.position, pose.orientation
-    return stamp, pose_from_position_quaternion((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), f"{pose_type} at stamp {stamp:.9f}")
+    return stamp, pose_from_position_quaternion(
+        (p.x, p.y, p.z), (q.x, q.y, q.z, q.w), f"{pose_type} at stamp {stamp:.9f}"
+    )

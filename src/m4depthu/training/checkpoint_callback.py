@@ -93,7 +93,9 @@ class RunCheckpoint(ModelCheckpoint):
     def state_key(self) -> str:
         # The state key of Lightning's class: checkpoints written with either class resume into both.
         key = super().state_key
-        return "ModelCheckpoint" + key[len(type(self).__qualname__):] if key.startswith(type(self).__qualname__) else key
+        return (
+            "ModelCheckpoint" + key[len(type(self).__qualname__) :] if key.startswith(type(self).__qualname__) else key
+        )
 
     def setup(self, trainer: Any, pl_module: Any, stage: str) -> None:
         super().setup(trainer, pl_module, stage)
@@ -123,11 +125,19 @@ class RunCheckpoint(ModelCheckpoint):
     def _keep_last_current(self, trainer: Any) -> None:
         """Write ``last.ckpt`` if no checkpoint was saved at this step (Lightning writes it after
         each top-k checkpoint, so a save at this step included it)."""
-        if (not self.save_last or trainer.fast_dev_run or trainer.sanity_checking or trainer.state.fn != TrainerFn.FITTING
-                or self._step_saved == trainer.global_step):
+        if (
+            not self.save_last
+            or trainer.fast_dev_run
+            or trainer.sanity_checking
+            or trainer.state.fn != TrainerFn.FITTING
+            or self._step_saved == trainer.global_step
+        ):
             return
-        metrics = {**trainer.callback_metrics, "step": torch.tensor(trainer.global_step),
-                   "epoch": torch.tensor(trainer.current_epoch)}
+        metrics = {
+            **trainer.callback_metrics,
+            "step": torch.tensor(trainer.global_step),
+            "epoch": torch.tensor(trainer.current_epoch),
+        }
         filepath = self.format_checkpoint_name(metrics, self.CHECKPOINT_NAME_LAST)
         if self.last_model_path and Path(self.last_model_path).parent == Path(filepath).parent:
             filepath = self.last_model_path  # the name Lightning chose (last-v1.ckpt in a reused folder)
@@ -160,12 +170,18 @@ class RunCheckpoint(ModelCheckpoint):
             super().load_state_dict(state_dict)  # same folder (Lightning restores all) or other scores
             return
         # Resumed into another folder: the scores of the checkpoints saved so far, wherever they lie.
-        kept = {path: score for path, score in (state_dict.get("best_k_models") or {}).items()
-                if not _is_local(path) or Path(path).is_file()}
+        kept = {
+            path: score
+            for path, score in (state_dict.get("best_k_models") or {}).items()
+            if not _is_local(path) or Path(path).is_file()
+        }
         lost = sorted(set(state_dict.get("best_k_models") or {}) - set(kept))
         if lost:
-            warnings.warn(f"resumed checkpoint selection: {len(lost)} earlier checkpoints no longer exist "
-                          f"(e.g. {lost[0]}); the best checkpoint is chosen among the others", stacklevel=2)
+            warnings.warn(
+                f"resumed checkpoint selection: {len(lost)} earlier checkpoints no longer exist "
+                f"(e.g. {lost[0]}); the best checkpoint is chosen among the others",
+                stacklevel=2,
+            )
         self.best_k_models = kept
         self.current_score = state_dict.get("current_score", self.current_score)
         if not lost:

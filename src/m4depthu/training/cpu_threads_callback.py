@@ -29,11 +29,14 @@ class ThreadGovernorCallback(L.Callback):
         self._threads_before = torch.get_num_threads()
         self.governor = ThreadGovernor().start()
 
-    def on_train_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch: Any, batch_idx: int) -> None:
+    def on_train_batch_start(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, batch: Any, batch_idx: int
+    ) -> None:
         self._started = time.perf_counter()
 
-    def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any,
-                           batch_idx: int) -> None:
+    def on_train_batch_end(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any, batch_idx: int
+    ) -> None:
         if self.governor is not None and self._started is not None:
             self.governor.observe(time.perf_counter() - self._started)
         self._started = None
@@ -41,7 +44,9 @@ class ThreadGovernorCallback(L.Callback):
     def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if self.governor is not None and self.governor.history:
             changes = ", ".join(f"step {unit}: {count} ({why})" for unit, count, why in self.governor.history[-6:])
-            log.info("cpu_threads=auto: %d change(s) of the thread count, last: %s", len(self.governor.history), changes)
+            log.info(
+                "cpu_threads=auto: %d change(s) of the thread count, last: %s", len(self.governor.history), changes
+            )
         # The test after fit (and whatever runs next in this process) starts from the count fit began with.
         if self._threads_before is not None:
             torch.set_num_threads(self._threads_before)

@@ -23,8 +23,10 @@ def apply_extras(cfg: DictConfig) -> None:
     configuration tree (``print_config``)."""
     extras = cfg.get("extras") or {}
     if extras.get("enforce_tags") and not cfg.get("tags"):
-        raise UserError("this run has no tags and extras.enforce_tags=true: give some, e.g. tags=[beta_sweep], "
-                        "or set extras.enforce_tags=false")
+        raise UserError(
+            "this run has no tags and extras.enforce_tags=true: give some, e.g. tags=[beta_sweep], "
+            "or set extras.enforce_tags=false"
+        )
     if extras.get("ignore_warnings"):
         warnings.filterwarnings("ignore")
         os.environ["PYTHONWARNINGS"] = "ignore"  # the DDP and loader worker processes too
@@ -44,6 +46,8 @@ def print_config_tree(cfg: DictConfig, first: Sequence[str] = FIRST, resolve: bo
     for key in keys:
         branch = tree.add(str(key), style="bold", guide_style="dim")
         value = cfg[key]
-        text = OmegaConf.to_yaml(value, resolve=resolve) if isinstance(value, (DictConfig, ListConfig)) else f"{value}\n"
+        text = (
+            OmegaConf.to_yaml(value, resolve=resolve) if isinstance(value, (DictConfig, ListConfig)) else f"{value}\n"
+        )
         branch.add(Syntax(text or "{}\n", "yaml", theme="ansi_dark", background_color="default"))
     rich_print(tree)

@@ -32,8 +32,9 @@ def warmup_cosine_factor(step: int, warmup_steps: int, total_steps: int, final_f
     return final_factor + (1.0 - final_factor) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
-def warmup_cosine(optimizer: torch.optim.Optimizer, warmup_steps: int, total_steps: int,
-                  final_factor: float = 0.05) -> LambdaLR:
+def warmup_cosine(
+    optimizer: torch.optim.Optimizer, warmup_steps: int, total_steps: int, final_factor: float = 0.05
+) -> LambdaLR:
     """Linear warm-up then cosine decay (see :func:`warmup_cosine_factor`).
 
     Args:
@@ -45,7 +46,9 @@ def warmup_cosine(optimizer: torch.optim.Optimizer, warmup_steps: int, total_ste
         final_factor: the last learning rate as a fraction of the peak, in [0, 1].
     """
     if warmup_steps < 0 or total_steps < 1:
-        raise ValueError(f"warmup_cosine: need warmup_steps >= 0 and total_steps >= 1, got {warmup_steps}, {total_steps}")
+        raise ValueError(
+            f"warmup_cosine: need warmup_steps >= 0 and total_steps >= 1, got {warmup_steps}, {total_steps}"
+        )
     warmup_steps = min(warmup_steps, total_steps - 1)
     if not 0.0 <= final_factor <= 1.0:
         raise ValueError(f"warmup_cosine: final_factor must lie in [0, 1], got {final_factor}")

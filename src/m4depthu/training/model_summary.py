@@ -46,7 +46,10 @@ class ModelSummary(LightningModelSummary):
         if flops:
             columns.append(("FLOPs", [get_human_readable_count(sum(c.values())) for c in summary.flop_counts.values()]))
         if pl_module.example_input_array is not None:
-            columns += [("In sizes", [str(s) for s in summary.in_sizes]), ("Out sizes", [str(s) for s in summary.out_sizes])]
+            columns += [
+                ("In sizes", [str(s) for s in summary.in_sizes]),
+                ("Out sizes", [str(s) for s in summary.out_sizes]),
+            ]
         table = Table(header_style=self.header_style)
         table.add_column(" ", style="dim")
         for name, _ in columns:
@@ -54,7 +57,12 @@ class ModelSummary(LightningModelSummary):
         rows = [list(row) for row in zip(*(values for _, values in columns))]
         leftover = int(summary.total_parameters) - int(summary.total_layer_params)
         if leftover > 0:  # parameters of the module itself, outside its layers (as Lightning's summary)
-            rows.append([{"Name": "Other params", "Params": get_human_readable_count(leftover)}.get(name, "n/a") for name, _ in columns])
+            rows.append(
+                [
+                    {"Name": "Other params", "Params": get_human_readable_count(leftover)}.get(name, "n/a")
+                    for name, _ in columns
+                ]
+            )
         for index, row in enumerate(rows):
             table.add_row(str(index), *row)
         console = get_console()

@@ -9,7 +9,9 @@ from m4depthu.geometry.resize import resize_nearest
 from m4depthu.visualization import colorize_depth, colorize_uncertainty, side_by_side, to_rgb8
 
 
-def training_pictures(batch: dict[str, torch.Tensor], outputs: list[list[dict[str, torch.Tensor]]]) -> dict[str, np.ndarray]:
+def training_pictures(
+    batch: dict[str, torch.Tensor], outputs: list[list[dict[str, torch.Tensor]]]
+) -> dict[str, np.ndarray]:
     """RGB | gt depth | estimated depth | estimated uncertainty of the last frame of sample 0,
     and the estimated depth of every level (finest-level maps nearest-upsampled to full size)."""
     size = tuple(batch["image"].shape[-2:])

@@ -27,22 +27,50 @@ from m4depthu.training.run_record import flatten_config
 #: and ``trainer.max_steps``/``max_epochs`` (extending a run; a schedule's ``total_steps`` that follows
 #: ``trainer.max_steps`` follows it). Everything else must be as the checkpoint's run had it.
 MAY_CHANGE: tuple[str, ...] = (
-    "ckpt_path", "task_name", "tags", "paths.*", "logger", "logger.*", "extras.*",
-    "trainer.max_steps", "trainer.max_epochs", "trainer.val_check_interval", "trainer.check_val_every_n_epoch",
-    "trainer.log_every_n_steps", "trainer.enable_progress_bar", "trainer.enable_model_summary",
-    "trainer.default_root_dir", "trainer.num_sanity_val_steps", "trainer.limit_test_batches", "trainer.profiler",
-    "data.num_workers", "data.pin_memory", "data.persistent_workers", "data.frame_cache_mb",
-    "cpu_threads", "keep_freed_memory", "test", "test_baselines", "model.picture_every_n_steps",
-    "callbacks.*", "callbacks.model_checkpoint.dirpath",
+    "ckpt_path",
+    "task_name",
+    "tags",
+    "paths.*",
+    "logger",
+    "logger.*",
+    "extras.*",
+    "trainer.max_steps",
+    "trainer.max_epochs",
+    "trainer.val_check_interval",
+    "trainer.check_val_every_n_epoch",
+    "trainer.log_every_n_steps",
+    "trainer.enable_progress_bar",
+    "trainer.enable_model_summary",
+    "trainer.default_root_dir",
+    "trainer.num_sanity_val_steps",
+    "trainer.limit_test_batches",
+    "trainer.profiler",
+    "data.num_workers",
+    "data.pin_memory",
+    "data.persistent_workers",
+    "data.frame_cache_mb",
+    "cpu_threads",
+    "keep_freed_memory",
+    "test",
+    "test_baselines",
+    "model.picture_every_n_steps",
+    "callbacks.*",
+    "callbacks.model_checkpoint.dirpath",
     # Where the data lies (resolved paths: a moved cache or dataset root, a relative or absolute path).
-    "data.root", "data.val_root", "data.train_split", "data.val_split", "data.test_split",
+    "data.root",
+    "data.val_root",
+    "data.train_split",
+    "data.val_split",
+    "data.test_split",
 )
 #: Keys under a ``MAY_CHANGE`` pattern that must still match (the checkpoint selection).
 MUST_MATCH: tuple[str, ...] = ("callbacks.model_checkpoint.*",)
 #: :data:`MAY_CHANGE` in words, for the error message.
-MAY_CHANGE_SUMMARY = ("trainer.max_steps/max_epochs, the validation and logging cadence, logger, paths, "
-                      "callbacks other than model_checkpoint, the data's location, data.num_workers and the other loader, "
-                      "CPU and test options")
+MAY_CHANGE_SUMMARY = (
+    "trainer.max_steps/max_epochs, the validation and logging cadence, logger, paths, "
+    "callbacks other than model_checkpoint, the data's location, data.num_workers and the other loader, "
+    "CPU and test options"
+)
 
 
 class ResumeError(UserError, ValueError):
@@ -59,7 +87,9 @@ def read_training_checkpoint(path: str | Path) -> dict[str, Any]:
     except CheckpointError as error:
         raise ResumeError(f"ckpt_path={path}: {error}") from error
     if not isinstance(checkpoint, dict) or "m4depthu" not in checkpoint:
-        raise ResumeError(f"ckpt_path={path} is not an m4depthu checkpoint; train.py resumes from the checkpoints/last.ckpt it writes")
+        raise ResumeError(
+            f"ckpt_path={path} is not an m4depthu checkpoint; train.py resumes from the checkpoints/last.ckpt it writes"
+        )
     if "pytorch-lightning_version" not in checkpoint or "optimizer_states" not in checkpoint:
         raise ResumeError(
             f"ckpt_path={path} holds a network only (no optimizer or loop state), e.g. an exported or converted "
@@ -90,7 +120,9 @@ def _may_change(key: str) -> bool:
 
 def _follows_max_steps(flat: dict[str, Any]) -> bool:
     """A schedule's ``total_steps`` is ``trainer.max_steps`` (conf/model/scheduler/warmup_cosine.yaml)."""
-    return "model.scheduler.total_steps" in flat and flat["model.scheduler.total_steps"] == flat.get("trainer.max_steps")
+    return "model.scheduler.total_steps" in flat and flat["model.scheduler.total_steps"] == flat.get(
+        "trainer.max_steps"
+    )
 
 
 def config_changes(stored: dict[str, Any] | None, current: dict[str, Any] | None) -> list[tuple[str, Any, Any]]:
@@ -103,8 +135,11 @@ def config_changes(stored: dict[str, Any] | None, current: dict[str, Any] | None
     old, new = flatten_config(stored), flatten_config(current)
     if _follows_max_steps(old) and _follows_max_steps(new):  # extending the run stretches the schedule
         del old["model.scheduler.total_steps"], new["model.scheduler.total_steps"]
-    return [(key, old[key], new[key]) for key in sorted(set(old) & set(new), key=lambda k: (k.count("."), k))
-            if old[key] != new[key] and not _may_change(key)]
+    return [
+        (key, old[key], new[key])
+        for key in sorted(set(old) & set(new), key=lambda k: (k.count("."), k))
+        if old[key] != new[key] and not _may_change(key)
+    ]
 
 
 def config_mismatch(checkpoint: dict[str, Any], run_config: dict[str, Any] | None) -> str | None:
@@ -121,21 +156,29 @@ def config_mismatch(checkpoint: dict[str, Any], run_config: dict[str, Any] | Non
 
 
 def _refusal(ckpt_path: str, path: str | Path, why: str) -> ResumeError:
-    return ResumeError(f"ckpt_path={ckpt_path}: the checkpoint at {path} {why}; only {MAY_CHANGE_SUMMARY} "
-                       "may change on resume (docs/training.md, Resuming); start a new run with ckpt_path=null")
+    return ResumeError(
+        f"ckpt_path={ckpt_path}: the checkpoint at {path} {why}; only {MAY_CHANGE_SUMMARY} "
+        "may change on resume (docs/training.md, Resuming); start a new run with ckpt_path=null"
+    )
 
 
 def _loss_of(run_config: dict[str, Any] | None) -> dict[str, Any] | None:
     return None if not run_config else run_config.get("loss")
 
 
-def resume_mismatch(checkpoint: dict[str, Any], network_config: dict[str, Any], loss_config: dict[str, Any] | None) -> str | None:
+def resume_mismatch(
+    checkpoint: dict[str, Any], network_config: dict[str, Any], loss_config: dict[str, Any] | None
+) -> str | None:
     """Why this run cannot resume ``checkpoint`` (None if it can)."""
     meta = checkpoint.get("m4depthu", {})
     stored_net = meta.get("network_config")
     if stored_net != network_config:
-        keys = sorted(k for k in set(stored_net or {}) | set(network_config) if (stored_net or {}).get(k) != network_config.get(k))
-        differences = ", ".join(f"{k}: checkpoint {(stored_net or {}).get(k)!r} vs run {network_config.get(k)!r}" for k in keys)
+        keys = sorted(
+            k for k in set(stored_net or {}) | set(network_config) if (stored_net or {}).get(k) != network_config.get(k)
+        )
+        differences = ", ".join(
+            f"{k}: checkpoint {(stored_net or {}).get(k)!r} vs run {network_config.get(k)!r}" for k in keys
+        )
         return f"its network configuration differs ({differences})"
     stored_loss = _loss_of(meta.get("run_config"))
     if loss_config is not None and stored_loss is not None and stored_loss != loss_config:
@@ -178,7 +221,9 @@ def resolve_ckpt_path(
             raise _refusal(ckpt_path, ckpt_path, why)
         check_resumable_values(checkpoint, ckpt_path)
         return str(ckpt_path)
-    candidates = sorted(Path(log_dir, task_name).glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime, reverse=True)
+    candidates = sorted(
+        Path(log_dir, task_name).glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime, reverse=True
+    )
     refused: tuple[Path, str] | None = None  # the newest of this network and loss, trained otherwise
     for candidate in candidates:
         try:

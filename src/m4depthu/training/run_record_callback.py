@@ -30,7 +30,9 @@ class RunRecordCallback(L.Callback):
         metric_names: the hparam metrics declared to TensorBoard.
     """
 
-    def __init__(self, run_config: Mapping[str, Any] | None, output_dir: str | Path, metric_names: Iterable[str] = ()) -> None:
+    def __init__(
+        self, run_config: Mapping[str, Any] | None, output_dir: str | Path, metric_names: Iterable[str] = ()
+    ) -> None:
         self.run_config = run_config
         self.output_dir = Path(output_dir)
         self.metric_names = list(metric_names)

@@ -125,10 +125,17 @@ def summary_csv(rows: Sequence[Mapping[str, Any]], sweep_dir: Path) -> str:
     writer.writerow(["job", "status", "overrides", "monitor", "best_value", *[f"test/{m}" for m in metrics], "run_dir"])
     for row in rows:
         test = row.get("test") or {}
-        writer.writerow([row.get("job"), row.get("status"), " ".join(row.get("overrides") or []), row.get("monitor") or "",
-                         "" if row.get("best_value") is None else row["best_value"],
-                         *["" if test.get(m) is None else test[m] for m in metrics],
-                         _relative(row.get("run_dir", ""), sweep_dir)])
+        writer.writerow(
+            [
+                row.get("job"),
+                row.get("status"),
+                " ".join(row.get("overrides") or []),
+                row.get("monitor") or "",
+                "" if row.get("best_value") is None else row["best_value"],
+                *["" if test.get(m) is None else test[m] for m in metrics],
+                _relative(row.get("run_dir", ""), sweep_dir),
+            ]
+        )
     return buffer.getvalue()
 
 
@@ -158,8 +165,13 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], sweep_dir: Path) -> str:
         best = f"{row['monitor']} = {_md_number(row.get('best_value'))}" if row.get("monitor") else "–"
         if row.get("status") != "completed":
             best = f"{row.get('status')}"
-        cells = [str(row.get("job")), f"`{_md_text(own)}`" if own else "–", _md_text(best),
-                 *[_md_number(test.get(m)) for m in metrics], f"`{_md_text(_relative(row.get('run_dir', ''), sweep_dir))}`"]
+        cells = [
+            str(row.get("job")),
+            f"`{_md_text(own)}`" if own else "–",
+            _md_text(best),
+            *[_md_number(test.get(m)) for m in metrics],
+            f"`{_md_text(_relative(row.get('run_dir', ''), sweep_dir))}`",
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     legend = names.legend(metrics)
     lines += ["", "Every test metric of each job is in sweep_summary.csv." + (f" {legend}" if legend else "")]

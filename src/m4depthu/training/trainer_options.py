@@ -73,14 +73,18 @@ def module_options(trainer_cfg: DictConfig | dict) -> dict[str, Any]:
     algorithm = trainer_cfg.get("gradient_clip_algorithm")
     accumulate = trainer_cfg.get("accumulate_grad_batches", 1)
     if clip is not None and (isinstance(clip, bool) or not isinstance(clip, (int, float)) or clip < 0):
-        raise TrainerOptionError(f"trainer.gradient_clip_val={clip!r}: expected a number >= 0 (0 or null = no clipping)")
+        raise TrainerOptionError(
+            f"trainer.gradient_clip_val={clip!r}: expected a number >= 0 (0 or null = no clipping)"
+        )
     if algorithm is not None and str(algorithm).lower() not in ("norm", "value"):
         raise TrainerOptionError(f"trainer.gradient_clip_algorithm={algorithm!r}: expected norm or value")
     if accumulate is None:
         accumulate = 1
     if isinstance(accumulate, bool) or not isinstance(accumulate, int) or accumulate < 1:
-        raise TrainerOptionError(f"trainer.accumulate_grad_batches={accumulate!r}: expected an integer >= 1 "
-                                 f"(a schedule of accumulations is not supported)")
+        raise TrainerOptionError(
+            f"trainer.accumulate_grad_batches={accumulate!r}: expected an integer >= 1 "
+            f"(a schedule of accumulations is not supported)"
+        )
     return {
         "gradient_clip_val": float(clip) if clip else None,
         "gradient_clip_algorithm": None if algorithm is None else str(algorithm).lower(),
@@ -111,6 +115,10 @@ def honour_display_switches(trainer_cfg: DictConfig, callbacks: list[Any]) -> li
     switch says)."""
     from lightning.pytorch.callbacks import Checkpoint, ModelSummary, ProgressBar
 
-    switches = {"enable_progress_bar": ProgressBar, "enable_model_summary": ModelSummary, "enable_checkpointing": Checkpoint}
+    switches = {
+        "enable_progress_bar": ProgressBar,
+        "enable_model_summary": ModelSummary,
+        "enable_checkpointing": Checkpoint,
+    }
     dropped = tuple(kind for key, kind in switches.items() if trainer_cfg.get(key, True) is False)
     return [callback for callback in callbacks if not (dropped and isinstance(callback, dropped))]

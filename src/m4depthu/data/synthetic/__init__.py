@@ -11,5 +11,15 @@ from .generate import MARKER_NAME, frame_indices, generate_synthetic_midair, tra
 from .render import SKY_DEPTH_M, render
 from .writer import decode_disparity, encode_disparity
 
-__all__ = ["CLIMATES", "Climate", "MARKER_NAME", "SKY_DEPTH_M", "decode_disparity", "encode_disparity",
-           "frame_indices", "generate_synthetic_midair", "render", "trajectory_scene"]
+__all__ = [
+    "CLIMATES",
+    "Climate",
+    "MARKER_NAME",
+    "SKY_DEPTH_M",
+    "decode_disparity",
+    "encode_disparity",
+    "frame_indices",
+    "generate_synthetic_midair",
+    "render",
+    "trajectory_scene",
+]

@@ -27,19 +27,19 @@ class Objects:
     altitude ``bottom`` to ``roof``. ``tint`` is the per-object RGB base colour in [0, 1].
     """
 
-    tree_ne: np.ndarray      # (T, 2)
-    trunk_r: np.ndarray      # (T,)
-    crown_r: np.ndarray      # (T,)
-    ground: np.ndarray       # (T,) altitude of the ground at the tree
-    crown_base: np.ndarray   # (T,)
-    top: np.ndarray          # (T,)
-    tree_tint: np.ndarray    # (T, 3)
-    bld_ne: np.ndarray       # (B, 2)
-    half: np.ndarray         # (B, 2)
-    yaw: np.ndarray          # (B,)
-    bottom: np.ndarray       # (B,)
-    roof: np.ndarray         # (B,)
-    bld_tint: np.ndarray     # (B, 3)
+    tree_ne: np.ndarray  # (T, 2)
+    trunk_r: np.ndarray  # (T,)
+    crown_r: np.ndarray  # (T,)
+    ground: np.ndarray  # (T,) altitude of the ground at the tree
+    crown_base: np.ndarray  # (T,)
+    top: np.ndarray  # (T,)
+    tree_tint: np.ndarray  # (T, 3)
+    bld_ne: np.ndarray  # (B, 2)
+    half: np.ndarray  # (B, 2)
+    yaw: np.ndarray  # (B,)
+    bottom: np.ndarray  # (B,)
+    roof: np.ndarray  # (B,)
+    bld_tint: np.ndarray  # (B, 3)
 
 
 def _min_dist_to_path(points: np.ndarray, path_ne: np.ndarray) -> np.ndarray:
@@ -47,10 +47,18 @@ def _min_dist_to_path(points: np.ndarray, path_ne: np.ndarray) -> np.ndarray:
     return np.sqrt(d2.min(axis=1)) if len(points) else np.zeros(0)
 
 
-def place_objects(rng: np.random.Generator, terrain: Terrain, path_ne: np.ndarray, *,
-                  margin_m: float = 150.0, tree_density: float = 1 / 90.0,
-                  building_density: float = 1 / 4000.0, foliage_palette: np.ndarray,
-                  wall_palette: np.ndarray, clearance_m: float = 4.0) -> Objects:
+def place_objects(
+    rng: np.random.Generator,
+    terrain: Terrain,
+    path_ne: np.ndarray,
+    *,
+    margin_m: float = 150.0,
+    tree_density: float = 1 / 90.0,
+    building_density: float = 1 / 4000.0,
+    foliage_palette: np.ndarray,
+    wall_palette: np.ndarray,
+    clearance_m: float = 4.0,
+) -> Objects:
     """Scatter trees (in forest patches) and buildings (in clusters) around a flight path.
 
     Objects closer (horizontally) than their radius + ``clearance_m`` to the path are removed so the
@@ -100,13 +108,20 @@ def place_objects(rng: np.random.Generator, terrain: Terrain, path_ne: np.ndarra
         height, ground, crown_base, tree_tint = height[ok], ground[ok], crown_base[ok], tree_tint[ok]
     yaw = rng.uniform(0, np.pi, len(bne))
     # The box sits on the lowest ground point of its footprint (no floating corners).
-    corners = np.stack([bne + s * radius[:, None] * np.array([np.cos(a), np.sin(a)])
-                        for s in (0.0, 1.0) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)], 1)
+    corners = np.stack(
+        [
+            bne + s * radius[:, None] * np.array([np.cos(a), np.sin(a)])
+            for s in (0.0, 1.0)
+            for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)
+        ],
+        1,
+    )
     base = terrain.height(corners[..., 0], corners[..., 1]).min(axis=1).astype(np.float64)
     roof = base + rng.uniform(4.0, 16.0, len(bne)) + (terrain.height(bne[:, 0], bne[:, 1]) - base)
     bld_tint = wall_palette[rng.integers(0, len(wall_palette), len(bne))]
-    return Objects(ne, trunk_r, crown_r, ground, crown_base, ground + height, tree_tint,
-                   bne, half, yaw, base - 1.0, roof, bld_tint)
+    return Objects(
+        ne, trunk_r, crown_r, ground, crown_base, ground + height, tree_tint, bne, half, yaw, base - 1.0, roof, bld_tint
+    )
 
 
 def _smallest_positive(t1: np.ndarray, ok1: np.ndarray, t2: np.ndarray, ok2: np.ndarray) -> np.ndarray:
@@ -115,8 +130,9 @@ def _smallest_positive(t1: np.ndarray, ok1: np.ndarray, t2: np.ndarray, ok2: np.
     return np.minimum(a, b)
 
 
-def hit_vertical_cylinder(o: np.ndarray, d: np.ndarray, c: np.ndarray, r: float | np.ndarray, a0: float | np.ndarray,
-                          a1: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def hit_vertical_cylinder(
+    o: np.ndarray, d: np.ndarray, c: np.ndarray, r: float | np.ndarray, a0: float | np.ndarray, a1: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Ray / vertical cylinder (side + top cap). o: (3,) NED, d: (n, 3) NED, c: (2,) north/east.
 
     One cylinder for all rays, or one per ray: ``c`` (n, 2) and ``r``, ``a0``, ``a1`` (n,) (the
@@ -146,8 +162,14 @@ def hit_vertical_cylinder(o: np.ndarray, d: np.ndarray, c: np.ndarray, r: float 
     return t, n
 
 
-def hit_vertical_cone(o: np.ndarray, d: np.ndarray, c: np.ndarray, R: float | np.ndarray, a_base: float | np.ndarray,
-                      a_top: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def hit_vertical_cone(
+    o: np.ndarray,
+    d: np.ndarray,
+    c: np.ndarray,
+    R: float | np.ndarray,
+    a_base: float | np.ndarray,
+    a_top: float | np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Ray / upright cone (apex at altitude ``a_top``, base disc of radius ``R`` at ``a_base``);
     one cone for all rays or one per ray, as :func:`hit_vertical_cylinder`."""
     k = R / (a_top - a_base)
@@ -166,8 +188,7 @@ def hit_vertical_cone(o: np.ndarray, d: np.ndarray, c: np.ndarray, R: float | np
     alt1 = -(o[2] + t1 * d[:, 2])
     alt2 = -(o[2] + t2 * d[:, 2])
     ok = disc > 0
-    side = _smallest_positive(t1, ok & (alt1 >= a_base) & (alt1 <= a_top),
-                              t2, ok & (alt2 >= a_base) & (alt2 <= a_top))
+    side = _smallest_positive(t1, ok & (alt1 >= a_base) & (alt1 <= a_top), t2, ok & (alt2 >= a_base) & (alt2 <= a_top))
     with np.errstate(divide="ignore", invalid="ignore"):
         tb = (-a_base - o[2]) / d[:, 2]
     bx, by = ox + tb * dx, oy + tb * dy
@@ -182,8 +203,9 @@ def hit_vertical_cone(o: np.ndarray, d: np.ndarray, c: np.ndarray, R: float | np
     return t, n
 
 
-def hit_box(o: np.ndarray, d: np.ndarray, c: np.ndarray, half: np.ndarray, yaw: float, a0: float,
-            a1: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def hit_box(
+    o: np.ndarray, d: np.ndarray, c: np.ndarray, half: np.ndarray, yaw: float, a0: float, a1: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ray / yawed vertical box (slab method).
 
     Returns (t (n,), normal (n, 3) NED, wall coordinate (n,) metres along the hit face, for texturing).

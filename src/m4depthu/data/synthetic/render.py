@@ -11,22 +11,29 @@ from __future__ import annotations
 import numpy as np
 
 from .noise import sample_periodic
-from .objects import MAT_FOLIAGE, MAT_ROOF, MAT_TERRAIN, MAT_TRUNK, MAT_WALL, hit_box, hit_vertical_cone, \
-    hit_vertical_cylinder
+from .objects import (
+    MAT_FOLIAGE,
+    MAT_ROOF,
+    MAT_TERRAIN,
+    MAT_TRUNK,
+    MAT_WALL,
+    hit_box,
+    hit_vertical_cone,
+    hit_vertical_cylinder,
+)
 from .quaternion import quat_to_matrix
 from .scene import Scene
 
-SKY_DEPTH_M = 1000.0   # depth written for the sky and for anything farther than MAX_DEPTH_M
-MAX_DEPTH_M = 600.0    # terrain farther than this (ray parameter) is not searched
+SKY_DEPTH_M = 1000.0  # depth written for the sky and for anything farther than MAX_DEPTH_M
+MAX_DEPTH_M = 600.0  # terrain farther than this (ray parameter) is not searched
 # camera (x right, y down, z forward) -> body (x forward, y right, z down)
 CAM_TO_BODY = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-_MAX_SLOPE = 1.5       # assumed terrain slope bound for the safe marching step
-_RELAX = 1.6           # over-relaxation of that step (thin-ridge misses: < 0.1 % of pixels)
-_MINREL = 0.008        # minimum step, fraction of the distance
-_NEAR = 0.05          # near plane (metres) used to clip object bounding boxes
+_MAX_SLOPE = 1.5  # assumed terrain slope bound for the safe marching step
+_RELAX = 1.6  # over-relaxation of that step (thin-ridge misses: < 0.1 % of pixels)
+_MINREL = 0.008  # minimum step, fraction of the distance
+_NEAR = 0.05  # near plane (metres) used to clip object bounding boxes
 # corner pairs of the 12 edges of the boxes made by _object_boxes
-_EDGES = np.array([[0, 1], [2, 3], [4, 5], [6, 7], [0, 2], [1, 3], [4, 6], [5, 7],
-                   [0, 4], [1, 5], [2, 6], [3, 7]])
+_EDGES = np.array([[0, 1], [2, 3], [4, 5], [6, 7], [0, 2], [1, 3], [4, 6], [5, 7], [0, 4], [1, 5], [2, 6], [3, 7]])
 _DETAIL_TEXEL_M = (0.03, 0.12, 0.48, 1.92, 7.68)
 
 
@@ -43,8 +50,9 @@ def camera_to_world(attitude: np.ndarray) -> np.ndarray:
     return quat_to_matrix(np.asarray(attitude, dtype=np.float64)) @ CAM_TO_BODY
 
 
-def march_terrain(scene: Scene, origin: np.ndarray, rays: np.ndarray, max_iter: int = 400,
-                  bisections: int = 14) -> np.ndarray:
+def march_terrain(
+    scene: Scene, origin: np.ndarray, rays: np.ndarray, max_iter: int = 400, bisections: int = 14
+) -> np.ndarray:
     """Z-depth (n,) of the first terrain intersection of rays ``origin + t rays`` (``inf`` if none < MAX_DEPTH_M).
 
     Sphere-tracing-like: the step is the vertical clearance divided by the fastest the clearance can
@@ -79,7 +87,9 @@ def march_terrain(scene: Scene, origin: np.ndarray, rays: np.ndarray, max_iter: 
             lo_list.append(t_prev[hit])
             hi_list.append(t[hit])
             id_list.append(idx[hit])
-        step = np.maximum(np.float32(_RELAX) * clearance / rate[idx], np.maximum(np.float32(_MINREL) * t, np.float32(0.01)))
+        step = np.maximum(
+            np.float32(_RELAX) * clearance / rate[idx], np.maximum(np.float32(_MINREL) * t, np.float32(0.01))
+        )
         t_prev = t
         t = t + step
         alive = (~hit) & (t_prev < t_leave[idx])
@@ -92,7 +102,9 @@ def march_terrain(scene: Scene, origin: np.ndarray, rays: np.ndarray, max_iter: 
     dirs = direction[ids]
     for _ in range(bisections):
         mid = np.float32(0.5) * (lo + hi)
-        clearance = (altitude0 + mid * climb[ids]) - terrain.height(start[0] + mid * dirs[:, 0], start[1] + mid * dirs[:, 1])
+        clearance = (altitude0 + mid * climb[ids]) - terrain.height(
+            start[0] + mid * dirs[:, 0], start[1] + mid * dirs[:, 1]
+        )
         below = clearance <= 0
         hi = np.where(below, mid, hi)
         lo = np.where(below, lo, mid)
@@ -177,10 +189,12 @@ def _hit_trees(objects, trees: np.ndarray, origin: np.ndarray, rays: np.ndarray)
     """Depth, normal, material, tint and wall coordinate of each ray against its tree ``trees[i]``
     (trunk + crown)."""
     centre = objects.tree_ne[trees]
-    trunk_depth, trunk_normal = hit_vertical_cylinder(origin, rays, centre, objects.trunk_r[trees], objects.ground[trees] - 1.0,
-                                                      objects.crown_base[trees])
-    crown_depth, crown_normal = hit_vertical_cone(origin, rays, centre, objects.crown_r[trees], objects.crown_base[trees],
-                                                  objects.top[trees])
+    trunk_depth, trunk_normal = hit_vertical_cylinder(
+        origin, rays, centre, objects.trunk_r[trees], objects.ground[trees] - 1.0, objects.crown_base[trees]
+    )
+    crown_depth, crown_normal = hit_vertical_cone(
+        origin, rays, centre, objects.crown_r[trees], objects.crown_base[trees], objects.top[trees]
+    )
     crown = crown_depth < trunk_depth
     depth = np.where(crown, crown_depth, trunk_depth)
     normal = np.where(crown[:, None], crown_normal, trunk_normal)
@@ -192,16 +206,24 @@ def _hit_trees(objects, trees: np.ndarray, origin: np.ndarray, rays: np.ndarray)
 def _hit_building(scene: Scene, i: int, origin: np.ndarray, rays: np.ndarray):
     """Depth, normal, material, tint and wall coordinate of rays against building ``i``."""
     objects = scene.objects
-    depth, normal, wall_u = hit_box(origin, rays, objects.bld_ne[i], objects.half[i], objects.yaw[i], objects.bottom[i],
-                                    objects.roof[i])
+    depth, normal, wall_u = hit_box(
+        origin, rays, objects.bld_ne[i], objects.half[i], objects.yaw[i], objects.bottom[i], objects.roof[i]
+    )
     roof = normal[:, 2] < -0.5
     material = np.where(roof, MAT_ROOF, MAT_WALL)
     tint = np.where(roof[:, None], np.asarray(scene.climate.roof), objects.bld_tint[i])
     return depth, normal, material, tint, wall_u
 
 
-def _intersect_objects(scene: Scene, origin: np.ndarray, rays: np.ndarray, cam_to_world: np.ndarray, focal: float,
-                       resolution: int, surfaces: _Surfaces) -> None:
+def _intersect_objects(
+    scene: Scene,
+    origin: np.ndarray,
+    rays: np.ndarray,
+    cam_to_world: np.ndarray,
+    focal: float,
+    resolution: int,
+    surfaces: _Surfaces,
+) -> None:
     """Trees and buildings, each tested only on the pixels inside its projected bounding box where
     the terrain is farther than the box's nearest point; the nearest hit of each pixel is kept,
     ties going to the object whose box is nearest (the order of a front-to-back painter). All
@@ -225,7 +247,9 @@ def _intersect_objects(scene: Scene, origin: np.ndarray, rays: np.ndarray, cam_t
         if u0[rank] >= u1[rank] or v0[rank] >= v1[rank]:
             continue
         pixels = (np.arange(v0[rank], v1[rank])[:, None] * resolution + np.arange(u0[rank], u1[rank])[None, :]).ravel()
-        pixels = pixels[surfaces.depth[pixels] > z_min[k]]  # the terrain's depth: no object is written before keep_nearest
+        pixels = pixels[
+            surfaces.depth[pixels] > z_min[k]
+        ]  # the terrain's depth: no object is written before keep_nearest
         if len(pixels) == 0:
             continue
         if kind[k] == 0:
@@ -238,13 +262,18 @@ def _intersect_objects(scene: Scene, origin: np.ndarray, rays: np.ndarray, cam_t
     candidates = list(building_hits)
     if tree_pixels:
         pixels = np.concatenate(tree_pixels)
-        candidates.append((pixels, np.concatenate(tree_ranks), *_hit_trees(scene.objects, np.concatenate(tree_ids), origin, rays[pixels])))
+        candidates.append(
+            (
+                pixels,
+                np.concatenate(tree_ranks),
+                *_hit_trees(scene.objects, np.concatenate(tree_ids), origin, rays[pixels]),
+            )
+        )
     if candidates:
         surfaces.keep_nearest(*(np.concatenate(parts) for parts in zip(*candidates)))
 
 
-def render(scene: Scene, position: np.ndarray, attitude: np.ndarray,
-           resolution: int) -> tuple[np.ndarray, np.ndarray]:
+def render(scene: Scene, position: np.ndarray, attitude: np.ndarray, resolution: int) -> tuple[np.ndarray, np.ndarray]:
     """Render one frame.
 
     Args:
@@ -284,7 +313,9 @@ def _sky_colour(scene: Scene, directions: np.ndarray) -> np.ndarray:
     if climate.cloud_cover > 0:
         scale = 12.0 / np.maximum(up + 0.08, 0.03)
         clouds = sample_periodic(scene.clouds, directions[:, 1] * scale, directions[:, 0] * scale)
-        clouds = clouds + 0.25 * sample_periodic(scene.patches, directions[:, 1] * scale * 0.7, directions[:, 0] * scale * 0.7)
+        clouds = clouds + 0.25 * sample_periodic(
+            scene.patches, directions[:, 1] * scale * 0.7, directions[:, 0] * scale * 0.7
+        )
         threshold = 1.2 - 2.4 * climate.cloud_cover
         cover = _smoothstep(threshold, threshold + 1.0, clouds) * _smoothstep(-0.02, 0.15, up)
         colour = colour * (1 - cover[:, None]) + cover[:, None] * np.asarray(climate.cloud) * (0.85 + 0.15 * gradient)
@@ -315,8 +346,10 @@ def _terrain_colour(scene: Scene, north, east, altitude, up_component, detail) -
     colour = (1 - dry) * np.asarray(climate.grass) + dry * np.asarray(climate.grass_dry)
     rock = _smoothstep(0.18, 0.35, slope + 0.05 * detail)[:, None]
     colour = (1 - rock) * colour + rock * np.asarray(climate.rock)
-    snow = (_smoothstep(climate.snow_line, climate.snow_line + 0.1, relative_altitude + 0.05 * patch)
-            * (1 - _smoothstep(0.35, 0.5, slope)))[:, None]
+    snow = (
+        _smoothstep(climate.snow_line, climate.snow_line + 0.1, relative_altitude + 0.05 * patch)
+        * (1 - _smoothstep(0.35, 0.5, slope))
+    )[:, None]
     return (1 - snow) * colour + snow * np.asarray(climate.snow)
 
 
@@ -349,8 +382,9 @@ def _shade(scene: Scene, origin, rays, surfaces: _Surfaces, focal) -> np.ndarray
 
     base = surfaces.tint[hit].copy()
     if terrain.any():
-        base[terrain] = _terrain_colour(scene, north[terrain], east[terrain], altitude[terrain], -normal[terrain, 2],
-                                        detail[terrain])
+        base[terrain] = _terrain_colour(
+            scene, north[terrain], east[terrain], altitude[terrain], -normal[terrain, 2], detail[terrain]
+        )
     wall = material == MAT_WALL
     if wall.any():
         wall_u, wall_altitude = surfaces.wall_u[hit][wall], altitude[wall]

@@ -32,6 +32,8 @@ class Scene:
 
 def make_textures(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(detail, patches, clouds) tiles, 256 x 256 float32 each."""
-    return (spectral_noise(rng, 256, beta=1.2, low_cut=4.0),
-            spectral_noise(rng, 256, beta=2.5, low_cut=1.0),
-            spectral_noise(rng, 256, beta=2.2, low_cut=2.0))
+    return (
+        spectral_noise(rng, 256, beta=1.2, low_cut=4.0),
+        spectral_noise(rng, 256, beta=2.5, low_cut=1.0),
+        spectral_noise(rng, 256, beta=2.2, low_cut=2.0),
+    )

@@ -41,8 +41,9 @@ class Terrain:
         return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
 
-def make_terrain(rng: np.random.Generator, size: int = 512, cell: float = 1.5,
-                 relief_m: float = 4.0, mountain_m: float = 14.0) -> Terrain:
+def make_terrain(
+    rng: np.random.Generator, size: int = 512, cell: float = 1.5, relief_m: float = 4.0, mountain_m: float = 14.0
+) -> Terrain:
     """Sum of a fBm heightfield (hills, rough detail) and a smooth large-scale relief (mountains).
 
     Args:
