@@ -10,6 +10,8 @@ cd "$(dirname "$0")/.."
 OLD=${1:?usage: bench/ab_synthetic_generation.sh <old-commit> [rounds]}
 ROUNDS=${2:-2}
 PY=${PY:-$PWD/.venv/bin/python}
+# The benches' result files of these A/B runs go to a scratch folder, not bench/results.
+export BENCH_RESULTS_DIR=${BENCH_RESULTS_DIR:-$(mktemp -d)}
 WORK=$(mktemp -d)
 git worktree add -f "$WORK/old" "$OLD" -q
 trap 'git worktree remove --force "$WORK/old"; rm -rf "$WORK"' EXIT

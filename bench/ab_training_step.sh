@@ -10,6 +10,8 @@ OLD=${1:?usage: bench/ab_training_step.sh <old-commit> [rounds] [size]}
 ROUNDS=${2:-3}
 SIZE=${3:-64x64}
 PY=${PY:-$PWD/.venv/bin/python}
+# The benches' result files of these A/B runs go to a scratch folder, not bench/results.
+export BENCH_RESULTS_DIR=${BENCH_RESULTS_DIR:-$(mktemp -d)}
 TREE=$(mktemp -d)/old
 git worktree add -f "$TREE" "$OLD" -q
 trap 'git worktree remove --force "$TREE"' EXIT

@@ -8,6 +8,8 @@ cd "$(dirname "$0")/.."
 OLD=${1:?usage: bench/ab_trees.sh <old-commit> [rounds]}
 ROUNDS=${2:-3}
 PY=${PY:-$PWD/.venv/bin/python}
+# The benches' result files of these A/B runs go to a scratch folder, not bench/results.
+export BENCH_RESULTS_DIR=${BENCH_RESULTS_DIR:-$(mktemp -d)}
 TREE=$(mktemp -d)/old
 git worktree add -f "$TREE" "$OLD" -q
 trap 'git worktree remove --force "$TREE"' EXIT
@@ -21,6 +23,5 @@ for round in $(seq "$ROUNDS"); do
     echo "round $round, $name, load $(cut -d' ' -f1 /proc/loadavg)"
     echo "  streaming: $inference"
     echo "  training:  $training"
-    rm -f "$dir/bench/results/ab_trees_tmp.json"
   done
 done

@@ -1,6 +1,6 @@
 """Time the pooled AuSE (AbsRel, RMSE_log, δ<1.25) on a synthetic set of the size of a test set.
 
-Usage: python bench/bench_ause.py [--pixels 30000000] [--out bench_ause.json]
+Usage: python bench/bench_ause.py [--pixels 30000000] [--name ause]     # -> results/<name>--<machine>.json
 
 Frames are 192×192 (the Mid-Air AuSE resolution, evaluation.md §1); ~15 % of pixels are
 invalid. The full Mid-Air AuSE subset is ~8,800 frames × 192² ≈ 324 M pixels; the default
@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-
-import bench_common as bc
 import time
 
+import bench_common as bc
 import torch
 
 from m4depthu.metrics import SparsificationAuSE
@@ -28,7 +26,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=192, help="frame height = width")
     ap.add_argument("--batch", type=int, default=32, help="frames per update() call")
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--out", default=None, help="also write the JSON here")
+    ap.add_argument("--name", default="ause", help="suite name of the result file")
     args = ap.parse_args()
 
     dev = torch.device(args.device)
@@ -71,16 +69,11 @@ def main() -> None:
         "AuSE_Delta": out["AuSE_Delta"].item(),
         "curve_points": int(curves["AbsRel"]["fraction"].numel()),
         "device": str(dev),
-        "torch": torch.__version__,
-        "threads": torch.get_num_threads(),
-        "cpu_count": os.cpu_count(),
-        "machine": bc.describe_cpu(bc.machine_info()),
+        "machine": bc.machine_info(str(dev)),
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    print(f"machine: {bc.describe_cpu(result['machine'])}")
+    print(json.dumps({k: v for k, v in result.items() if k != "machine"}, indent=2))
+    print(f"wrote {bc.write_result(args.name, result)}")
 
 
 if __name__ == "__main__":

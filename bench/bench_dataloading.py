@@ -4,18 +4,19 @@ Data: 384×384 Mid-Air-format files (the synthetic generator at --resolution, de
 fake random-texture files), training windows of 4 frames with augmentation, batch 3.
 
     python bench/bench_dataloading.py [--root /tmp/m4depthu_bench] [--batches 20] [--fake]
+
+Writes results/<--name>--<machine>.json (samples/s per worker count).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-
-import bench_common as bc
-import time
 import sys
+import time
 from pathlib import Path
 
+import bench_common as bc
 from torch.utils.data import DataLoader
 
 from m4depthu.data.datamodule import make_source
@@ -34,8 +35,9 @@ def prepare(root: Path, resolution: int, fake: bool) -> Path:
         else:
             from m4depthu.data.synthetic import generate_synthetic_midair
 
-            generate_synthetic_midair(root, seed=0, resolution=resolution, trajectories_per_climate=4,
-                                      duration_s=4.0, climates=("sunny",))
+            generate_synthetic_midair(
+                root, seed=0, resolution=resolution, trajectories_per_climate=4, duration_s=4.0, climates=("sunny",)
+            )
         generate_training_splits(root, root / "splits")
     return root / "splits" / "train_data"
 
@@ -65,14 +67,33 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=3)
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 2, 4])
     parser.add_argument("--fake", action="store_true", help="random-texture files instead of the synthetic scene")
+    parser.add_argument("--name", default="dataloading", help="suite name of the result file")
     args = parser.parse_args()
+    machine = bc.machine_info()
     split = prepare(args.root, args.resolution, args.fake)
     dataset = TrainingWindowDataset(make_source("midair", args.root, split, (args.size, args.size)), seed=0)
-    print(f"machine: {bc.describe_cpu(bc.machine_info())}, {os.cpu_count()} CPUs visible; "
-          f"files {args.resolution}², input {args.size}², {len(dataset)} windows")
+    print(
+        f"machine: {bc.describe_cpu(machine)}, {os.cpu_count()} CPUs visible; "
+        f"files {args.resolution}², input {args.size}², {len(dataset)} windows"
+    )
+    rows = []
     for workers in args.workers:
         rate = measure(dataset, workers, args.batches, args.batch_size)
+        rows.append(
+            {"workers": workers, "windows_per_s": rate, "frames_per_s": 4 * rate, "load_average": bc.load_average()}
+        )
         print(f"workers={workers}: {rate:.1f} windows/s ({4 * rate:.1f} frames/s)")
+    report = {
+        "machine": machine,
+        "fake": args.fake,
+        "file_resolution": args.resolution,
+        "input_size": args.size,
+        "batches": args.batches,
+        "batch_size": args.batch_size,
+        "windows": len(dataset),
+        "rows": rows,
+    }
+    print(f"wrote {bc.write_result(args.name, report)}")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ Streams the same frames through both (a trajectory start at frame 0 and at the m
 largest difference of every output map (a graph replays the same kernels: expected 0, or float
 noise where cuDNN picks other algorithms), whether graphs were captured, and the median time per
 frame of each, interleaved in rounds (wall time between two synchronisations on a GPU). Writes
-bench/results/<--name>.json with the machine.
+results/<--name>--<machine>.json with the machine.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import argparse
 import statistics
 import time
 
-import torch
-
 import bench_common as bc
+import torch
 from bench_inference import build, motion, test_frame
+
 from m4depthu.model.graphed_step import GraphedStep
 
 
@@ -62,15 +62,20 @@ def main() -> None:
             for key in a:
                 differences[key] = max(differences.get(key, 0.0), float((a[key] - b[key]).abs().max()))
     result = {
-        "machine": bc.machine_info(args.device), "size": [height, width], "frames": args.frames,
-        "graphed": graphed.graphed, "max_abs_difference": differences,
+        "machine": bc.machine_info(args.device),
+        "size": [height, width],
+        "frames": args.frames,
+        "graphed": graphed.graphed,
+        "max_abs_difference": differences,
         "ms_per_frame": {k: bc.quantiles([1000 * t for t in v]) for k, v in timings.items()},
     }
     medians = {k: statistics.median(v) * 1000 for k, v in timings.items()}
-    print(f"{args.device} {height}x{width}: graphs captured {graphed.graphed}; eager {medians['eager']:.2f} ms, "
-          f"graphed {medians['graphed']:.2f} ms per frame (median of steady frames)")
+    print(
+        f"{args.device} {height}x{width}: graphs captured {graphed.graphed}; eager {medians['eager']:.2f} ms, "
+        f"graphed {medians['graphed']:.2f} ms per frame (median of steady frames)"
+    )
     print("max |eager - graphed|:", {k: f"{v:.3g}" for k, v in differences.items()})
-    print("wrote", bc.write_json(args.name, result))
+    print("wrote", bc.write_result(args.name, result))
 
 
 if __name__ == "__main__":

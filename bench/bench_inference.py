@@ -11,7 +11,7 @@ matmuls only), achieved GFLOP/s and its fraction of the machine's own float32 ma
 measured in the same run. --profile adds a per-part breakdown (encoder, per level: virtual camera,
 PSCV, SNCV, temporal prior + reprojection, concatenation, refiner, rest) with manual timers;
 --ab an interleaved before/after comparison of the optimisations (docs/performance.md).
-Writes bench/results/<--name>.json. The weights are random (seed 0): the cost does not depend on them.
+Writes results/<--name>--<machine>.json. The weights are random (seed 0): the cost does not depend on them.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ import contextlib
 import time
 from collections import defaultdict
 
+import bench_common as bc
 import torch
 
-import bench_common as bc
 import m4depthu.model.level as level_module
-from m4depthu.model.fast_paths import fast_paths  # noqa: E402
 from m4depthu.model import M4DepthU
+from m4depthu.model.fast_paths import fast_paths  # noqa: E402
 from m4depthu.model.stream import FRAME_KEYS, DepthStream
 
 
@@ -41,8 +41,13 @@ def motion(height: int, width: int, device: str):
 
 def test_frame(t: int, height: int, width: int, device: str) -> torch.Tensor:
     """A smooth, moving, colourful synthetic frame (1, 3, H, W) in [0.15, 0.85]."""
-    y, x = torch.meshgrid(torch.arange(height, dtype=torch.float32), torch.arange(width, dtype=torch.float32), indexing="ij")
-    channels = [0.5 + 0.35 * torch.sin(0.11 * (x + 3 * t) * (1 + 0.2 * c) + 0.07 * y) * torch.cos(0.05 * y - 0.3 * c) for c in range(3)]
+    y, x = torch.meshgrid(
+        torch.arange(height, dtype=torch.float32), torch.arange(width, dtype=torch.float32), indexing="ij"
+    )
+    channels = [
+        0.5 + 0.35 * torch.sin(0.11 * (x + 3 * t) * (1 + 0.2 * c) + 0.07 * y) * torch.cos(0.05 * y - 0.3 * c)
+        for c in range(3)
+    ]
     return torch.stack(channels).unsqueeze(0).to(device)
 
 
@@ -181,7 +186,9 @@ def profile(net: M4DepthU, height: int, width: int, device: str, frames: int) ->
         total = parts.get(f"L{level}.total", 0.0)
         inner = sum(v for k, v in parts.items() if k.startswith(f"L{level}.") and not k.endswith(".total"))
         parts[f"L{level}.rest"] = total - inner
-    accounted = parts.get("encoder+normalise", 0.0) + sum(parts.get(f"L{l}.total", 0.0) for l in range(1, net.config.levels + 1))
+    accounted = parts.get("encoder+normalise", 0.0) + sum(
+        parts.get(f"L{level}.total", 0.0) for level in range(1, net.config.levels + 1)
+    )
     parts["step_rest (state, full-res outputs)"] = wall - accounted
     return {"seconds_per_frame_with_timers": wall, "parts_seconds": parts}
 
@@ -191,12 +198,22 @@ def variant(name: str):
     """Switch the network to one of the A/B variants, each adding one optimisation:
     "before" (stacked SNCV, NCHW refiner, separate LeakyReLU), "sncv" (new SNCV),
     "channels_last" (+ channels-last refiner on CPU), "current" (+ conv/LeakyReLU fused on CPU)."""
-    with fast_paths(sncv_shifted_products=name != "before", refiner_channels_last_on_cpu=name not in ("before", "sncv"),
-                    fuse_on_cpu=name not in ("before", "sncv", "channels_last")):
+    with fast_paths(
+        sncv_shifted_products=name != "before",
+        refiner_channels_last_on_cpu=name not in ("before", "sncv"),
+        fuse_on_cpu=name not in ("before", "sncv", "channels_last"),
+    ):
         yield
 
 
-def ab(net: M4DepthU, height: int, width: int, device: str, frames: int, names=("before", "sncv", "channels_last", "current")) -> dict:
+def ab(
+    net: M4DepthU,
+    height: int,
+    width: int,
+    device: str,
+    frames: int,
+    names=("before", "sncv", "channels_last", "current"),
+) -> dict:
     """Interleaved A/B timing: one frame of each variant in turn (own streaming state each), so
     that a change of machine load hits all variants alike."""
     streams = {}
@@ -265,64 +282,99 @@ def main() -> None:
     parser.add_argument("--amp", action="store_true", help="also run under autocast (fp16 on CUDA, bf16 on CPU)")
     parser.add_argument("--profile", action="store_true", help="per-part breakdown at the first size")
     parser.add_argument("--profile-frames", type=int, default=5)
-    parser.add_argument("--ab", action="store_true", help="interleaved before/after A/B of the optimisations at the first size")
+    parser.add_argument(
+        "--ab", action="store_true", help="interleaved before/after A/B of the optimisations at the first size"
+    )
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: as given)")
-    parser.add_argument("--name", default=None, help="results/<name>.json (default inference_<device>)")
+    parser.add_argument("--name", default=None, help="results/<name>--<machine>.json (default inference_<device>)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     device = args.device
     net = build(device)
     report = {"machine": bc.machine_info(device), "ceiling_before": bc.matmul_ceiling(device=device), "results": []}
-    print(f"machine: {bc.describe_cpu(report['machine'])}, {report['machine']['cpus_visible']} CPUs, "
-          f"torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}")
+    print(
+        f"machine: {bc.describe_cpu(report['machine'])}, {report['machine']['cpus_visible']} CPUs, "
+        f"torch threads {report['machine']['torch_threads']}, load {report['machine']['load_average_start']}"
+    )
     print(f"float32 matmul ceiling (2048^3, median): {report['ceiling_before']['gflops_median']:.1f} GFLOP/s")
     for size in args.sizes:
         height, width = bc.parse_size(size)
         for amp in [False, True] if args.amp else [False]:
             result = bench_size(net, height, width, device, args.frames, amp)
             report["results"].append(result)
-            print(f"{size}{' amp' if amp else ''}: median {result['seconds']['median'] * 1e3:.0f} ms/frame "
-                  f"(p10 {result['seconds']['p10'] * 1e3:.0f}, p90 {result['seconds']['p90'] * 1e3:.0f}), "
-                  f"{result['gflop_per_frame']:.1f} GFLOP/frame, load {result['load_average']}")
+            print(
+                f"{size}{' amp' if amp else ''}: median {result['seconds']['median'] * 1e3:.0f} ms/frame "
+                f"(p10 {result['seconds']['p10'] * 1e3:.0f}, p90 {result['seconds']['p90'] * 1e3:.0f}), "
+                f"{result['gflop_per_frame']:.1f} GFLOP/frame, load {result['load_average']}"
+            )
     report["ceiling_after"] = bc.matmul_ceiling(device=device)
     if args.amp:
-        report["ceiling_half"] = bc.matmul_ceiling(device=device, dtype=torch.float16 if device == "cuda" else torch.bfloat16)
+        report["ceiling_half"] = bc.matmul_ceiling(
+            device=device, dtype=torch.float16 if device == "cuda" else torch.bfloat16
+        )
     ceiling = max(report["ceiling_before"]["gflops_median"], report["ceiling_after"]["gflops_median"])
     best = max(report["ceiling_before"]["gflops_best"], report["ceiling_after"]["gflops_best"])
     report["ceiling_gflops"] = ceiling
     report["ceiling_gflops_best"] = best
     print()
-    print(f"{'size':<10} {'amp':<4} {'median ms':>9} {'p10':>6} {'p90':>6} {'GFLOP':>6} {'conv':>6} {'GFLOP/s':>8} {'%ceil':>6} {'floor ms':>8} {'mem MB':>7}  load")
+    print(
+        f"{'size':<10} {'amp':<4} {'median ms':>9} {'p10':>6} {'p90':>6} {'GFLOP':>6} {'conv':>6} {'GFLOP/s':>8} "
+        f"{'%ceil':>6} {'floor ms':>8} {'mem MB':>7}  load"
+    )
     for r in report["results"]:
         r["fraction_of_ceiling"] = r["achieved_gflops"] / ceiling
         r["fraction_of_best_ceiling"] = r["achieved_gflops"] / best
         r["floor_seconds_at_ceiling"] = r["gflop_per_frame"] / ceiling
         r["floor_seconds_at_best_ceiling"] = r["gflop_per_frame"] / best
         mem = r.get("max_memory_allocated_mb", r.get("peak_rss_mb"))
-        print(f"{r['size']:<10} {str(r['amp'])[0]:<4} {r['seconds']['median'] * 1e3:9.0f} {r['seconds']['p10'] * 1e3:6.0f} "
-              f"{r['seconds']['p90'] * 1e3:6.0f} {r['gflop_per_frame']:6.1f} {r['conv_gflop_per_frame']:6.1f} "
-              f"{r['achieved_gflops']:8.1f} {100 * r['fraction_of_ceiling']:5.0f}% {1e3 * r['floor_seconds_at_ceiling']:8.0f} {mem:7.0f}  {r['load_average']}")
-    print(f"ceiling (median of 10): before {report['ceiling_before']['gflops_median']:.1f}, after {report['ceiling_after']['gflops_median']:.1f} GFLOP/s; "
-          f"best single product {best:.1f} GFLOP/s (floor at best: {1e3 * report['results'][0]['floor_seconds_at_best_ceiling']:.0f} ms/frame at {report['results'][0]['size']})")
+        print(
+            f"{r['size']:<10} {str(r['amp'])[0]:<4} "
+            f"{r['seconds']['median'] * 1e3:9.0f} {r['seconds']['p10'] * 1e3:6.0f} "
+            f"{r['seconds']['p90'] * 1e3:6.0f} {r['gflop_per_frame']:6.1f} {r['conv_gflop_per_frame']:6.1f} "
+            f"{r['achieved_gflops']:8.1f} {100 * r['fraction_of_ceiling']:5.0f}% "
+            f"{1e3 * r['floor_seconds_at_ceiling']:8.0f} {mem:7.0f}  {r['load_average']}"
+        )
+    print(
+        f"ceiling (median of 10): before {report['ceiling_before']['gflops_median']:.1f}, "
+        f"after {report['ceiling_after']['gflops_median']:.1f} GFLOP/s; "
+        f"best single product {best:.1f} GFLOP/s (floor at best: "
+        f"{1e3 * report['results'][0]['floor_seconds_at_best_ceiling']:.0f} "
+        f"ms/frame at {report['results'][0]['size']})"
+    )
     if "ceiling_half" in report:
-        print(f"half-precision ({report['ceiling_half']['dtype']}) matmul ceiling: median {report['ceiling_half']['gflops_median']:.1f}, best {report['ceiling_half']['gflops_best']:.1f} GFLOP/s")
+        print(
+            f"half-precision ({report['ceiling_half']['dtype']}) matmul ceiling: median "
+            f"{report['ceiling_half']['gflops_median']:.1f}, best {report['ceiling_half']['gflops_best']:.1f} GFLOP/s"
+        )
     if args.profile:
         height, width = bc.parse_size(args.sizes[0])
         report["profile"] = profile(net, height, width, device, args.profile_frames)
         report["profile"]["size"] = args.sizes[0]
         report["profile"]["load_average"] = bc.load_average()
-        print(f"\nper-part profile at {args.sizes[0]} ({args.profile_frames} frames, "
-              f"{report['profile']['seconds_per_frame_with_timers'] * 1e3:.0f} ms/frame with timers, load {report['profile']['load_average']}):")
+        print(
+            f"\nper-part profile at {args.sizes[0]} ({args.profile_frames} frames, "
+            f"{report['profile']['seconds_per_frame_with_timers'] * 1e3:.0f} "
+            f"ms/frame with timers, load {report['profile']['load_average']}):"
+        )
         for k, v in report["profile"]["parts_seconds"].items():
             print(f"  {k:<40} {v * 1e3:8.1f} ms")
     if args.ab:
         height, width = bc.parse_size(args.sizes[0])
-        report["ab"] = {"size": args.sizes[0], "seconds": ab(net, height, width, device, args.frames), "load_average": bc.load_average()}
-        print(f"\nA/B at {args.sizes[0]} (interleaved, {args.frames} frames each, load {report['ab']['load_average']}):")
+        report["ab"] = {
+            "size": args.sizes[0],
+            "seconds": ab(net, height, width, device, args.frames),
+            "load_average": bc.load_average(),
+        }
+        print(
+            f"\nA/B at {args.sizes[0]} (interleaved, {args.frames} frames each, load {report['ab']['load_average']}):"
+        )
         for name, q in report["ab"]["seconds"].items():
-            print(f"  {name:<8} median {q['median'] * 1e3:6.0f} ms  p10 {q['p10'] * 1e3:6.0f}  p90 {q['p90'] * 1e3:6.0f}  min {q['min'] * 1e3:6.0f}")
-    path = bc.write_json(args.name or f"inference_{device}", report)
+            print(
+                f"  {name:<8} median {q['median'] * 1e3:6.0f} ms  p10 {q['p10'] * 1e3:6.0f} "
+                f" p90 {q['p90'] * 1e3:6.0f}  min {q['min'] * 1e3:6.0f}"
+            )
+    path = bc.write_result(args.name or f"inference_{device}", report)
     print(f"\nwrote {path}")
 
 

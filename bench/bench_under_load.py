@@ -19,7 +19,7 @@ Configurations:
   every unit timed, the other thread counts probed after the warm-up, on a slowdown and every
   150 units; it needs a few units to settle, so give it ``--frames`` / ``--steps`` of 15 or more.
 
-Writes bench/results/<--name>.json with the machine (CPU model and flags) and the load average.
+Writes results/<--name>--<machine>.json with the machine (CPU model and flags) and the load average.
 """
 
 from __future__ import annotations
@@ -78,8 +78,11 @@ def worker(task: str, size: tuple[int, int], count: int) -> dict:
             governor.observe(elapsed)
         if k >= warmup:
             times.append(elapsed)
-    return {"times_s": times, "threads_end": torch.get_num_threads(),
-            "governor": None if governor is None else governor.history}
+    return {
+        "times_s": times,
+        "threads_end": torch.get_num_threads(),
+        "governor": None if governor is None else governor.history,
+    }
 
 
 # --------------------------------------------------------------------------- parent
@@ -121,8 +124,11 @@ def main() -> None:
         return
 
     machine = bc.machine_info("cpu")
-    print(f"machine: {bc.describe_cpu(machine)}, {machine['cpus_visible']} CPUs, "
-          f"torch {machine['torch']}, load {machine['load_average_start']}", flush=True)
+    print(
+        f"machine: {bc.describe_cpu(machine)}, {machine['cpus_visible']} CPUs, "
+        f"torch {machine['torch']}, load {machine['load_average_start']}",
+        flush=True,
+    )
     sizes = {"stream": args.stream_size, "train": args.train_size}
     counts = {"stream": args.frames, "train": args.steps}
     cells: dict[str, list[dict]] = {}
@@ -135,8 +141,11 @@ def main() -> None:
                     result["load_before"] = bc.load_average()
                     cells.setdefault(key, []).append(result)
                     median = statistics.median(result["times_s"])
-                    print(f"round {round_index} {task:6s} {config:14s} competitors {competitors}: median "
-                          f"{median * 1000:8.1f} ms, threads at end {result['threads_end']}", flush=True)
+                    print(
+                        f"round {round_index} {task:6s} {config:14s} competitors {competitors}: median "
+                        f"{median * 1000:8.1f} ms, threads at end {result['threads_end']}",
+                        flush=True,
+                    )
 
     summary: dict[str, dict] = {}
     print("\n| task | config | " + " | ".join(f"{c} competitors" for c in args.competitors) + " |")
@@ -148,12 +157,13 @@ def main() -> None:
                 pooled = [t for r in cells[f"{task}|{config}|{competitors}"] for t in r["times_s"]]
                 row[competitors] = statistics.median(pooled)
             quiet = row.get(0)
-            summary[f"{task}|{config}"] = {str(c): {"median_s": v, "ratio_to_quiet": v / quiet if quiet else None}
-                                            for c, v in row.items()}
+            summary[f"{task}|{config}"] = {
+                str(c): {"median_s": v, "ratio_to_quiet": v / quiet if quiet else None} for c, v in row.items()
+            }
             unit, scale = ("ms", 1000.0) if task == "stream" else ("s", 1.0)
             text = [f"{v * scale:.1f} {unit}" + (f" ({v / quiet:.1f}x)" if quiet and c else "") for c, v in row.items()]
             print(f"| {task} {sizes[task][0]}x{sizes[task][1]} | {config} | " + " | ".join(text) + " |")
-    path = bc.write_json(args.name, {"machine": machine, "args": vars(args), "summary": summary, "cells": cells})
+    path = bc.write_result(args.name, {"machine": machine, "args": vars(args), "summary": summary, "cells": cells})
     print(f"wrote {path}")
 
 

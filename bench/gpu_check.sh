@@ -18,7 +18,8 @@ export PYTHONPATH="$PWD/src${PYTHONPATH:+:$PYTHONPATH}"
 # Pure-Python packages the GPU image lacks (hydra, omegaconf), brought by bench/gpu_prepare.sh.
 if [ -d .gpu_site ]; then export PYTHONPATH="$PWD/.gpu_site:$PYTHONPATH"; fi
 export PYTHONUNBUFFERED=1
-RESULTS=bench/results
+RESULTS=${BENCH_RESULTS_DIR:-bench/results}  # each bench writes <suite>--<machine>.json there
+export BENCH_RESULTS_DIR=$RESULTS
 mkdir -p "$RESULTS"
 LOG="$RESULTS/gpu_check.log"
 : > "$LOG"
@@ -42,5 +43,5 @@ run 200 "$PY" bench/bench_training.py --device cuda --amp --iterations 5 --warmu
 # Larger training batches (where the GPU is meant to be used): memory and throughput.
 run 120 "$PY" bench/bench_training.py --device cuda --amp --batches 8 --iterations 3 --warmup 1 --name training_cuda_b8
 
-if [ -n "${OUT:-}" ]; then cp "$RESULTS"/*cuda*.json "$LOG" "$OUT"/ 2>/dev/null; fi
-echo "done: $RESULTS/inference_cuda.json training_cuda.json training_cuda_b8.json gpu_check.log"
+if [ -n "${OUT:-}" ]; then cp "$RESULTS"/*cuda*--*.json "$LOG" "$OUT"/ 2>/dev/null; fi
+echo "done: $RESULTS/*cuda*--<machine>.json (inference, graphed_step, deploy_fp16, training, training_b8) and gpu_check.log"

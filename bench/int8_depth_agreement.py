@@ -9,7 +9,7 @@ the given integer schemes (``m4depthu.inference.int8``). ``native`` is the schem
 the others are forced, so that on a CPU without VNNI ``full_range`` shows what its saturating int16
 pair sums do. Reports, over the valid pixels of every frame after the int8 calibration frames, the
 median / p90 / max of |depth_int8 - depth_float32| / depth_float32. The CPU model, its flags and the
-scheme the kernel probe chose are printed and stored in bench/results/<--name>.json.
+scheme the kernel probe chose are printed and stored in results/<--name>--<machine>.json.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ import argparse
 import copy
 from pathlib import Path
 
+import bench_common as bc
 import torch
 from hydra import compose, initialize_config_dir
 
-import bench_common as bc
 import m4depthu.inference.int8 as int8_module
 from m4depthu.inference.int8 import DEFAULT_CALIBRATION_CALLS
 from m4depthu.inference.precision import set_refiner_precision
@@ -29,8 +29,11 @@ from m4depthu.model.checkpoint import load_network
 from m4depthu.model.stream import DepthStream, frame_at
 
 REPO = Path(__file__).resolve().parents[1]
-SCHEMES = {"full_range": int8_module.FULL_RANGE, "seven_bit_activations": int8_module.SEVEN_BIT_ACTIVATIONS,
-           "seven_bit_weights": int8_module.SEVEN_BIT_WEIGHTS}
+SCHEMES = {
+    "full_range": int8_module.FULL_RANGE,
+    "seven_bit_activations": int8_module.SEVEN_BIT_ACTIVATIONS,
+    "seven_bit_weights": int8_module.SEVEN_BIT_WEIGHTS,
+}
 
 
 def int8_network(net: torch.nn.Module, scheme_name: str) -> torch.nn.Module:
@@ -39,8 +42,15 @@ def int8_network(net: torch.nn.Module, scheme_name: str) -> torch.nn.Module:
     return set_refiner_precision(copy.deepcopy(net), "int8", int8_scheme=scheme)
 
 
-def validation_loader(image_size: list[int]):
-    overrides = [f"paths.cache_dir={REPO / 'data_cache'}", "data=synthetic", f"data.image_size=[{image_size[0]},{image_size[1]}]"]
+def validation_loader(image_size: list[int], extra_overrides: list[str] = ()):
+    """The validation flights of data=synthetic at ``image_size`` (generated on first use into
+    data_cache/, or where ``extra_overrides`` such as ``paths.cache_dir=...`` put them)."""
+    overrides = [
+        f"paths.cache_dir={REPO / 'data_cache'}",
+        "data=synthetic",
+        f"data.image_size=[{image_size[0]},{image_size[1]}]",
+        *extra_overrides,
+    ]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = compose("train", overrides=overrides)
     from hydra.utils import instantiate
@@ -53,10 +63,20 @@ def validation_loader(image_size: list[int]):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", required=True)
-    parser.add_argument("--schemes", nargs="+", default=["native", "full_range", "seven_bit_activations", "seven_bit_weights"],
-                        choices=["native", *SCHEMES])
+    parser.add_argument(
+        "--schemes",
+        nargs="+",
+        default=["native", "full_range", "seven_bit_activations", "seven_bit_weights"],
+        choices=["native", *SCHEMES],
+    )
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--name", default="int8_depth_agreement")
+    parser.add_argument(
+        "--max-frames", type=int, default=None, help="stop after this many streamed frames (default: all)"
+    )
+    parser.add_argument(
+        "overrides", nargs="*", help="train.py config overrides of the data (after --), e.g. paths.cache_dir=..."
+    )
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -70,7 +90,9 @@ def main() -> None:
     errors: dict[str, list[torch.Tensor]] = {name: [] for name in args.schemes}
     frames_seen = 0
     with torch.inference_mode():
-        for batch in validation_loader(size):
+        for batch in validation_loader(size, args.overrides):
+            if args.max_frames is not None and frames_seen >= args.max_frames:
+                break
             for t in range(batch["image"].shape[1]):
                 frame = frame_at(batch, t)
                 outputs = {name: stream.step(frame)[0]["depth"] for name, stream in streams.items()}
@@ -81,16 +103,27 @@ def main() -> None:
                 valid = torch.isfinite(reference) & (reference > 0)
                 for name in args.schemes:
                     errors[name].append(((outputs[name] - reference).abs() / reference)[valid].flatten())
-    report = {"machine": machine, "checkpoint": str(args.checkpoint), "native_scheme": native.name if native else None,
-              "frames": frames_seen, "relative_depth_difference": {}}
+    report = {
+        "machine": machine,
+        "checkpoint": str(args.checkpoint),
+        "native_scheme": native.name if native else None,
+        "frames": frames_seen,
+        "relative_depth_difference": {},
+    }
     for name, chunks in errors.items():
         values = torch.cat(chunks).double()
-        row = {"median": float(values.median()), "p90": float(values.quantile(0.9)), "max": float(values.max()),
-               "pixels": int(values.numel())}
+        row = {
+            "median": float(values.median()),
+            "p90": float(values.quantile(0.9)),
+            "max": float(values.max()),
+            "pixels": int(values.numel()),
+        }
         report["relative_depth_difference"][name] = row
-        print(f"{name:>22}: |int8 - float32| / float32 median {100 * row['median']:.2f} %, p90 {100 * row['p90']:.2f} %, "
-              f"max {100 * row['max']:.1f} % ({row['pixels']} pixels, {frames_seen} frames)")
-    print(f"wrote {bc.write_json(args.name, report)}")
+        print(
+            f"{name:>22}: |int8 - float32| / float32 median {100 * row['median']:.2f} %, p90 {100 * row['p90']:.2f} %, "
+            f"max {100 * row['max']:.1f} % ({row['pixels']} pixels, {frames_seen} frames)"
+        )
+    print(f"wrote {bc.write_result(args.name, report)}")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ product pair as large as the scheme allows, where a kernel that adds pairs in sa
 fails under full range) and (b) on uniformly random codes and weights of the scheme's ranges
 (32 -> 32 channels, 24x24, 5 draws): the largest error as a fraction of the output range and the
 fraction of outputs off by more than 0.1 % of it. Prints the CPU model, its flags, oneDNN's ISA cap
-and the scheme ``native_int8_scheme`` chooses; writes bench/results/<--name>.json.
+and the scheme ``native_int8_scheme`` chooses; writes results/<--name>--<machine>.json.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from __future__ import annotations
 import argparse
 import os
 
+import bench_common as bc
 import torch
 
-import bench_common as bc
 import m4depthu.inference.int8 as int8
 
 SCHEMES = (int8.FULL_RANGE, int8.SEVEN_BIT_ACTIVATIONS, int8.SEVEN_BIT_WEIGHTS)
@@ -28,7 +28,9 @@ SCHEMES = (int8.FULL_RANGE, int8.SEVEN_BIT_ACTIVATIONS, int8.SEVEN_BIT_WEIGHTS)
 
 def random_case(scheme: int8.Int8Scheme, generator: torch.Generator) -> tuple[torch.Tensor, int, torch.Tensor]:
     codes = torch.randint(0, scheme.activation_max + 1, (1, 32, 24, 24), generator=generator, dtype=torch.int32)
-    weight = torch.randint(-scheme.weight_max, scheme.weight_max + 1, (32, 32, 3, 3), generator=generator, dtype=torch.int32)
+    weight = torch.randint(
+        -scheme.weight_max, scheme.weight_max + 1, (32, 32, 3, 3), generator=generator, dtype=torch.int32
+    )
     zero_point = int(torch.randint(0, scheme.activation_max + 1, (1,), generator=generator))
     return codes.to(torch.uint8), zero_point, weight.to(torch.int8)
 
@@ -45,9 +47,15 @@ def probe(scheme: int8.Int8Scheme, draws: int = 5) -> dict:
             span = float(exact.max() - exact.min())
             error = (got - exact).abs() / span
             worst, off = max(worst, float(error.max())), max(off, float((error > 1e-3).double().mean()))
-    return {"scheme": scheme.name, "activation_max": scheme.activation_max, "weight_max": scheme.weight_max,
-            "largest_pair_sum": scheme.largest_pair_sum, "exact_at_range_edges": edge,
-            "random_max_error_of_output_range": worst, "random_fraction_off_by_0.1pct": off}
+    return {
+        "scheme": scheme.name,
+        "activation_max": scheme.activation_max,
+        "weight_max": scheme.weight_max,
+        "largest_pair_sum": scheme.largest_pair_sum,
+        "exact_at_range_edges": edge,
+        "random_max_error_of_output_range": worst,
+        "random_fraction_off_by_0.1pct": off,
+    }
 
 
 def main() -> None:
@@ -56,16 +64,25 @@ def main() -> None:
     args = parser.parse_args()
     machine = bc.machine_info("cpu")
     native = int8.native_int8_scheme()
-    report = {"machine": machine, "onednn_max_cpu_isa": os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL"),
-              "cpu_has_int8_dot_product": int8.cpu_has_int8_dot_product(),
-              "native_scheme": None if native is None else native.name, "schemes": [probe(s) for s in SCHEMES]}
-    print(f"machine: {bc.describe_cpu(machine)}, ONEDNN_MAX_CPU_ISA={report['onednn_max_cpu_isa']}, "
-          f"VNNI / AMX-INT8 reported: {report['cpu_has_int8_dot_product']}, scheme chosen: {report['native_scheme']}")
+    report = {
+        "machine": machine,
+        "onednn_max_cpu_isa": os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL"),
+        "cpu_has_int8_dot_product": int8.cpu_has_int8_dot_product(),
+        "native_scheme": None if native is None else native.name,
+        "schemes": [probe(s) for s in SCHEMES],
+    }
+    print(
+        f"machine: {bc.describe_cpu(machine)}, ONEDNN_MAX_CPU_ISA={report['onednn_max_cpu_isa']}, "
+        f"VNNI / AMX-INT8 reported: {report['cpu_has_int8_dot_product']}, scheme chosen: {report['native_scheme']}"
+    )
     for row in report["schemes"]:
-        print(f"  {row['scheme']:<32} pair sums up to {row['largest_pair_sum']:>5}: exact at the range edges "
-              f"{row['exact_at_range_edges']}; random codes: max error {100 * row['random_max_error_of_output_range']:.2f} % "
-              f"of the output range, {100 * row['random_fraction_off_by_0.1pct']:.1f} % of outputs off by > 0.1 %")
-    print(f"wrote {bc.write_json(args.name, report)}")
+        print(
+            f"  {row['scheme']:<32} pair sums up to {row['largest_pair_sum']:>5}: exact at the range edges "
+            f"{row['exact_at_range_edges']}; random codes: max error "
+            f"{100 * row['random_max_error_of_output_range']:.2f} % "
+            f"of the output range, {100 * row['random_fraction_off_by_0.1pct']:.1f} % of outputs off by > 0.1 %"
+        )
+    print(f"wrote {bc.write_result(args.name, report)}")
 
 
 if __name__ == "__main__":

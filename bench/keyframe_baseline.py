@@ -1,7 +1,8 @@
 """AbsRel and AuSE against the keyframe baseline (``predict.py min_baseline=``) on synthetic flights at 25 Hz.
 
-Usage: python bench/keyframe_baseline.py --ckpt <checkpoint> [--out bench/results/keyframe_baseline.json]
+Usage: python bench/keyframe_baseline.py --ckpt <checkpoint> [--name keyframe_baseline]
        [--baselines 0,0.25,...] [--trajectories 1,4,4001,4004] [--resolution 128]
+       # -> results/<name>--<machine>.json
 
 The synthetic set's validation flights (conf/data/synthetic.yaml: traj_0001, traj_0004 of the
 sunny and fall climates; never the test flights) are rendered at the camera's full 25 Hz (the
@@ -17,10 +18,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
+import bench_common as bc
 import numpy as np
 import torch
 
@@ -51,7 +52,9 @@ def flight_frames(number: int, seed: int, n_gt: int, resolution: int, cache: Pat
     scene, flight = trajectory_scene(seed, climate_of(number), number, n_gt)
     samples = np.arange(0, n_gt // GT_PER_FRAME) * GT_PER_FRAME
     rgb, depth = zip(*(render(scene, flight.position[g], flight.attitude[g], resolution) for g in samples))
-    body = make_pose(quaternion_to_matrix(flight.attitude[samples]), flight.position[samples])  # NED body, camera along x
+    body = make_pose(
+        quaternion_to_matrix(flight.attitude[samples]), flight.position[samples]
+    )  # NED body, camera along x
     pose = to_opencv_camera(body, "ned")
     cache.mkdir(parents=True, exist_ok=True)
     np.savez(path, rgb=np.stack(rgb), depth=np.stack(depth), pose=pose)
@@ -81,15 +84,23 @@ def score(predictor: Predictor, rgb, depth, pose, keep, focal: float, ause: Spar
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ckpt", required=True)
-    ap.add_argument("--out", default="bench/results/keyframe_baseline.json")
+    ap.add_argument("--name", default="keyframe_baseline", help="suite name of the result file")
     ap.add_argument("--baselines", default="0,0.25,0.5,0.75,1.0,1.25,1.5,2.0,3.0")
     ap.add_argument("--trajectories", default="1,4,4001,4004", help="validation flights (conf/data/synthetic.yaml)")
     ap.add_argument("--seed", type=int, default=0, help="the synthetic set's generator seed")
     ap.add_argument("--duration", type=float, default=10.0, help="seconds per flight (the set's 10 s)")
-    ap.add_argument("--resolution", type=int, default=128, help="rendered side (the set's 128; the network reads its input_size)")
+    ap.add_argument(
+        "--resolution", type=int, default=128, help="rendered side (the set's 128; the network reads its input_size)"
+    )
     ap.add_argument("--cache", default="data_cache/keyframe_baseline_frames")
     args = ap.parse_args()
     torch.set_num_threads(2)
+    machine = bc.machine_info()
+    print(
+        f"machine: {bc.describe_cpu(machine)}, load "
+        f"{machine['load_average_start']} (the per-row seconds are not the bench: "
+        f"the metrics are)"
+    )
     baselines = [float(v) for v in args.baselines.split(",")]
     trajectories = [int(v) for v in args.trajectories.split(",")]
     n_gt = int(round(100 * args.duration))
@@ -107,23 +118,37 @@ def main() -> None:
             kept += int(keep.sum())
             score(predictor, rgb, depth, pose, keep, args.resolution / 2.0, ause, sums)
         metrics = ause.compute()
-        row = {"min_baseline_m": baseline, "mean_spacing_m": float(np.concatenate(spacing).mean()),
-               "estimated_fraction": kept / sum(len(p) for _, _, p in flights.values()), "frames_scored": sums["frames"],
-               "AbsRel": sums["abs_rel"] / max(sums["pixels"], 1), "AuSE_AbsRel": float(metrics["AuSE_AbsRel"]),
-               "seconds": time.perf_counter() - start}
+        row = {
+            "min_baseline_m": baseline,
+            "mean_spacing_m": float(np.concatenate(spacing).mean()),
+            "estimated_fraction": kept / sum(len(p) for _, _, p in flights.values()),
+            "frames_scored": sums["frames"],
+            "AbsRel": sums["abs_rel"] / max(sums["pixels"], 1),
+            "AuSE_AbsRel": float(metrics["AuSE_AbsRel"]),
+            "seconds": time.perf_counter() - start,
+        }
         rows.append(row)
         print(json.dumps(row))
-    result = {"checkpoint": str(args.ckpt), "uncertainty_mode": predictor.uncertainty_mode,
-              "network_input_size": list(predictor.input_size), "trajectories": trajectories, "camera_rate_hz": 25,
-              "resolution": args.resolution, "seed": args.seed, "duration_s": args.duration,
-              "machine": platform.processor() or platform.machine(), "torch": torch.__version__, "rows": rows}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    result = {
+        "checkpoint": str(args.ckpt),
+        "uncertainty_mode": predictor.uncertainty_mode,
+        "network_input_size": list(predictor.input_size),
+        "trajectories": trajectories,
+        "camera_rate_hz": 25,
+        "resolution": args.resolution,
+        "seed": args.seed,
+        "duration_s": args.duration,
+        "machine": machine,
+        "rows": rows,
+    }
+    print(f"wrote {bc.write_result(args.name, result)}")
     print("| min_baseline (m) | mean spacing (m) | frames estimated | AbsRel | AuSE AbsRel |")
     print("|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['min_baseline_m']:g} | {r['mean_spacing_m']:.2f} | {100 * r['estimated_fraction']:.0f} % | "
-              f"{r['AbsRel']:.3f} | {r['AuSE_AbsRel']:.3f} |")
+        print(
+            f"| {r['min_baseline_m']:g} | {r['mean_spacing_m']:.2f} | {100 * r['estimated_fraction']:.0f} % | "
+            f"{r['AbsRel']:.3f} | {r['AuSE_AbsRel']:.3f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ saved to a temporary checkpoint, then:
    that got a depth (the node estimates the newest frame and drops the ones that arrive while
    the network runs).
 
-Writes bench/results/ros_latency_<cpu-kind>.json; prints the CPU (model and flags) and the load
+Writes results/<--name>--<machine>.json; prints the CPU (model and flags) and the load
 average first: on a shared machine the figures move with the neighbours' load.
 """
 
@@ -25,7 +25,6 @@ import argparse
 import array
 import json
 import os
-import re
 import statistics
 import subprocess
 import sys
@@ -46,8 +45,10 @@ def frame(size: tuple[int, int], index: int) -> np.ndarray:
     """A smooth moving uint8 RGB pattern (H, W, 3)."""
     h, w = size
     y, x = np.mgrid[:h, :w].astype(np.float32)
-    channels = [127 + 110 * np.sin(0.05 * (x + 3 * index) * (1 + 0.2 * c) + 0.03 * y) * np.cos(0.02 * y - 0.5 * c)
-                for c in range(3)]
+    channels = [
+        127 + 110 * np.sin(0.05 * (x + 3 * index) * (1 + 0.2 * c) + 0.03 * y) * np.cos(0.02 * y - 0.5 * c)
+        for c in range(3)
+    ]
     return np.round(np.stack(channels, -1)).astype(np.uint8)
 
 
@@ -66,9 +67,12 @@ def summary(values: list[float]) -> dict:
     ordered = sorted(values)
     if not ordered:
         return {}
-    return {"median_ms": round(1e3 * statistics.median(ordered), 2),
-            "p10_ms": round(1e3 * ordered[int(0.1 * (len(ordered) - 1))], 2),
-            "p90_ms": round(1e3 * ordered[int(0.9 * (len(ordered) - 1))], 2), "n": len(ordered)}
+    return {
+        "median_ms": round(1e3 * statistics.median(ordered), 2),
+        "p10_ms": round(1e3 * ordered[int(0.1 * (len(ordered) - 1))], 2),
+        "p90_ms": round(1e3 * ordered[int(0.9 * (len(ordered) - 1))], 2),
+        "n": len(ordered),
+    }
 
 
 def time_predictor(checkpoint: Path, size: tuple[int, int], frames: int, cpu_threads: str) -> dict:
@@ -97,9 +101,23 @@ def inside(args: argparse.Namespace) -> int:
     from sensor_msgs.msg import CameraInfo, Image
 
     size = tuple(int(v) for v in args.size.split("x"))
-    node = subprocess.Popen([sys.executable, "-m", "m4depthu.ros", "--ros-args", "-p", f"checkpoint:={args.checkpoint}",
-                             "-p", "device:=cpu", "-p", f"cpu_threads:={args.cpu_threads}"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    node = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "m4depthu.ros",
+            "--ros-args",
+            "-p",
+            f"checkpoint:={args.checkpoint}",
+            "-p",
+            "device:=cpu",
+            "-p",
+            f"cpu_threads:={args.cpu_threads}",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     rclpy.init()
     driver = rclpy.create_node("m4depthu_latency_bench")
     qos = QoSProfile(depth=10)
@@ -146,10 +164,16 @@ def inside(args: argparse.Namespace) -> int:
     result: dict = {}
     try:
         deadline = time.monotonic() + 120
-        while not (image_pub.get_subscription_count() and pose_pub.get_subscription_count()
-                   and info_pub.get_subscription_count() and depth_sub.get_publisher_count()):
+        while not (
+            image_pub.get_subscription_count()
+            and pose_pub.get_subscription_count()
+            and info_pub.get_subscription_count()
+            and depth_sub.get_publisher_count()
+        ):
             if time.monotonic() > deadline or node.poll() is not None:
-                raise RuntimeError(f"the node did not start: {node.stderr.read() if node.poll() is not None else 'timeout'}")
+                raise RuntimeError(
+                    f"the node did not start: {node.stderr.read() if node.poll() is not None else 'timeout'}"
+                )
             time.sleep(0.05)
         info = CameraInfo(width=size[1], height=size[0])
         info.k = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
@@ -187,11 +211,14 @@ def inside(args: argparse.Namespace) -> int:
             with lock:
                 got = [s for s in stamps if s in arrived]
                 lat = [arrived[s] - sent[s] for s in got]
-            result[f"camera_{rate}hz"] = {"frames_published": count, "frames_estimated": len(got),
-                                          "frames_lost": count - len(got),
-                                          "lost_fraction": round(1 - len(got) / count, 3),
-                                          "estimated_per_s": round(len(got) / args.rate_seconds, 2),
-                                          "latency": summary(lat)}
+            result[f"camera_{rate}hz"] = {
+                "frames_published": count,
+                "frames_estimated": len(got),
+                "frames_lost": count - len(got),
+                "lost_fraction": round(1 - len(got) / count, 3),
+                "estimated_per_s": round(len(got) / args.rate_seconds, 2),
+                "latency": summary(lat),
+            }
             time.sleep(0.5)
     finally:
         node.send_signal(2)
@@ -213,7 +240,12 @@ def inside(args: argparse.Namespace) -> int:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default="384x384,64x64")
-    parser.add_argument("--cpu-kind", default=None, help="results file suffix (default: from the CPU model)")
+    parser.add_argument("--name", default="ros_latency", help="suite name of the result file")
+    parser.add_argument(
+        "--cpu-kind",
+        default=None,
+        help="a label of the CPU recorded in the results (the file name has the machine slug)",
+    )
     parser.add_argument("--cpu-threads", default="auto", help="the node's and the Predictor's cpu_threads")
     parser.add_argument("--predictor-frames", type=int, default=20)
     parser.add_argument("--latency-frames", type=int, default=15)
@@ -225,18 +257,26 @@ def main() -> int:
     if args.inside:
         return inside(args)
 
-    from bench_common import describe_cpu, load_average, machine_info, write_json
+    from bench_common import describe_cpu, load_average, machine_info, write_result
+
     from m4depthu.model import M4DepthU
     from m4depthu.model.checkpoint import save_network
 
     info = machine_info()
     print(f"CPU: {describe_cpu(info)}, {info['cpus_visible']} CPUs visible; load average {load_average()}", flush=True)
-    kind = args.cpu_kind or re.sub(r"[^a-z0-9]+", "_", info["cpu_model"].lower()).strip("_")
-    payload = {"machine": info, "network": "untrained, default configuration (M4DepthU(), relative uncertainty)",
-               "cpu_threads": args.cpu_threads, "command": " ".join(["python", "bench/ros_latency.py", *sys.argv[1:]]),
-               "sizes": {}}
-    env = {**os.environ, "ROS_DOMAIN_ID": str(os.getpid() % 100 + 1), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "PYTHONPATH": os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")])}
+    payload = {
+        "machine": info,
+        "network": "untrained, default configuration (M4DepthU(), relative uncertainty)",
+        "cpu_threads": args.cpu_threads,
+        "cpu_kind": args.cpu_kind,
+        "sizes": {},
+    }
+    env = {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(os.getpid() % 100 + 1),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "PYTHONPATH": os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]),
+    }
     with tempfile.TemporaryDirectory() as folder:
         for text in args.sizes.split(","):
             size = tuple(int(v) for v in text.split("x"))
@@ -245,18 +285,22 @@ def main() -> int:
             entry = {"load_average_before": load_average()}
             entry["predictor_step"] = time_predictor(checkpoint, size, args.predictor_frames, args.cpu_threads)
             print(f"{text}: Predictor.step {entry['predictor_step']}", flush=True)
-            inner = (f'ip link set lo up && exec "{sys.executable}" "{Path(__file__).resolve()}" --inside '
-                     f'--checkpoint "{checkpoint}" --size {text} --cpu-threads {args.cpu_threads} '
-                     f'--latency-frames {args.latency_frames} --rate-seconds {args.rate_seconds}')
-            run = subprocess.run(["unshare", "-rn", "sh", "-c", inner], env=env, capture_output=True, text=True, timeout=900)
+            inner = (
+                f'ip link set lo up && exec "{sys.executable}" "{Path(__file__).resolve()}" --inside '
+                f'--checkpoint "{checkpoint}" --size {text} --cpu-threads {args.cpu_threads} '
+                f'--latency-frames {args.latency_frames} --rate-seconds {args.rate_seconds}'
+            )
+            run = subprocess.run(
+                ["unshare", "-rn", "sh", "-c", inner], env=env, capture_output=True, text=True, timeout=900
+            )
             line = next((ln for ln in run.stdout.splitlines() if ln.startswith("RESULT ")), None)
             if line is None:
                 raise SystemExit(f"the ROS part failed ({run.returncode}): {run.stderr[-2000:]}")
-            entry.update(json.loads(line[len("RESULT "):]))
+            entry.update(json.loads(line[len("RESULT ") :]))
             entry["load_average_after"] = load_average()
             print(f"{text}: node {json.dumps({k: v for k, v in entry.items() if k != 'predictor_step'})}", flush=True)
             payload["sizes"][text] = entry
-    path = write_json(f"ros_latency_{kind}", payload)
+    path = write_result(args.name, payload)
     print(f"wrote {path}")
     return 0
 

@@ -13,10 +13,22 @@ import torch.nn.functional as F
 import m4depthu.inference.int8 as int8
 import m4depthu.inference.precision as precision
 from m4depthu.inference import Predictor
-from m4depthu.inference.int8 import (DEFAULT_CALIBRATION_CALLS, FULL_RANGE, INT16_MAX, SEVEN_BIT_ACTIVATIONS,
-                                     SEVEN_BIT_WEIGHTS, Int8Conv2d, equalization_divisor, input_quantization,
-                                     integer_convolution, native_int8_scheme, onednn_int8_available,
-                                     onednn_int8_convolution, overflowing_probe, quantize_weight_per_channel)
+from m4depthu.inference.int8 import (
+    DEFAULT_CALIBRATION_CALLS,
+    FULL_RANGE,
+    INT16_MAX,
+    SEVEN_BIT_ACTIVATIONS,
+    SEVEN_BIT_WEIGHTS,
+    Int8Conv2d,
+    equalization_divisor,
+    input_quantization,
+    integer_convolution,
+    native_int8_scheme,
+    onednn_int8_available,
+    onednn_int8_convolution,
+    overflowing_probe,
+    quantize_weight_per_channel,
+)
 from m4depthu.inference.precision import refiner_precision, set_refiner_precision
 from tests import helpers
 from tests.test_fast_paths import _stream
@@ -89,7 +101,6 @@ def test_int16_pair_saturation_is_detected_and_the_chosen_scheme_avoids_it():
 def test_cpu_flags_predict_the_scheme():
     has_dot_product = int8.cpu_has_int8_dot_product()
     import os
-
     import platform
 
     if platform.machine().lower() not in ("x86_64", "amd64"):
@@ -100,8 +111,12 @@ def test_cpu_flags_predict_the_scheme():
 
 
 def test_cpu_int8_dot_product_flags(tmp_path):
-    for flags, expected in (("fma avx2", False), ("avx2 avx_vnni", True), ("avx512f avx512_vnni", True),
-                            ("amx_tile amx_int8", True)):
+    for flags, expected in (
+        ("fma avx2", False),
+        ("avx2 avx_vnni", True),
+        ("avx512f avx512_vnni", True),
+        ("amx_tile amx_int8", True),
+    ):
         (tmp_path / "cpuinfo").write_text(f"processor : 0\nflags : {flags}\n")
         assert int8.cpu_has_int8_dot_product(tmp_path / "cpuinfo") is expected
     assert int8.cpu_has_int8_dot_product(tmp_path / "absent") is None
@@ -331,14 +346,19 @@ def test_predictor_int8():
 @pytest.mark.parametrize("isa", ["AVX512_CORE_VNNI", "AVX2"])
 def test_int8_runs_on_cpus_without_amx(isa):
     # oneDNN capped to an ISA stands for a CPU without AMX (VNNI) or without VNNI (AVX2 only).
-    code = ("import torch\nfrom m4depthu.inference.precision import set_refiner_precision\n"
-            "from tests import helpers\nfrom tests.test_fast_paths import _stream\n"
-            "from m4depthu.inference.int8 import FULL_RANGE, kernel_is_exact, native_int8_scheme\n"
-            "d = _stream(set_refiner_precision(helpers.tiny_net(), 'int8'), frames=11)\n"
-            "assert all(torch.isfinite(x).all() for x in d)\n"
-            "print('ok', kernel_is_exact(native_int8_scheme()), kernel_is_exact(FULL_RANGE), native_int8_scheme() is FULL_RANGE)\n")
+    code = (
+        "import torch\nfrom m4depthu.inference.precision import set_refiner_precision\n"
+        "from tests import helpers\nfrom tests.test_fast_paths import _stream\n"
+        "from m4depthu.inference.int8 import FULL_RANGE, kernel_is_exact, native_int8_scheme\n"
+        "d = _stream(set_refiner_precision(helpers.tiny_net(), 'int8'), frames=11)\n"
+        "assert all(torch.isfinite(x).all() for x in d)\n"
+        "print('ok', kernel_is_exact(native_int8_scheme()), "
+        "kernel_is_exact(FULL_RANGE), native_int8_scheme() is FULL_RANGE)\n"
+    )
     env = {**__import__("os").environ, "ONEDNN_MAX_CPU_ISA": isa}
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=180, check=False)
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=180, check=False
+    )
     assert done.returncode == 0 and "ok" in done.stdout, done.stderr[-2000:]
     # Under the cap, the scheme chosen is one the capped kernel computes exactly, and full range is
     # chosen exactly when the capped kernel is exact at full range (it is not where pairs saturate).
@@ -355,6 +375,11 @@ def test_int8_calibration_frames_equal_the_unfused_float32_path():
     exact = helpers.tiny_net()
     reduced = set_refiner_precision(copy.deepcopy(exact), "int8")
     with fast_paths(fuse_on_cpu=False):
-        a, b = _stream(exact, frames=DEFAULT_CALIBRATION_CALLS + 2), _stream(reduced, frames=DEFAULT_CALIBRATION_CALLS + 2)
-    assert all(torch.equal(x, y) for x, y in zip(a[:DEFAULT_CALIBRATION_CALLS + 1], b[:DEFAULT_CALIBRATION_CALLS + 1]))
+        a, b = (
+            _stream(exact, frames=DEFAULT_CALIBRATION_CALLS + 2),
+            _stream(reduced, frames=DEFAULT_CALIBRATION_CALLS + 2),
+        )
+    assert all(
+        torch.equal(x, y) for x, y in zip(a[: DEFAULT_CALIBRATION_CALLS + 1], b[: DEFAULT_CALIBRATION_CALLS + 1])
+    )
     assert not torch.equal(a[-1], b[-1])  # then int8

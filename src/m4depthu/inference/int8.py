@@ -33,8 +33,11 @@ flags predict its answer; the probe also sees an ISA capped by ``ONEDNN_MAX_CPU_
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import functools
 import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,8 +51,10 @@ from m4depthu.model.fused_conv import can_fuse, float_conv_leaky_relu
 #: Frames streamed in float32 before the refiners switch to int8 (ranges recorded on them).
 DEFAULT_CALIBRATION_CALLS = 8
 
-NO_EXACT_INT8 = ("precision='int8': this CPU's oneDNN int8 convolution is not exact even with 7-bit activations "
-                 "(or this torch has none); use precision=float32")
+NO_EXACT_INT8 = (
+    "precision='int8': this CPU's oneDNN int8 convolution is not exact even with 7-bit activations "
+    "(or this torch has none); use precision=float32"
+)
 
 
 def onednn_int8_available() -> bool:
@@ -84,8 +89,71 @@ SEVEN_BIT_ACTIVATIONS = Int8Scheme("7-bit activations", 127, 127)
 SEVEN_BIT_WEIGHTS = Int8Scheme("weights in -64..64", 255, 64)
 INT16_MAX = 32767
 #: The scheme of CPUs whose kernel saturates int16 pair sums (chosen on the validation flights:
-#: docs/performance.md, "precision=int8 on CPUs without VNNI").
+#: docs/performance.md, "CPUs without VNNI: 7-bit activations").
 REDUCED_RANGE: Int8Scheme = SEVEN_BIT_ACTIVATIONS
+
+#: Channel equalisation strength that ``precision.set_refiner_precision`` gives the first refiner
+#: trunk convolution in int8: its input concatenates cost volumes, features and priors of unlike
+#: ranges, which one per-tensor scale cannot serve. 0.25 was chosen on the synthetic *validation*
+#: flights among 0.25 / 0.5 / 0.75 / 1 (docs/performance.md, "precision=int8").
+FIRST_CONV_EQUALIZATION: float | None = 0.25
+
+
+@dataclass
+class Int8Settings:
+    """Switches of the int8 path (the defaults are the product's). Code reads ``INT8_SETTINGS.<name>``
+    at call time; benches and tests change them for a block with :func:`int8_settings` instead of
+    assigning module globals."""
+
+    #: Quantise inputs in one vectorised pass where torch has it (False: the elementwise fallback,
+    #: which gives the same codes).
+    one_pass_quantization: bool = True
+    #: The scheme :func:`native_int8_scheme` takes on CPUs whose kernel saturates int16 pair sums.
+    reduced_range: Int8Scheme = REDUCED_RANGE
+    #: Equalisation strength of the first trunk convolution, read by ``set_refiner_precision``
+    #: (None: that convolution stays float32).
+    first_conv_equalization: float | None = FIRST_CONV_EQUALIZATION
+    #: Called as ``observer(module, x)`` with the input of every int8 call of a calibrated
+    #: :class:`Int8Conv2d` (None: nothing is called); benches record the inputs with it.
+    input_observer: Callable[[nn.Module, torch.Tensor], None] | None = None
+
+
+INT8_SETTINGS = Int8Settings()
+
+
+@contextlib.contextmanager
+def int8_settings(**changes: object) -> Iterator[Int8Settings]:
+    """Set the named :class:`Int8Settings` for the block, then restore the previous ones::
+
+        with int8_settings(one_pass_quantization=False, reduced_range=SEVEN_BIT_WEIGHTS):
+            ...
+
+    Raises:
+        TypeError: an unknown name (the known ones are listed).
+        ValueError: a ``first_conv_equalization`` outside [0, 1] (or None).
+    """
+    known = {f.name for f in dataclasses.fields(Int8Settings)}
+    unknown = sorted(set(changes) - known)
+    if unknown:
+        raise TypeError(f"unknown int8 settings {unknown}; known: {sorted(known)}")
+    strength = changes.get("first_conv_equalization")
+    if strength is not None and not 0.0 <= float(strength) <= 1.0:
+        raise ValueError(f"first_conv_equalization={strength} must be in [0, 1] or None")
+    saved = {name: getattr(INT8_SETTINGS, name) for name in known}
+    try:
+        for name, value in changes.items():
+            setattr(INT8_SETTINGS, name, value)
+        yield INT8_SETTINGS
+    finally:
+        for name, value in saved.items():
+            setattr(INT8_SETTINGS, name, value)
+
+
+def one_pass_quantization() -> bool:
+    """Whether :func:`quantize_input` takes its one-pass kernel now (torch has it and
+    ``INT8_SETTINGS.one_pass_quantization`` is on)."""
+    return INT8_SETTINGS.one_pass_quantization and _one_pass_quantization()
+
 
 #: CPU flags of an int8 dot product accumulating in int32 (Linux /proc/cpuinfo names).
 INT8_DOT_PRODUCT_FLAGS = ("avx512_vnni", "avx_vnni", "amx_int8")
@@ -97,22 +165,40 @@ def cpu_has_int8_dot_product(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | No
     return None if flags is None else any(flag in flags for flag in INT8_DOT_PRODUCT_FLAGS)
 
 
-def onednn_int8_convolution(codes: torch.Tensor, zero_point: int, weight_codes: torch.Tensor,
-                            padding: int = 1) -> torch.Tensor:
-    """oneDNN's int8 convolution of uint8 ``codes`` (B, C_in, H, W) and int8 ``weight_codes``
+def onednn_int8_convolution(
+    codes: torch.Tensor, zero_point: int, weight_codes: torch.Tensor, padding: int = 1
+) -> torch.Tensor:
+    """OneDNN's int8 convolution of uint8 ``codes`` (B, C_in, H, W) and int8 ``weight_codes``
     (C_out, C_in, k, k), input scale 1 and weight scales 1, no bias: float32 (B, C_out, H, W), equal
     to the integer convolution of (codes - zero_point) and the weights where the kernel is exact."""
     weight_scale = torch.ones(weight_codes.shape[0])
-    packed = torch.ops.onednn.qconv_prepack(weight_codes, weight_scale, 1.0, zero_point, [1, 1], [padding] * 2,
-                                            [1, 1], 1, tuple(codes.shape))
+    packed = torch.ops.onednn.qconv_prepack(
+        weight_codes, weight_scale, 1.0, zero_point, [1, 1], [padding] * 2, [1, 1], 1, tuple(codes.shape)
+    )
     return torch.ops.onednn.qconv2d_pointwise(
-        codes.contiguous(memory_format=torch.channels_last), 1.0, zero_point, packed, weight_scale,
-        torch.zeros(weight_codes.shape[0], dtype=torch.int64), None, [1, 1], [padding] * 2, [1, 1], 1, 1.0, 0,
-        torch.float32, "none", [], "")
+        codes.contiguous(memory_format=torch.channels_last),
+        1.0,
+        zero_point,
+        packed,
+        weight_scale,
+        torch.zeros(weight_codes.shape[0], dtype=torch.int64),
+        None,
+        [1, 1],
+        [padding] * 2,
+        [1, 1],
+        1,
+        1.0,
+        0,
+        torch.float32,
+        "none",
+        [],
+        "",
+    )
 
 
-def integer_convolution(codes: torch.Tensor, zero_point: int, weight_codes: torch.Tensor,
-                        padding: int = 1) -> torch.Tensor:
+def integer_convolution(
+    codes: torch.Tensor, zero_point: int, weight_codes: torch.Tensor, padding: int = 1
+) -> torch.Tensor:
     """The exact integer convolution :func:`onednn_int8_convolution` should give (float64: exact
     for these magnitudes)."""
     return F.conv2d(codes.double() - zero_point, weight_codes.double(), padding=padding)
@@ -139,15 +225,21 @@ def kernel_is_exact(scheme: Int8Scheme) -> bool:
     return bool(torch.equal(got, integer_convolution(codes, 0, weight)))
 
 
-@functools.cache
 def native_int8_scheme() -> Int8Scheme | None:
     """The int8 arithmetic this CPU computes exactly: :data:`FULL_RANGE` where oneDNN accumulates
     every product in int32 (VNNI / AMX), :data:`SEVEN_BIT_ACTIVATIONS` where it saturates int16 pair
-    sums (:data:`REDUCED_RANGE`), None where neither is exact or oneDNN has no int8 convolution. The CPU's flags predict it;
+    sums (:data:`REDUCED_RANGE`, or ``INT8_SETTINGS.reduced_range`` where :func:`int8_settings`
+    changes it), None where neither is exact or oneDNN has no int8 convolution. The CPU's flags predict it;
     the probe of the kernel decides (an ISA capped by ``ONEDNN_MAX_CPU_ISA`` hides the flags)."""
+    return _native_int8_scheme(INT8_SETTINGS.reduced_range)
+
+
+@functools.cache
+def _native_int8_scheme(reduced_range: Int8Scheme) -> Int8Scheme | None:
+    """:func:`native_int8_scheme` for one reduced scheme, probed once per process."""
     if not onednn_int8_available():
         return None
-    for scheme in (FULL_RANGE, REDUCED_RANGE):
+    for scheme in (FULL_RANGE, reduced_range):
         try:
             if kernel_is_exact(scheme):
                 return scheme
@@ -159,8 +251,9 @@ def native_int8_scheme() -> Int8Scheme | None:
 def _codes(quantized: torch.Tensor) -> torch.Tensor:
     """The uint8 codes of a quint8 tensor as a plain uint8 tensor on the same memory (no copy:
     ``int_repr`` would copy; ``view(torch.uint8)`` keeps the quantised dispatch key)."""
-    return torch.empty(0, dtype=torch.uint8).set_(quantized.untyped_storage(), quantized.storage_offset(),
-                                                  quantized.shape, quantized.stride())
+    return torch.empty(0, dtype=torch.uint8).set_(
+        quantized.untyped_storage(), quantized.storage_offset(), quantized.shape, quantized.stride()
+    )
 
 
 @functools.cache
@@ -178,14 +271,15 @@ def _one_pass_quantization() -> bool:
         return False
 
 
-def quantize_input(x: torch.Tensor, multiplier: float | torch.Tensor, zero_point: int,
-                   max_code: int = 255) -> torch.Tensor:
+def quantize_input(
+    x: torch.Tensor, multiplier: float | torch.Tensor, zero_point: int, max_code: int = 255
+) -> torch.Tensor:
     """uint8 codes clamp(round(x * multiplier) + zero_point, 0, max_code) of a float tensor, layout
     kept; ``multiplier`` is 1 / scale, or a (1, C, 1, 1) tensor of per-channel ones; ``max_code``
     127 for 7-bit activations. One vectorised pass (quantize_per_tensor's kernel; plus a clamp of
     the uint8 codes below 255) where torch has it, else elementwise operations giving the same
     codes (docs/performance.md, "precision=int8")."""
-    if _one_pass_quantization():
+    if one_pass_quantization():
         if isinstance(multiplier, torch.Tensor):
             x, multiplier = x * multiplier, 1.0
         codes = _codes(torch.quantize_per_tensor(x, 1.0 / multiplier, zero_point, torch.quint8))
@@ -238,8 +332,13 @@ class Int8Conv2d(nn.Conv2d):
     computes exactly) sets the integer ranges; a CPU without an exact one raises ValueError.
     """
 
-    def __init__(self, conv: nn.Conv2d, calibration_calls: int = DEFAULT_CALIBRATION_CALLS,
-                 channel_equalization: float = 0.0, scheme: Int8Scheme | None = None) -> None:
+    def __init__(
+        self,
+        conv: nn.Conv2d,
+        calibration_calls: int = DEFAULT_CALIBRATION_CALLS,
+        channel_equalization: float = 0.0,
+        scheme: Int8Scheme | None = None,
+    ) -> None:
         if conv.groups != 1 or conv.padding_mode != "zeros" or isinstance(conv.padding, str):
             raise ValueError("Int8Conv2d supports groups=1 and numeric zero padding only")
         if calibration_calls < 1:
@@ -250,10 +349,23 @@ class Int8Conv2d(nn.Conv2d):
         if scheme is None:
             raise ValueError(NO_EXACT_INT8)
         if scheme.largest_pair_sum > INT16_MAX and native_int8_scheme() is not FULL_RANGE:
-            warnings.warn(f"Int8Conv2d: scheme {scheme.name!r} overflows the int16 pair sums of this CPU's "
-                          "int8 kernel (no VNNI): its results are wrong", RuntimeWarning, stacklevel=2)
-        super().__init__(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
-                         conv.dilation, conv.groups, conv.bias is not None, device="meta")
+            warnings.warn(
+                f"Int8Conv2d: scheme {scheme.name!r} overflows the int16 pair sums of this CPU's "
+                "int8 kernel (no VNNI): its results are wrong",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        super().__init__(
+            conv.in_channels,
+            conv.out_channels,
+            conv.kernel_size,
+            conv.stride,
+            conv.padding,
+            conv.dilation,
+            conv.groups,
+            conv.bias is not None,
+            device="meta",
+        )
         self.weight, self.bias = conv.weight, conv.bias
         self.calibration_calls = int(calibration_calls)
         self.channel_equalization = float(channel_equalization)
@@ -281,8 +393,17 @@ class Int8Conv2d(nn.Conv2d):
 
     def to_float(self) -> nn.Conv2d:
         """The float32 convolution, sharing this one's parameters."""
-        conv = nn.Conv2d(self.in_channels, self.out_channels, self.kernel_size, self.stride, self.padding,
-                         self.dilation, self.groups, self.bias is not None, device="meta")
+        conv = nn.Conv2d(
+            self.in_channels,
+            self.out_channels,
+            self.kernel_size,
+            self.stride,
+            self.padding,
+            self.dilation,
+            self.groups,
+            self.bias is not None,
+            device="meta",
+        )
         conv.weight, conv.bias = self.weight, self.bias
         return conv
 
@@ -298,20 +419,26 @@ class Int8Conv2d(nn.Conv2d):
         return state
 
     def extra_repr(self) -> str:
-        state = f"input scale {self.input_scale:.3g}, zero point {self.input_zero_point}" if self.calibrated else (
-            f"calibrating ({self.calls}/{self.calibration_calls} calls)")
+        state = (
+            f"input scale {self.input_scale:.3g}, zero point {self.input_zero_point}"
+            if self.calibrated
+            else (f"calibrating ({self.calls}/{self.calibration_calls} calls)")
+        )
         return f"{super().extra_repr()}, int8 ({self.scheme.name}): {state}"
 
     def _freeze(self, input_shape: torch.Size) -> None:
         if self.channel_equalization > 0.0:
-            self.channel_divisor = equalization_divisor(self.channel_low, self.channel_high, self.weight,
-                                                        self.channel_equalization)
+            self.channel_divisor = equalization_divisor(
+                self.channel_low, self.channel_high, self.weight, self.channel_equalization
+            )
             low = float((self.channel_low / self.channel_divisor).min())
             high = float((self.channel_high / self.channel_divisor).max())
             self.input_scale, self.input_zero_point = input_quantization(low, high, self.scheme.activation_max)
             self._input_multiplier = (1.0 / (self.channel_divisor * self.input_scale)).view(1, -1, 1, 1)
         else:
-            self.input_scale, self.input_zero_point = input_quantization(self.low, self.high, self.scheme.activation_max)
+            self.input_scale, self.input_zero_point = input_quantization(
+                self.low, self.high, self.scheme.activation_max
+            )
         self._weight_zero_point = torch.zeros(self.out_channels, dtype=torch.int64)
         self._pack_shape = tuple(input_shape)
         self._pack()
@@ -322,8 +449,15 @@ class Int8Conv2d(nn.Conv2d):
             weight = weight * self.channel_divisor.to(weight.dtype).view(1, -1, 1, 1)
         weight, self._weight_scale = quantize_weight_per_channel(weight, self.scheme.weight_max)
         self._packed = torch.ops.onednn.qconv_prepack(
-            weight, self._weight_scale, self.input_scale, self.input_zero_point,
-            list(self.stride), list(self.padding), list(self.dilation), self.groups, self._pack_shape,
+            weight,
+            self._weight_scale,
+            self.input_scale,
+            self.input_zero_point,
+            list(self.stride),
+            list(self.padding),
+            list(self.dilation),
+            self.groups,
+            self._pack_shape,
         )
 
     def conv_leaky_relu(self, x: torch.Tensor, negative_slope: float) -> torch.Tensor:
@@ -361,6 +495,8 @@ class Int8Conv2d(nn.Conv2d):
 
     def _int8_forward(self, x: torch.Tensor) -> torch.Tensor:
         self._check_inference(x)
+        if INT8_SETTINGS.input_observer is not None:
+            INT8_SETTINGS.input_observer(self, x)
         return self.convolve_codes(self.quantize(x))
 
     def quantize(self, x: torch.Tensor) -> torch.Tensor:
@@ -369,12 +505,25 @@ class Int8Conv2d(nn.Conv2d):
         return quantize_input(x, multiplier, self.input_zero_point, self.scheme.activation_max)
 
     def convolve_codes(self, q: torch.Tensor) -> torch.Tensor:
-        """oneDNN's int8 convolution of the codes :meth:`quantize` gives; float32 output."""
+        """OneDNN's int8 convolution of the codes :meth:`quantize` gives; float32 output."""
         if self._packed is None:
             self._pack()
         return torch.ops.onednn.qconv2d_pointwise(
-            q, self.input_scale, self.input_zero_point, self._packed, self._weight_scale, self._weight_zero_point,
-            None if self.bias is None else self.bias.detach(), list(self.stride), list(self.padding),
-            list(self.dilation), self.groups, 1.0, 0, torch.float32, "none", [], "",
+            q,
+            self.input_scale,
+            self.input_zero_point,
+            self._packed,
+            self._weight_scale,
+            self._weight_zero_point,
+            None if self.bias is None else self.bias.detach(),
+            list(self.stride),
+            list(self.padding),
+            list(self.dilation),
+            self.groups,
+            1.0,
+            0,
+            torch.float32,
+            "none",
+            [],
+            "",
         )
-
