@@ -10,16 +10,15 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from tests.helpers import CONF, compose_config
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
 from m4depthu.data.datamodule import M4DepthDataModule
 from m4depthu.data.decode import MIDAIR_MAX_DEPTH, DecodeError
-from tests.fake_datasets import write_fake_kitti, write_fake_midair, write_fake_tartanair
 from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.tartanair import TartanAirSource
-
+from tests.fake_datasets import write_fake_kitti, write_fake_midair, write_fake_tartanair
+from tests.helpers import CONF, compose_config
 
 
 @pytest.fixture(scope="module")
@@ -30,9 +29,17 @@ def midair(tmp_path_factory):
 
 
 def _module(root, **kwargs):
-    args = dict(kind="midair", root=root, train_split=root / "splits/train_data", val_split=root / "splits/train_data",
-                val_trajectories=["traj_0004"], test_split=root / "splits/test_data", image_size=(16, 16), batch_size=2,
-                seed=0)
+    args = dict(
+        kind="midair",
+        root=root,
+        train_split=root / "splits/train_data",
+        val_split=root / "splits/train_data",
+        val_trajectories=["traj_0004"],
+        test_split=root / "splits/test_data",
+        image_size=(16, 16),
+        batch_size=2,
+        seed=0,
+    )
     args.update(kwargs)
     return M4DepthDataModule(**args)
 
@@ -65,8 +72,12 @@ def test_midair_test_stream_and_motion(midair):
     assert items[17]["new_traj"].tolist() == [[True]] and items[17]["sample_id"][0].endswith("traj_0003.csv:0")
     # constant yaw rate 0.1 rad/s, speed 2 m/s, 0.16 s per row: rotation about the camera y axis
     angle = 0.1 * 0.16
-    torch.testing.assert_close(items[5]["rotation"][0, 0], torch.tensor([np.cos(angle / 2), 0, np.sin(angle / 2), 0],
-                                                                         dtype=torch.float32), atol=2e-6, rtol=0)
+    torch.testing.assert_close(
+        items[5]["rotation"][0, 0],
+        torch.tensor([np.cos(angle / 2), 0, np.sin(angle / 2), 0], dtype=torch.float32),
+        atol=2e-6,
+        rtol=0,
+    )
     assert float(items[5]["translation"][0, 0, 2]) == pytest.approx(20 * np.sin(angle), abs=2e-6)
 
 
@@ -145,8 +156,13 @@ def _compose(name, overrides=()):
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
 EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
-SIZES = {"midair": (384, 384), "kitti": (256, 768), "synthetic": (64, 64), "tartanair": (384, 512),
-         "kitti_rmvd": (384, 1280)}
+SIZES = {
+    "midair": (384, 384),
+    "kitti": (256, 768),
+    "synthetic": (64, 64),
+    "tartanair": (384, 512),
+    "kitti_rmvd": (384, 1280),
+}
 
 
 @pytest.mark.parametrize("name", DATA_CONFIGS)

@@ -8,12 +8,12 @@ import pytest
 from hydra.utils import instantiate
 from omegaconf import open_dict
 
-from tests.helpers import CONF, REPO, compose_config
 from m4depthu.data.csv_split import SplitError, trajectory_name
 from m4depthu.data.datamodule import M4DepthDataModule, check_disjoint_splits
-from tests.fake_datasets import write_fake_midair
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.windows import StreamingDataset
+from tests.fake_datasets import write_fake_midair
+from tests.helpers import CONF, REPO, compose_config
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
 
@@ -82,22 +82,43 @@ def fake_midair(tmp_path_factory):
 
 def test_a_leaking_validation_split_is_refused(fake_midair):
     root = fake_midair
-    dm = M4DepthDataModule(kind="midair", root=root, train_split=root / "splits/train_data",
-                           val_split=root / "splits/test_data", test_split=root / "splits/test_data",
-                           image_size=(16, 16), batch_size=1)
+    dm = M4DepthDataModule(
+        kind="midair",
+        root=root,
+        train_split=root / "splits/train_data",
+        val_split=root / "splits/test_data",
+        test_split=root / "splits/test_data",
+        image_size=(16, 16),
+        batch_size=1,
+    )
     with pytest.raises(SplitError, match=r"val and test splits share .*traj_0000"):
         dm.setup("fit")
-    dm = M4DepthDataModule(kind="midair", root=root, train_split=root / "splits/train_data",
-                           val_split=root / "splits/train_data", test_split=None, image_size=(16, 16), batch_size=1)
+    dm = M4DepthDataModule(
+        kind="midair",
+        root=root,
+        train_split=root / "splits/train_data",
+        val_split=root / "splits/train_data",
+        test_split=None,
+        image_size=(16, 16),
+        batch_size=1,
+    )
     with pytest.raises(SplitError, match=r"train and val splits share"):
         dm.setup("fit")
 
 
 def test_held_out_trajectories_are_streamed_whole_and_never_trained_on(fake_midair):
     root = fake_midair
-    dm = M4DepthDataModule(kind="midair", root=root, train_split=root / "splits/train_data",
-                           val_split=root / "splits/train_data", val_trajectories=["traj_0001"],
-                           test_split=root / "splits/test_data", image_size=(16, 16), batch_size=1, db_seq_len=4)
+    dm = M4DepthDataModule(
+        kind="midair",
+        root=root,
+        train_split=root / "splits/train_data",
+        val_split=root / "splits/train_data",
+        val_trajectories=["traj_0001"],
+        test_split=root / "splits/test_data",
+        image_size=(16, 16),
+        batch_size=1,
+        db_seq_len=4,
+    )
     dm.setup("fit")
     assert [trajectory_name(t.csv_path) for t in dm.train_dataset.source.trajectories] == ["traj_0002"]
     assert [trajectory_name(t.csv_path) for t in dm.val_dataset.source.trajectories] == ["traj_0001"]
@@ -107,18 +128,33 @@ def test_held_out_trajectories_are_streamed_whole_and_never_trained_on(fake_mida
     assert len(batches) == rows and all(b["image"].shape[:2] == (1, 1) for b in batches)
     assert [bool(b["new_traj"][0, 0]) for b in batches] == [True] + [False] * (rows - 1)
     # The reference's 4-frame windows stay available.
-    windows = M4DepthDataModule(kind="midair", root=root, train_split=root / "splits/train_data",
-                                val_split=root / "splits/train_data", val_trajectories=["traj_0001"], val_seq_len=4,
-                                test_split=None, image_size=(16, 16), batch_size=1, db_seq_len=4)
+    windows = M4DepthDataModule(
+        kind="midair",
+        root=root,
+        train_split=root / "splits/train_data",
+        val_split=root / "splits/train_data",
+        val_trajectories=["traj_0001"],
+        val_seq_len=4,
+        test_split=None,
+        image_size=(16, 16),
+        batch_size=1,
+        db_seq_len=4,
+    )
     windows.setup("validate")
     assert next(iter(windows.val_dataloader()))["image"].shape[:2] == (1, 4)
 
 
 def test_an_unknown_held_out_name_is_named(fake_midair):
     root = fake_midair
-    dm = M4DepthDataModule(kind="midair", root=root, train_split=root / "splits/train_data",
-                           val_split=root / "splits/train_data", val_trajectories=["traj_0042"], test_split=None,
-                           image_size=(16, 16))
+    dm = M4DepthDataModule(
+        kind="midair",
+        root=root,
+        train_split=root / "splits/train_data",
+        val_split=root / "splits/train_data",
+        val_trajectories=["traj_0042"],
+        test_split=None,
+        image_size=(16, 16),
+    )
     with pytest.raises(SplitError, match="traj_0042"):
         dm.setup("fit")
 

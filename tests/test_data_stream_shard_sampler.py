@@ -1,3 +1,5 @@
+"""StreamShardSampler and contiguous_shards: which sample indices each rank gets."""
+
 import pytest
 
 from m4depthu.data.stream_shard_sampler import StreamShardSampler, contiguous_shards

@@ -26,8 +26,7 @@ def _clip(est, gt):
 
 def _feed(p, est, unc, gt, new_traj, keys=None):
     for i in range(est.shape[0]):
-        p.update(est[i : i + 1], unc[i : i + 1], gt[i : i + 1], new_traj[i],
-                 traj_key=None if keys is None else keys[i])
+        p.update(est[i : i + 1], unc[i : i + 1], gt[i : i + 1], new_traj[i], traj_key=None if keys is None else keys[i])
 
 
 def test_dense_skips_new_traj_and_subsamples_ause():
@@ -51,7 +50,10 @@ def test_dense_skips_new_traj_and_subsamples_ause():
 
     # AuSE frames: i % 4 == 0 -> 0, 4, 8; frame 0 is new_traj -> only 4 and 8, half resolution
     ause_frames = [4, 8]
-    sub = lambda x: x[ause_frames][..., 1::2, 1::2]  # nearest-exact /2 = odd rows/cols
+
+    def sub(x):
+        return x[ause_frames][..., 1::2, 1::2]  # nearest-exact /2 = odd rows/cols
+
     ref_a = SparsificationAuSE()
     ref_a.update(sub(e), sub(g), sub(unc), sub(valid))
     assert out["AuSE_num_pixels"].item() == int(sub(valid).sum())

@@ -11,19 +11,18 @@ import json
 import math
 import re
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 import torch
-from hydra.utils import instantiate
 
 import m4depthu.data.kitti_rmvd as kitti_rmvd_module
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
 from m4depthu.data.kitti_rmvd import KittiRMVDSource, fit_frame, fit_offset
-from m4depthu.data.kitti_rmvd_splits import NUM_KEYFRAMES, generate_rmvd_splits, main as generator_main, read_keyframes
+from m4depthu.data.kitti_rmvd_splits import NUM_KEYFRAMES, generate_rmvd_splits, read_keyframes
+from m4depthu.data.kitti_rmvd_splits import main as generator_main
 from m4depthu.data.windows import StreamingDataset
 from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.metrics.robustmvd import RobustMVDMetrics, rmvd_sparsification
@@ -81,8 +80,9 @@ def _stream_rows(source: KittiRMVDSource):
     for index in range(len(dataset)):
         item = dataset[index]
         depth = item["depth"]  # (T = 1, 1, H, W) = one frame as (B, 1, H, W)
-        (row,) = protocol.update(depth.clamp(min=1.0), torch.rand_like(depth), depth, item["new_traj"],
-                                 return_frame_metrics=True)
+        (row,) = protocol.update(
+            depth.clamp(min=1.0), torch.rand_like(depth), depth, item["new_traj"], return_frame_metrics=True
+        )
         rows.append((item["sample_id"], row is not None, item))
     return protocol, rows
 
@@ -98,8 +98,10 @@ def test_the_stream_scores_exactly_the_key_frames_and_never_reads_a_later_frame(
     evaluated = [(sample_id, item) for sample_id, scored, item in rows if scored]
     assert len(evaluated) == 93 and protocol.compute()["RMVD_num_images"] == 93
     # the scored frame of each sequence is its key frame, after its 3 context frames
-    names = [source.trajectories[t].table["sample_name"].iloc[r] for t, r in
-             ((i, len(tr) - 1) for i, tr in enumerate(source.trajectories))]
+    names = [
+        source.trajectories[t].table["sample_name"].iloc[r]
+        for t, r in ((i, len(tr) - 1) for i, tr in enumerate(source.trajectories))
+    ]
     assert sorted(names) == sorted(k.sample_name for k in fake["keys"])
     for sample_id, item in evaluated:
         assert sample_id.endswith(":3")
@@ -180,10 +182,15 @@ def test_missing_drive_and_key_frame_outside_its_drive_are_named(fake, tmp_path)
         drive = "2011_09_30_drive_0018_sync"
         shutil.copytree(fake["root"] / part / drive, root / part / drive)
     (root / "2011_10_03" / "2011_10_03_drive_0027_sync" / "image_02" / "data" / "0000004354.png").unlink()
-    with pytest.raises(SplitError, match=r"key frame 2011_10_03_drive_0027_part23/key4354 \(frame 4354\) is outside drive "
-                                         r"2011_10_03_drive_0027_sync: .* holds frames 175..4356"):
+    with pytest.raises(
+        SplitError,
+        match=r"key frame 2011_10_03_drive_0027_part23/key4354 \(frame 4354\) is outside drive "
+        r"2011_10_03_drive_0027_sync: .* holds frames 175..4356",
+    ):
         generate_rmvd_splits(root, tmp_path / "out")
-    with pytest.raises(SplitError, match=r"key11 is frame 11 .* would start at frame -1, before the drive's first frame"):
+    with pytest.raises(
+        SplitError, match=r"key11 is frame 11 .* would start at frame -1, before the drive's first frame"
+    ):
         generate_rmvd_splits(fake["root"], tmp_path / "out", context_frames=6, context_stride=2)
 
 
@@ -200,7 +207,9 @@ def test_a_split_of_another_context_or_incomplete_is_refused(fake, tmp_path):
     partial = tmp_path / "partial"
     shutil.copytree(fake["split"], partial)
     next(partial.rglob("*.csv")).unlink()
-    with pytest.raises(SplitError, match=r"holds 92 key-frame CSVs, the benchmark has 93: missing \['2011_09_30_drive_0016"):
+    with pytest.raises(
+        SplitError, match=r"holds 92 key-frame CSVs, the benchmark has 93: missing \['2011_09_30_drive_0016"
+    ):
         KittiRMVDSource(fake["root"], partial, (32, 64))
 
 
@@ -211,11 +220,24 @@ def test_eval_writes_table_ii_with_the_benchmark_metrics_and_time(fake, tmp_path
 
     save_network(tiny_net(levels=4), tmp_path / "net.ckpt")
     out = tmp_path / "eval"
-    cfg = compose_config("eval", [
-        "data=kitti_rmvd", f"paths.kitti_root={fake['root']}", f"paths.kitti_rmvd_splits={tmp_path / 'splits'}",
-        "data.image_size=[32,64]", "data.num_workers=0", "progress=false", "plots=false", "num_samples=0",
-        "max_frames=12", "device=cpu", "cpu_threads=1", f"ckpt_path={tmp_path / 'net.ckpt'}", f"paths.output_dir={out}",
-    ])
+    cfg = compose_config(
+        "eval",
+        [
+            "data=kitti_rmvd",
+            f"paths.kitti_root={fake['root']}",
+            f"paths.kitti_rmvd_splits={tmp_path / 'splits'}",
+            "data.image_size=[32,64]",
+            "data.num_workers=0",
+            "progress=false",
+            "plots=false",
+            "num_samples=0",
+            "max_frames=12",
+            "device=cpu",
+            "cpu_threads=1",
+            f"ckpt_path={tmp_path / 'net.ckpt'}",
+            f"paths.output_dir={out}",
+        ],
+    )
     results = evaluate(cfg)
     assert (tmp_path / "splits" / "context3_stride2").is_dir()  # written from the KITTI root on first use
     (row,) = results.values()
@@ -237,9 +259,11 @@ def test_bad_options_are_named_before_anything_is_read(fake, tmp_path):
     from m4depthu.evaluation.run import EvaluationError
 
     base = ["data=kitti_rmvd", "ckpt_path=x", f"paths.kitti_root={fake['root']}", f"paths.kitti_rmvd_splits={tmp_path}"]
-    for override, message in (("data.fit=resize", r"invalid data configuration: data.fit='resize': expected one of"),
-                              ("data.context_stride=0", r"data.context_stride=0: expected an integer >= 1"),
-                              ("data.context_frames=0", r"data.context_frames=0: expected an integer >= 1")):
+    for override, message in (
+        ("data.fit=resize", r"invalid data configuration: data.fit='resize': expected one of"),
+        ("data.context_stride=0", r"data.context_stride=0: expected an integer >= 1"),
+        ("data.context_frames=0", r"data.context_frames=0: expected an integer >= 1"),
+    ):
         with pytest.raises(EvaluationError, match=message):
             build_test_dataset(compose_config("eval", [*base, override]).data)
     assert not any(tmp_path.iterdir())
@@ -249,15 +273,27 @@ def test_table_ii_lays_out_the_paper_rows_beside_this_run():
     from m4depthu.evaluation.table_ii import ms_per_frame, table_ii_markdown
 
     assert ms_per_frame([9.0, 9.0, 9.0, 0.010, 0.030]) == pytest.approx(20.0)  # warm-up frames left out
-    row = {"RMVD_AbsRel": 0.0912, "RMVD_AuSE": 0.0234, "RMVD_num_images": 93.0, "AbsRel": 0.15, "Delta1": 0.8,
-           "RMVD_Inliers103": 0.3, "AuSE_AbsRel": 0.02}
-    text = table_ii_markdown({"M4Depth+U_rho": row}, {"M4Depth+U_rho": 412.34}, "AMD EPYC 7B13 (2 threads)", (384, 1280), 4)
+    row = {
+        "RMVD_AbsRel": 0.0912,
+        "RMVD_AuSE": 0.0234,
+        "RMVD_num_images": 93.0,
+        "AbsRel": 0.15,
+        "Delta1": 0.8,
+        "RMVD_Inliers103": 0.3,
+        "AuSE_AbsRel": 0.02,
+    }
+    text = table_ii_markdown(
+        {"M4Depth+U_rho": row}, {"M4Depth+U_rho": 412.34}, "AMD EPYC 7B13 (2 threads)", (384, 1280), 4
+    )
     lines = text.splitlines()
     assert lines[0] == "| Method | Causal | AbsRel ↓ | AuSE ↓ | Time [ms] | Source |"
     assert lines[2:7] == [
-        "| MVSNet | no | 0.140 | 0.025 | 150 | paper |", "| Fast-MVSNet | no | 0.121 | 0.034 | 350 | paper |",
-        "| Vis-MVSNet | no | 0.103 | 0.028 | 820 | paper |", "| Robust MVD | no | 0.071 | 0.017 | 60 | paper |",
-        "| M4Depth+U_rho | yes | 0.086 | 0.020 | 26 | paper (V100) |"]
+        "| MVSNet | no | 0.140 | 0.025 | 150 | paper |",
+        "| Fast-MVSNet | no | 0.121 | 0.034 | 350 | paper |",
+        "| Vis-MVSNet | no | 0.103 | 0.028 | 820 | paper |",
+        "| Robust MVD | no | 0.071 | 0.017 | 60 | paper |",
+        "| M4Depth+U_rho | yes | 0.086 | 0.020 | 26 | paper (V100) |",
+    ]
     assert lines[7] == "| M4Depth+U_rho (this run) | yes | 0.091 | 0.023 | 412.3 | this run |"
     assert "| M4Depth+U_rho | 0.150 | 0.091 | 0.800 | 0.300 | 0.020 | 0.023 |" in lines
     assert "on **AMD EPYC 7B13 (2 threads)**" in text and "384x1280" in text and "M4Depth+U_rho: 93" in text

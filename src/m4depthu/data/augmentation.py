@@ -1,4 +1,4 @@
-"""Training augmentation (spec training.md §5): one random draw per window, applied to all frames.
+"""Training augmentation (docs/data.md, augmentation): one random draw per window, applied to all frames.
 
 Geometric augmentations change image, depth, motion and camera consistently, so that warping
 frame t-1 into frame t with the ground-truth depth still works (tested in

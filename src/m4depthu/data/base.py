@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from m4depthu.errors import UserError
 from m4depthu.data.csv_split import COMMON_COLUMNS, Trajectory, read_split
+from m4depthu.errors import UserError
 
 
 class DatasetRootError(UserError, FileNotFoundError):
@@ -24,7 +24,7 @@ class DatasetRootError(UserError, FileNotFoundError):
 
 @dataclass(frozen=True)
 class AugmentationFlags:
-    """Which training augmentations (spec training.md §5) a dataset allows."""
+    """Which training augmentations (docs/data.md, augmentation) a dataset allows."""
 
     vertical_flip: bool = False
     horizontal_flip: bool = False
@@ -39,9 +39,25 @@ class FrameSource:
     Subclasses set the class attributes and implement :meth:`load_frame` and :meth:`camera`.
     ``include`` / ``exclude`` select trajectories by file name (:func:`~m4depthu.data.csv_split.read_split`).
 
+    A subclass registers as a dataset kind with
+    :func:`~m4depthu.data.registry.register_source` (which sets ``kind``) and declares its
+    evaluation rules as class attributes, which
+    :meth:`~m4depthu.evaluation.protocol.EvaluationProtocol.for_source` reads (docs/data.md,
+    "Adding a dataset").
+
     Attributes:
-        kind: dataset kind ("midair", "kitti", "tartanair").
-        depth_is_sparse: ground truth is sparse (velodyne) rather than a dense map.
+        kind: dataset kind ("midair", "kitti", "tartanair", ...), set by ``register_source``.
+        depth_is_sparse: ground truth is sparse (LiDAR) rather than a dense map: the protocol's
+            sparse rules (only every ``scored_frame_stride``-th streamed frame is scored, each
+            scored frame feeds the AuSE at full resolution, ``new_traj`` is not consulted);
+            dense sets skip ``new_traj`` frames and feed the AuSE every 4th frame at half
+            resolution.
+        scored_frame_stride: sparse sets: only frames with ``(i + 1) % scored_frame_stride == 0``
+            are scored (``i``: the running index of streamed frames). 1 = every frame; KITTI: 4.
+        max_eval_depth, min_eval_depth: metres; ground truth outside (min, max) is not scored,
+            estimates and ground truth are clipped to [min, max] (80 m and 1e-3 m: the paper's).
+        evaluation_crop: a mask applied to the depth of evaluation frames by :meth:`evaluation_depth`
+            (``"garg"``: the Garg crop of KITTI; None = the whole frame).
         augmentations: augmentations allowed for training on this dataset.
         trajectories: the split's CSV files, sorted.
         size: (H, W) of the decoded frames.
@@ -49,6 +65,10 @@ class FrameSource:
 
     kind: str = ""
     depth_is_sparse: bool = False
+    scored_frame_stride: int = 1
+    max_eval_depth: float = 80.0
+    min_eval_depth: float = 1e-3
+    evaluation_crop: str | None = None
     depth_column: str = "depth"
     extra_columns: tuple[str, ...] = ()
     augmentations: AugmentationFlags = AugmentationFlags()
@@ -105,8 +125,19 @@ class FrameSource:
         return int(self.trajectories[trajectory].table["id"].iloc[row]) == 0
 
     def load_frame(self, trajectory: int, row: int, *, evaluation: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Colour (H, W, 3) float32 [0, 1] and depth (H, W) float32 metres (0 = invalid)."""
+        """Colour (H, W, 3) float32 [0, 1] and depth (H, W) float32 metres (0 = invalid); with
+        ``evaluation=True`` the depth of an evaluation frame (:meth:`evaluation_depth`)."""
         raise NotImplementedError
+
+    def evaluation_depth(self, depth: np.ndarray) -> np.ndarray:
+        """``depth`` (H, W) metres with the ``evaluation_crop`` applied (pixels outside it = 0, invalid)."""
+        if self.evaluation_crop is None:
+            return depth
+        if self.evaluation_crop == "garg":
+            from m4depthu.data.decode import garg_crop_mask
+
+            return depth * garg_crop_mask(*depth.shape[:2])
+        raise ValueError(f"{type(self).__name__}.evaluation_crop={self.evaluation_crop!r}: expected None or 'garg'")
 
     #: Bytes of decoded frames :meth:`frame` may keep in memory (0 = none); the data module sets it
     #: from ``data.frame_cache_mb``.

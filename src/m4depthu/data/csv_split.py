@@ -1,4 +1,4 @@
-"""Reading and validating split CSV files (docs/data.md, spec data.md §1).
+"""Reading and validating split CSV files (docs/data.md).
 
 A *split* is a folder; every ``*.csv`` / ``*.csv.xz`` file found recursively below it is one
 trajectory (Mid-Air, TartanAir) or one drive made of independent short sequences (KITTI).
@@ -106,8 +106,7 @@ def read_split_csv(path: Path, required_columns: tuple[str, ...] = COMMON_COLUMN
     missing = [c for c in required_columns if c not in table.columns]
     if missing:
         raise SplitError(
-            f"split CSV {path} lacks column(s) {missing}; found {list(table.columns)} "
-            f"(is it tab-separated?)"
+            f"split CSV {path} lacks column(s) {missing}; found {list(table.columns)} (is it tab-separated?)"
         )
     if len(table) == 0:
         raise SplitError(f"split CSV {path} has no data rows")
@@ -168,7 +167,9 @@ def select_trajectories(
         wanted = set(include)
         missing = sorted(wanted - {trajectory_name(p) for p in files})
         if missing:
-            raise SplitError(f"split {str(split)!r} has no trajectory named {missing} (file names without .csv/.csv.xz)")
+            raise SplitError(
+                f"split {str(split)!r} has no trajectory named {missing} (file names without .csv/.csv.xz)"
+            )
         files = [p for p in files if trajectory_name(p) in wanted]
     if exclude is not None:
         unwanted = set(exclude)

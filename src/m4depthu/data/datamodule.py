@@ -1,4 +1,4 @@
-"""LightningDataModule for all datasets (Mid-Air, KITTI, TartanAir, synthetic Mid-Air).
+"""LightningDataModule for every registered dataset (Mid-Air, KITTI, TartanAir, synthetic Mid-Air, ...).
 
 * ``fit``: training windows (:class:`~m4depthu.data.windows.TrainingWindowDataset`, shuffled by
   :class:`~m4depthu.data.windows.WindowSampler`, ``batch_size`` windows, last incomplete batch
@@ -29,29 +29,36 @@ from torch.utils.data import DataLoader
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
 from m4depthu.data.csv_split import SplitError, list_split_files, select_trajectories, trajectory_name
-from m4depthu.data.stream_shard_sampler import StreamShardSampler
-from m4depthu.data.kitti import KittiSource
-from m4depthu.data.kitti_rmvd import KittiRMVDSource
-from m4depthu.data.midair import MidAirSource
-from m4depthu.data.tartanair import TartanAirSource
-from m4depthu.data.resumable_loader import ResumableDataLoader
-from m4depthu.data.windows import StreamingDataset, TrainingWindowDataset, WindowSampler
 from m4depthu.data.flight_lengths import check_flight_lengths
+from m4depthu.data.registry import RegisteredSources, get_source, import_source_module
+from m4depthu.data.resumable_loader import ResumableDataLoader
+from m4depthu.data.stream_shard_sampler import StreamShardSampler
+from m4depthu.data.windows import StreamingDataset, TrainingWindowDataset, WindowSampler
 
-#: Dataset kinds → frame source classes.
-SOURCES: dict[str, type[FrameSource]] = {"midair": MidAirSource, "kitti": KittiSource, "tartanair": TartanAirSource,
-                                         "kitti_rmvd": KittiRMVDSource}  # Robust MVD key frames (data=kitti_rmvd)
+#: Dataset kinds → frame source classes: a read-only view of the registry (m4depthu.data.registry),
+#: kept for code that imported the former table.
+SOURCES: Mapping[str, type[FrameSource]] = RegisteredSources()
 
 _SYNTHETIC_MARKER = ".m4depthu_synthetic_complete"
 
 
-def make_source(kind: str, root: str | Path, split: str | Path, image_size: tuple[int, int] | None = None, *,
-                include: Collection[str] | None = None, exclude: Collection[str] | None = None) -> FrameSource:
-    """Frame source of a dataset kind ("midair", "kitti", "tartanair"), optionally a subset of its trajectories."""
-    if kind not in SOURCES:
-        raise ValueError(f"unknown dataset kind {kind!r}; expected one of {sorted(SOURCES)}")
+def make_source(
+    kind: str,
+    root: str | Path,
+    split: str | Path,
+    image_size: tuple[int, int] | None = None,
+    *,
+    include: Collection[str] | None = None,
+    exclude: Collection[str] | None = None,
+) -> FrameSource:
+    """Frame source of a registered dataset kind ("midair", "kitti", "tartanair", ...), optionally a
+    subset of its trajectories.
+
+    Raises:
+        UnknownDatasetKind: a kind no source registered (a ``ValueError`` naming the registered kinds).
+    """
     size = None if image_size is None else tuple(image_size)
-    return SOURCES[kind](root, split, size, include=include, exclude=exclude)  # type: ignore[arg-type]
+    return get_source(kind)(root, split, size, include=include, exclude=exclude)  # type: ignore[arg-type]
 
 
 def check_disjoint_splits(splits: Mapping[str, Sequence[Path]]) -> None:
@@ -66,7 +73,7 @@ def check_disjoint_splits(splits: Mapping[str, Sequence[Path]]) -> None:
     names = {stage: {trajectory_name(p) for p in paths} for stage, paths in splits.items()}
     stages = list(names)
     for i, a in enumerate(stages):
-        for b in stages[i + 1:]:
+        for b in stages[i + 1 :]:
             shared = sorted(names[a] & names[b])
             if shared:
                 raise SplitError(
@@ -103,7 +110,8 @@ class M4DepthDataModule(L.LightningDataModule):
     """Data for training (windows), validation (sequences) and test (frame streams).
 
     Args:
-        kind: dataset kind of the train/test splits: "midair", "kitti" or "tartanair".
+        kind: dataset kind of the train/test splits, a registered kind (m4depthu.data.registry):
+            "midair", "kitti", "tartanair", "kitti_rmvd", or one ``source_module`` registers.
         root: dataset root (CSV paths are relative to it).
         train_split, test_split: split folders or shipped names (e.g. "midair/train_data"); None = unused.
         val_split: validation split (None disables validation).
@@ -129,6 +137,8 @@ class M4DepthDataModule(L.LightningDataModule):
         pin_memory, persistent_workers: DataLoader options.
         frame_cache_mb: decoded frames each split's source keeps in memory (MiB, 0 = none; see
             :meth:`~m4depthu.data.base.FrameSource.frame`); per process, so per loader worker too.
+        source_module: dotted name of a module imported first, whose frame sources register
+            themselves (a dataset defined outside m4depthu: docs/data.md, "Adding a dataset").
     """
 
     def __init__(
@@ -157,13 +167,17 @@ class M4DepthDataModule(L.LightningDataModule):
         persistent_workers: bool = False,
         frame_cache_mb: float = 0,
         global_batch_size: int | None = None,
+        source_module: str | None = None,
     ) -> None:
         super().__init__()
         if frame_cache_mb < 0:
             raise ValueError(f"M4DepthDataModule: data.frame_cache_mb must be >= 0, got {frame_cache_mb}")
         self.frame_cache_bytes = int(frame_cache_mb * 2**20)
-        if kind not in SOURCES:
-            raise ValueError(f"unknown dataset kind {kind!r}; expected one of {sorted(SOURCES)}")
+        import_source_module(source_module)
+        self.source_module = source_module
+        get_source(kind)  # an unknown kind fails here, naming the registered ones
+        if val_kind is not None:
+            get_source(val_kind)
         self.kind = kind
         self.root = Path(root)
         self.train_split, self.val_split, self.test_split = train_split, val_split, test_split
@@ -190,14 +204,24 @@ class M4DepthDataModule(L.LightningDataModule):
         self.test_dataset: StreamingDataset | None = None
 
     @property
+    def source_class(self) -> type[FrameSource]:
+        """The registered frame source of the train/test kind (its class attributes are the evaluation rules)."""
+        return get_source(self.kind)
+
+    @property
+    def val_source_class(self) -> type[FrameSource]:
+        """The registered frame source of the validation kind."""
+        return get_source(self.val_kind)
+
+    @property
     def depth_is_sparse(self) -> bool:
         """Ground truth of the train/test kind is sparse (KITTI)."""
-        return SOURCES[self.kind].depth_is_sparse
+        return self.source_class.depth_is_sparse
 
     @property
     def val_depth_is_sparse(self) -> bool:
         """Ground truth of the validation kind is sparse (KITTI)."""
-        return SOURCES[self.val_kind].depth_is_sparse
+        return self.val_source_class.depth_is_sparse
 
     def prepare_data(self) -> None:
         """Generate the synthetic dataset if configured (runs once, on rank 0 under DDP)."""
@@ -209,7 +233,9 @@ class M4DepthDataModule(L.LightningDataModule):
             raise ValueError(f"M4DepthDataModule: no {what} split configured (set data.{what}_split)")
         return split
 
-    def _source(self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None, **select: Any) -> FrameSource:
+    def _source(
+        self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None, **select: Any
+    ) -> FrameSource:
         try:
             source = make_source(kind, root, split, size, **select)
         except SplitError as exc:
@@ -226,10 +252,15 @@ class M4DepthDataModule(L.LightningDataModule):
         data_root = self._data_root or self.root
         val_root = self.val_root if self.val_root != self.root else data_root
         if stage in ("fit", None) and (self.train_split is not None or stage == "fit"):
-            source = self._source(self.kind, data_root, self._require(self.train_split, "train"), self.image_size,
-                                  exclude=self._held_out)
-            check_flight_lengths(source, self.db_seq_len, "train",
-                                 f"rows of a training window's chunk (data.db_seq_len={self.db_seq_len})")
+            source = self._source(
+                self.kind, data_root, self._require(self.train_split, "train"), self.image_size, exclude=self._held_out
+            )
+            check_flight_lengths(
+                source,
+                self.db_seq_len,
+                "train",
+                f"rows of a training window's chunk (data.db_seq_len={self.db_seq_len})",
+            )
             self.train_dataset = TrainingWindowDataset(
                 source,
                 seq_len=self.seq_len,
@@ -239,13 +270,20 @@ class M4DepthDataModule(L.LightningDataModule):
                 augmentations=self.augmentations,
             )
         if stage in ("fit", "validate", None) and (self.val_split is not None or stage == "validate"):
-            source = self._source(self.val_kind, val_root, self._require(self.val_split, "val"), self.val_image_size,
-                                  include=self.val_trajectories)
+            source = self._source(
+                self.val_kind,
+                val_root,
+                self._require(self.val_split, "val"),
+                self.val_image_size,
+                include=self.val_trajectories,
+            )
             if self.val_seq_len is None:
                 check_flight_lengths(source, 2, "val", "an evaluated flight needs (its first frame is never scored)")
                 self.val_dataset = StreamingDataset(source, evaluation=True)
             else:
-                check_flight_lengths(source, self.val_seq_len, "val", f"of a validation window (data.val_seq_len={self.val_seq_len})")
+                check_flight_lengths(
+                    source, self.val_seq_len, "val", f"of a validation window (data.val_seq_len={self.val_seq_len})"
+                )
                 self.val_dataset = TrainingWindowDataset(
                     source, seq_len=self.val_seq_len, db_seq_len=self.val_seq_len, augment=False, evaluation=True
                 )
@@ -277,8 +315,10 @@ class M4DepthDataModule(L.LightningDataModule):
             once the set is generated).
         """
         files: dict[str, list[Path]] = {}
-        for stage, split, select in (("train", self.train_split, {"exclude": self._held_out}),
-                                     ("val", self.val_split, {"include": self.val_trajectories})):
+        for stage, split, select in (
+            ("train", self.train_split, {"exclude": self._held_out}),
+            ("val", self.val_split, {"include": self.val_trajectories}),
+        ):
             if split is not None:
                 files[stage] = select_trajectories(list_split_files(split), split=split, **select)
         if self.test_split is not None:
@@ -303,8 +343,13 @@ class M4DepthDataModule(L.LightningDataModule):
         assert self.train_dataset is not None
         sampler = WindowSampler(self.train_dataset, shuffle=True, seed=self.seed)
         # Resumable mid-epoch: Lightning keeps how many batches of the epoch were trained on.
-        return self._loader(self.train_dataset, batch_size=self.batch_size, sampler=sampler, drop_last=True,
-                            loader_class=ResumableDataLoader)
+        return self._loader(
+            self.train_dataset,
+            batch_size=self.batch_size,
+            sampler=sampler,
+            drop_last=True,
+            loader_class=ResumableDataLoader,
+        )
 
     def val_dataloader(self) -> DataLoader | list:
         if self.val_dataset is None:

@@ -21,7 +21,7 @@ import numpy as np
 
 from m4depthu.errors import UserError
 
-#: Mid-Air: depth (m) = MIDAIR_DISPARITY_NUMERATOR / disparity (spec data.md §2.2).
+#: Mid-Air: depth (m) = MIDAIR_DISPARITY_NUMERATOR / disparity (docs/data.md).
 MIDAIR_DISPARITY_NUMERATOR: float = 512.0
 
 #: Mid-Air zero-disparity rule: depth is capped at this value (metres). A disparity that is zero,
@@ -59,10 +59,14 @@ def check_complete(data: bytes, path: Path, size: int | None = None) -> None:
     size = len(data) if size is None else size
     if data.startswith(_JPEG_START):
         if not data.rstrip(b"\x00").endswith(_JPEG_END):
-            raise DecodeError(f"{path}: truncated or corrupt JPEG (no end-of-image marker; {size} bytes): re-copy or re-encode it")
+            raise DecodeError(
+                f"{path}: truncated or corrupt JPEG (no end-of-image marker; {size} bytes): re-copy or re-encode it"
+            )
     elif data.startswith(_PNG_SIGNATURE):
         if not data.endswith(_PNG_END):
-            raise DecodeError(f"{path}: truncated or corrupt PNG (no IEND chunk at the end; {size} bytes): re-copy or re-encode it")
+            raise DecodeError(
+                f"{path}: truncated or corrupt PNG (no IEND chunk at the end; {size} bytes): re-copy or re-encode it"
+            )
 
 
 def check_complete_file(path: Path, tail: int = 4096) -> None:
@@ -80,7 +84,11 @@ def check_complete_file(path: Path, tail: int = 4096) -> None:
 #: libjpeg warnings (jerror.h ``JWRN_*``) that mean the decoded pixels are wrong: corrupt
 #: entropy-coded data, a file that ends early, a broken progressive sequence. libjpeg reports them
 #: as warnings only (OpenCV returns the damaged image and libjpeg prints the text on stderr).
-JPEG_CORRUPT_WARNINGS: tuple[str, ...] = ("Corrupt JPEG data", "Premature end of JPEG file", "Inconsistent progression sequence")
+JPEG_CORRUPT_WARNINGS: tuple[str, ...] = (
+    "Corrupt JPEG data",
+    "Premature end of JPEG file",
+    "Inconsistent progression sequence",
+)
 #: Corrupt-data warnings about metadata only (the pixels are intact).
 _JPEG_HARMLESS_WARNINGS: tuple[str, ...] = ("bad ICC marker",)
 
@@ -147,8 +155,11 @@ def _capture_fd() -> int:
 def _decode_jpeg_strict(buffer: np.ndarray, flags: int, path: Path) -> np.ndarray | None:
     """``cv2.imdecode`` of a JPEG that raises ``DecodeError`` on libjpeg's corrupt-data warnings."""
     image, printed = _imdecode_capturing_stderr(buffer, flags)
-    corrupt = [line.strip() for line in printed.splitlines()
-               if line.strip().startswith(JPEG_CORRUPT_WARNINGS) and not any(h in line for h in _JPEG_HARMLESS_WARNINGS)]
+    corrupt = [
+        line.strip()
+        for line in printed.splitlines()
+        if line.strip().startswith(JPEG_CORRUPT_WARNINGS) and not any(h in line for h in _JPEG_HARMLESS_WARNINGS)
+    ]
     others = "".join(line + "\n" for line in printed.splitlines() if line.strip() and line.strip() not in corrupt)
     if others:  # anything else (another thread's output, a harmless warning) is printed as it would have been
         try:
@@ -156,8 +167,10 @@ def _decode_jpeg_strict(buffer: np.ndarray, flags: int, path: Path) -> np.ndarra
         except OSError:
             pass
     if corrupt:
-        raise DecodeError(f"{path}: corrupt JPEG data (libjpeg: {corrupt[0]!r}; OpenCV would decode it with wrong pixels): "
-                          "re-copy or re-encode it")
+        raise DecodeError(
+            f"{path}: corrupt JPEG data (libjpeg: {corrupt[0]!r}; OpenCV would decode it with wrong pixels): "
+            "re-copy or re-encode it"
+        )
     return image
 
 
@@ -273,8 +286,7 @@ def read_tartanair_depth(path: Path, native_size: tuple[int, int] = (480, 640)) 
     raw = path.read_bytes()
     if len(raw) < 4 * count:
         raise DecodeError(
-            f"TartanAir depth {path}: {len(raw)} bytes, expected at least {4 * count} "
-            f"({height}×{width} float32 values)"
+            f"TartanAir depth {path}: {len(raw)} bytes, expected at least {4 * count} ({height}×{width} float32 values)"
         )
     depth = np.frombuffer(raw[len(raw) - 4 * count :], dtype="<f4").reshape(height, width).astype(np.float32)
     return np.where(np.isfinite(depth), depth, np.float32(0.0)).astype(np.float32)

@@ -1,9 +1,10 @@
-"""KITTI raw frames with annotated depth (spec data.md §3), 256×768, sparse ground truth.
+"""KITTI raw frames with annotated depth (docs/data.md), 256×768, sparse ground truth.
 
 Each KITTI CSV is a list of independent 4-frame sequences (``id`` 0..3, stride 2) whose four
 rows all point to the annotated depth of the *last* frame: only the 4th frame's ground truth is
 correct. This module returns the depth as stored; restricting the evaluation to the 4th frame is
-the evaluation code's job (``KittiSource.depth_is_sparse`` / ``kind == "kitti"`` tell it).
+the evaluation protocol's job, which the class declares (``depth_is_sparse``,
+``scored_frame_stride = 4``: :meth:`~m4depthu.evaluation.protocol.EvaluationProtocol.for_source`).
 """
 
 from __future__ import annotations
@@ -11,21 +12,23 @@ from __future__ import annotations
 import numpy as np
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
-from m4depthu.data.decode import (check_same_size, garg_crop_mask, read_color, read_kitti_depth, resize_bilinear,
-                                  resize_nearest)
+from m4depthu.data.decode import check_same_size, read_color, read_kitti_depth, resize_bilinear, resize_nearest
+from m4depthu.data.registry import register_source
 
 
+@register_source("kitti")
 class KittiSource(FrameSource):
     """KITTI split (columns ``id camera_l depth qw qx qy qz tx ty tz fx fy cx cy``).
 
     Colour: raw PNG /255, bilinear resize of the whole image (no crop). Depth: uint16/256 metres
     (0 = no measurement), nearest resize. With ``evaluation=True`` the depth is multiplied by the
-    Garg crop mask. Intrinsics: ``f = (fx·W, fy·H)``, ``c = (cx·W, cy·H)`` from the normalised
+    Garg crop mask (``evaluation_crop``). Intrinsics: ``f = (fx·W, fy·H)``, ``c = (cx·W, cy·H)`` from the normalised
     CSV values. Training augmentation: colour only, no inversion.
     """
 
-    kind = "kitti"
-    depth_is_sparse = True
+    depth_is_sparse = True  # velodyne points: the sparse rules
+    scored_frame_stride = 4  # all four rows of a sequence hold the 4th frame's depth: only the 4th is scored
+    evaluation_crop = "garg"
     depth_column = "depth"
     extra_columns = ("fx", "fy", "cx", "cy")
     augmentations = AugmentationFlags(color=True)
@@ -44,7 +47,7 @@ class KittiSource(FrameSource):
         check_same_size(image, image_path, depth, depth_path)
         image, depth = resize_bilinear(image, self.size), resize_nearest(depth, self.size)
         if evaluation:
-            depth = depth * garg_crop_mask(*self.size)
+            depth = self.evaluation_depth(depth)
         return image, depth
 
     def camera(self, trajectory: int, row: int) -> tuple[np.ndarray, np.ndarray]:

@@ -25,6 +25,7 @@ from m4depthu.data.base import FrameSource
 from m4depthu.data.csv_split import SplitError
 from m4depthu.data.decode import check_same_size, read_color, read_kitti_depth
 from m4depthu.data.kitti_rmvd_splits import DOWNLOAD_HINT, NUM_KEYFRAMES, read_keyframes
+from m4depthu.data.registry import register_source
 
 #: Accepted values of ``fit``.
 FIT_MODES: tuple[str, ...] = ("pad", "crop")
@@ -40,13 +41,17 @@ def fit_offset(native: tuple[int, int], size: tuple[int, int], mode: str) -> tup
     (height, width), (out_h, out_w) = native, size
     if mode == "pad":
         if height > out_h or width > out_w:
-            raise ValueError(f"a {height}x{width} frame does not fit in data.image_size={[out_h, out_w]} with "
-                             f"data.fit=pad: choose a larger multiple of 2^levels or data.fit=crop")
+            raise ValueError(
+                f"a {height}x{width} frame does not fit in data.image_size={[out_h, out_w]} with "
+                f"data.fit=pad: choose a larger multiple of 2^levels or data.fit=crop"
+            )
         return 0, 0
     if mode == "crop":
         if height < out_h or width < out_w:
-            raise ValueError(f"a {height}x{width} frame is smaller than data.image_size={[out_h, out_w]} with "
-                             f"data.fit=crop: choose a smaller multiple of 2^levels or data.fit=pad")
+            raise ValueError(
+                f"a {height}x{width} frame is smaller than data.image_size={[out_h, out_w]} with "
+                f"data.fit=crop: choose a smaller multiple of 2^levels or data.fit=pad"
+            )
         return height - out_h, (width - out_w) // 2
     raise ValueError(f"data.fit={mode!r}: expected one of {list(FIT_MODES)}")
 
@@ -60,14 +65,17 @@ def fit_frame(image: np.ndarray, depth: np.ndarray, size: tuple[int, int], mode:
     top, left = fit_offset(depth.shape[:2], size, mode)
     out_h, out_w = size
     if mode == "crop":
-        return (np.ascontiguousarray(image[top:top + out_h, left:left + out_w], dtype=np.float32),
-                np.ascontiguousarray(depth[top:top + out_h, left:left + out_w], dtype=np.float32))
+        return (
+            np.ascontiguousarray(image[top : top + out_h, left : left + out_w], dtype=np.float32),
+            np.ascontiguousarray(depth[top : top + out_h, left : left + out_w], dtype=np.float32),
+        )
     pad_h, pad_w = out_h - depth.shape[0], out_w - depth.shape[1]
     image = np.pad(image, ((0, pad_h), (0, pad_w), (0, 0)), mode="edge")
     depth = np.pad(depth, ((0, pad_h), (0, pad_w)), mode="constant", constant_values=0.0)
     return image.astype(np.float32), depth.astype(np.float32)
 
 
+@register_source("kitti_rmvd")
 class KittiRMVDSource(FrameSource):
     """The key-frame sequences of the Robust MVD KITTI benchmark (columns of
     :data:`~m4depthu.data.kitti_rmvd_splits.COLUMNS`).
@@ -81,8 +89,10 @@ class KittiRMVDSource(FrameSource):
         require_all: the split must hold exactly the benchmark's 93 key frames (by name).
     """
 
-    kind = "kitti_rmvd"
-    depth_is_sparse = True
+    depth_is_sparse = True  # LiDAR ground truth of the key frame: the sparse rules
+    # One scored frame per sequence (the key frame, its last row): the class default is the
+    # default split's 4 rows; configure_protocol sets the split's own frames_per_sequence.
+    scored_frame_stride = 4
     depth_column = "depth"
     extra_columns = ("fx", "fy", "cx", "cy", "width", "height", "frame")
     download_hint = DOWNLOAD_HINT + ", then write the key-frame CSVs with python -m m4depthu.data.kitti_rmvd_splits"
@@ -111,7 +121,9 @@ class KittiRMVDSource(FrameSource):
 
     def _check_sequences(self, context_frames: int | None, context_stride: int | None) -> int:
         """Rows per sequence, after checking that every CSV is one causal sequence ending at its key frame."""
-        regenerate = "regenerate the split with python -m m4depthu.data.kitti_rmvd_splits --context-frames N --context-stride S"
+        regenerate = (
+            "regenerate the split with python -m m4depthu.data.kitti_rmvd_splits --context-frames N --context-stride S"
+        )
         first = self.trajectories[0].table
         rows = len(first) if context_frames is None else int(context_frames) + 1
         stride = context_stride

@@ -29,9 +29,15 @@ class KittiRMVDDataModule(M4DepthDataModule):
         **kwargs: :class:`M4DepthDataModule` arguments (``kind`` must be ``"kitti_rmvd"``).
     """
 
-    def __init__(self, context_frames: int = DEFAULT_CONTEXT_FRAMES, context_stride: int = DEFAULT_CONTEXT_STRIDE,
-                 fit: str = "pad", generate_split: bool = True, **kwargs: Any) -> None:
-        kwargs.setdefault("kind", "kitti_rmvd")
+    def __init__(
+        self,
+        context_frames: int = DEFAULT_CONTEXT_FRAMES,
+        context_stride: int = DEFAULT_CONTEXT_STRIDE,
+        fit: str = "pad",
+        generate_split: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        kwargs.setdefault("kind", KittiRMVDSource.kind)
         super().__init__(**kwargs)
         self.context_frames, self.context_stride, self.fit = context_frames, context_stride, fit
         self.generate_split = generate_split
@@ -40,8 +46,10 @@ class KittiRMVDDataModule(M4DepthDataModule):
         """Raise ValueError naming the key of a bad ``context_frames``, ``context_stride`` or ``fit``
         (at setup, so that eval.py reports it as an invalid data configuration)."""
         if isinstance(self.context_frames, bool) or not isinstance(self.context_frames, int) or self.context_frames < 1:
-            raise ValueError(f"data.context_frames={self.context_frames!r}: expected an integer >= 1 (a sequence's "
-                             f"first frame has no estimate: the network needs a frame before the key frame)")
+            raise ValueError(
+                f"data.context_frames={self.context_frames!r}: expected an integer >= 1 (a sequence's "
+                f"first frame has no estimate: the network needs a frame before the key frame)"
+            )
         if isinstance(self.context_stride, bool) or not isinstance(self.context_stride, int) or self.context_stride < 1:
             raise ValueError(f"data.context_stride={self.context_stride!r}: expected an integer >= 1")
         if self.fit not in FIT_MODES:
@@ -56,15 +64,28 @@ class KittiRMVDDataModule(M4DepthDataModule):
 
     def setup(self, stage: str | None = None) -> None:
         self.check_options()
-        if self.generate_split and self.test_split is not None and stage in ("test", "predict", None) \
-                and not self._split_has_csvs(self.test_split):
+        if (
+            self.generate_split
+            and self.test_split is not None
+            and stage in ("test", "predict", None)
+            and not self._split_has_csvs(self.test_split)
+        ):
             generate_rmvd_splits(self.root, self.test_split, self.context_frames, self.context_stride)
         super().setup(stage)
 
-    def _source(self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None, **select: Any) -> FrameSource:
-        if kind != "kitti_rmvd":
+    def _source(
+        self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None, **select: Any
+    ) -> FrameSource:
+        if kind != KittiRMVDSource.kind:
             return super()._source(kind, root, split, size, **select)
-        source = KittiRMVDSource(root, split, size, fit=self.fit, context_frames=self.context_frames,
-                                 context_stride=self.context_stride, **select)
+        source = KittiRMVDSource(
+            root,
+            split,
+            size,
+            fit=self.fit,
+            context_frames=self.context_frames,
+            context_stride=self.context_stride,
+            **select,
+        )
         source.frame_cache_bytes = self.frame_cache_bytes
         return source

@@ -15,7 +15,7 @@ row, normalised intrinsics ``fx fy cx cy`` (``P_rect_02`` divided by the image s
 and ``width height`` (the native size), ``frame`` (the frame number) and ``sample_name`` (the
 benchmark's name of the key frame). File: ``<out>/<drive>/key_<frame:010d>.csv``.
 
-Motion (spec data.md §1 convention, ``X_prev = R·X_curr + t``, camera axes x right, y down,
+Motion (docs/data.md convention, ``X_prev = R·X_curr + t``, camera axes x right, y down,
 z forward): from the drive's OXTS packets (``oxts/data/<frame>.txt``: latitude, longitude,
 altitude, roll, pitch, yaw) with the KITTI devkit's conventions: IMU position by a Mercator
 projection whose scale is ``cos(latitude of frame 0)`` (Earth radius 6378137 m), attitude
@@ -49,13 +49,31 @@ from m4depthu.geometry.rotation import rotation_matrix_to_quaternion
 KEYFRAMES_TSV: Path = SHIPPED_SPLITS_DIR / "kitti-raw-rmvd" / "rmvd_kitti_keyframes.tsv"
 #: Number of key frames of the benchmark on KITTI.
 NUM_KEYFRAMES: int = 93
-#: Defaults: the 4-frame sequences at stride 2 of the reference's KITTI CSVs (spec data.md §3.3-3.4).
+#: Defaults: the 4-frame sequences at stride 2 of the reference's KITTI CSVs (docs/data.md).
 DEFAULT_CONTEXT_FRAMES: int = 3
 DEFAULT_CONTEXT_STRIDE: int = 2
 #: Earth radius of the KITTI devkit's Mercator projection [m].
 EARTH_RADIUS: float = 6378137.0
-COLUMNS: tuple[str, ...] = ("id", "camera_l", "depth", "qw", "qx", "qy", "qz", "tx", "ty", "tz",
-                            "fx", "fy", "cx", "cy", "width", "height", "frame", "sample_name")
+COLUMNS: tuple[str, ...] = (
+    "id",
+    "camera_l",
+    "depth",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "tx",
+    "ty",
+    "tz",
+    "fx",
+    "fy",
+    "cx",
+    "cy",
+    "width",
+    "height",
+    "frame",
+    "sample_name",
+)
 DOWNLOAD_HINT = (
     "download the KITTI raw drive (synced+rectified, with its oxts/ and the date's calibration files) from "
     "https://www.cvlibs.net/datasets/kitti/raw_data.php and the annotated depth maps (data_depth_annotated.zip) "
@@ -63,7 +81,9 @@ DOWNLOAD_HINT = (
 )
 
 _IMAGE = re.compile(r"^raw_data/(\d{4}_\d{2}_\d{2})/(\d{4}_\d{2}_\d{2}_drive_\d{4}_sync)/image_02/data/(\d{10})\.png$")
-_DEPTH = re.compile(r"^depth_completion_prediction/(train|val)/(\d{4}_\d{2}_\d{2}_drive_\d{4}_sync)/proj_depth/groundtruth/image_02/(\d{10})\.png$")
+_DEPTH = re.compile(
+    r"^depth_completion_prediction/(train|val)/(\d{4}_\d{2}_\d{2}_drive_\d{4}_sync)/proj_depth/groundtruth/image_02/(\d{10})\.png$"
+)
 
 
 @dataclass(frozen=True)
@@ -92,8 +112,10 @@ def read_keyframes(path: str | Path = KEYFRAMES_TSV) -> list[KeyFrame]:
     for row, (name, image, depth) in enumerate(table[["sample_name", "key_image", "gt_depth"]].itertuples(index=False)):
         m_image, m_depth = _IMAGE.match(image), _DEPTH.match(depth)
         if m_image is None or m_depth is None or m_image.group(2, 3) != m_depth.group(2, 3):
-            raise SplitError(f"{path}: data row {row}: key image {image!r} and gt depth {depth!r} do not name one "
-                             f"image_02 frame of one drive")
+            raise SplitError(
+                f"{path}: data row {row}: key image {image!r} and gt depth {depth!r} do not name one "
+                f"image_02 frame of one drive"
+            )
         keys.append(KeyFrame(name, m_image.group(1), m_image.group(2), int(m_image.group(3)), m_depth.group(1)))
     return keys
 
@@ -215,16 +237,22 @@ def sequence_table(root: Path, key: KeyFrame, context_frames: int, context_strid
     if not (root / raw / key.image()).is_file():
         present = _drive_frames(image_dir)
         span = f"frames {present[0]}..{present[-1]}" if present else "no image"
-        raise SplitError(f"key frame {key.sample_name} (frame {key.frame}) is outside drive {key.drive}: "
-                         f"{root / raw / key.image()} is missing ({image_dir} holds {span})")
+        raise SplitError(
+            f"key frame {key.sample_name} (frame {key.frame}) is outside drive {key.drive}: "
+            f"{root / raw / key.image()} is missing ({image_dir} holds {span})"
+        )
     for frame in frames:
         if not (root / raw / key.image(frame)).is_file():
-            raise DatasetRootError(f"KITTI drive {key.drive}: context frame {frame} of key frame {key.sample_name} "
-                                   f"is missing: {root / raw / key.image(frame)} ({DOWNLOAD_HINT})")
+            raise DatasetRootError(
+                f"KITTI drive {key.drive}: context frame {frame} of key frame {key.sample_name} "
+                f"is missing: {root / raw / key.image(frame)} ({DOWNLOAD_HINT})"
+            )
     depth_rel = gt + key.depth()
     if not (root / depth_rel).is_file():
-        raise DatasetRootError(f"annotated depth of key frame {key.sample_name} ({key.drive}) not found: "
-                               f"{root / depth_rel} ({DOWNLOAD_HINT})")
+        raise DatasetRootError(
+            f"annotated depth of key frame {key.sample_name} ({key.drive}) not found: "
+            f"{root / depth_rel} ({DOWNLOAD_HINT})"
+        )
     cam2_from_imu, projection, (width, height) = camera2_from_imu(root / raw / key.date)
     imu_from_cam2 = np.linalg.inv(cam2_from_imu)
     oxts_dir = drive_dir / "oxts" / "data"
@@ -236,13 +264,28 @@ def sequence_table(root: Path, key: KeyFrame, context_frames: int, context_strid
             quat, trans = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
         else:
             quat, trans = relative_motion(poses[j - 1], poses[j])
-        rows.append({
-            "id": j, "camera_l": raw + key.image(frame), "depth": depth_rel,
-            "qw": quat[0], "qx": quat[1], "qy": quat[2], "qz": quat[3], "tx": trans[0], "ty": trans[1], "tz": trans[2],
-            "fx": projection[0, 0] / width, "fy": projection[1, 1] / height,
-            "cx": projection[0, 2] / width, "cy": projection[1, 2] / height,
-            "width": width, "height": height, "frame": frame, "sample_name": key.sample_name,
-        })
+        rows.append(
+            {
+                "id": j,
+                "camera_l": raw + key.image(frame),
+                "depth": depth_rel,
+                "qw": quat[0],
+                "qx": quat[1],
+                "qy": quat[2],
+                "qz": quat[3],
+                "tx": trans[0],
+                "ty": trans[1],
+                "tz": trans[2],
+                "fx": projection[0, 0] / width,
+                "fy": projection[1, 1] / height,
+                "cx": projection[0, 2] / width,
+                "cy": projection[1, 2] / height,
+                "width": width,
+                "height": height,
+                "frame": frame,
+                "sample_name": key.sample_name,
+            }
+        )
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
@@ -268,7 +311,9 @@ def generate_rmvd_splits(
         ValueError: ``context_frames < 1`` or ``context_stride < 1``.
     """
     if int(context_frames) < 1:
-        raise ValueError(f"context_frames must be >= 1 (a sequence's first frame has no estimate), got {context_frames}")
+        raise ValueError(
+            f"context_frames must be >= 1 (a sequence's first frame has no estimate), got {context_frames}"
+        )
     if int(context_stride) < 1:
         raise ValueError(f"context_stride must be >= 1, got {context_stride}")
     root, out = Path(root).expanduser(), Path(out)
@@ -287,13 +332,23 @@ def generate_rmvd_splits(
 
 def main(argv: Sequence[str] | None = None) -> None:
     """Command-line entry point (see the module docstring)."""
-    parser = argparse.ArgumentParser(description="Write the Robust MVD KITTI key-frame sequence CSVs from a KITTI raw root")
+    parser = argparse.ArgumentParser(
+        description="Write the Robust MVD KITTI key-frame sequence CSVs from a KITTI raw root"
+    )
     parser.add_argument("--root", required=True, type=Path, help="KITTI root (holding <date>/ and train/, val/)")
     parser.add_argument("--out", required=True, type=Path, help="output folder")
-    parser.add_argument("--context-frames", type=int, default=DEFAULT_CONTEXT_FRAMES,
-                        help=f"frames streamed before each key frame (default {DEFAULT_CONTEXT_FRAMES})")
-    parser.add_argument("--context-stride", type=int, default=DEFAULT_CONTEXT_STRIDE,
-                        help=f"frame step between them (default {DEFAULT_CONTEXT_STRIDE})")
+    parser.add_argument(
+        "--context-frames",
+        type=int,
+        default=DEFAULT_CONTEXT_FRAMES,
+        help=f"frames streamed before each key frame (default {DEFAULT_CONTEXT_FRAMES})",
+    )
+    parser.add_argument(
+        "--context-stride",
+        type=int,
+        default=DEFAULT_CONTEXT_STRIDE,
+        help=f"frame step between them (default {DEFAULT_CONTEXT_STRIDE})",
+    )
     args = parser.parse_args(argv)
     try:
         files = generate_rmvd_splits(args.root, args.out, args.context_frames, args.context_stride)

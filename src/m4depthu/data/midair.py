@@ -1,4 +1,4 @@
-"""Mid-Air frames (spec data.md §2): JPEG colour + float16-in-PNG stereo disparity, 384×384."""
+"""Mid-Air frames (docs/data.md): JPEG colour + float16-in-PNG stereo disparity, 384×384."""
 
 from __future__ import annotations
 
@@ -6,8 +6,10 @@ import numpy as np
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
 from m4depthu.data.decode import check_same_size, read_color, read_midair_depth, resize_bilinear
+from m4depthu.data.registry import register_source
 
 
+@register_source("midair")
 class MidAirSource(FrameSource):
     """Mid-Air split (CSV columns ``id camera_l disp qw qx qy qz tx ty tz``).
 
@@ -17,8 +19,7 @@ class MidAirSource(FrameSource):
     384×384). All training augmentations apply.
     """
 
-    kind = "midair"
-    depth_is_sparse = False
+    depth_is_sparse = False  # dense rules; the 80 m cap of FrameSource
     depth_column = "disp"
     augmentations = AugmentationFlags(
         vertical_flip=True, horizontal_flip=True, transpose=True, color=True, color_inversion=True

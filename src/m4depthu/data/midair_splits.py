@@ -1,4 +1,4 @@
-"""Mid-Air split generator (spec data.md §2.3, §2.4): sensor_records.hdf5 → split CSVs.
+"""Mid-Air split generator (docs/data.md): sensor_records.hdf5 → split CSVs.
 
 Usage::
 
@@ -76,9 +76,7 @@ def trajectory_table(root: Path, set_name: str, climate: str, trajectory: str, r
         attitude = np.asarray(records[trajectory]["groundtruth"]["attitude"])
         position = np.asarray(records[trajectory]["groundtruth"]["position"])
     except KeyError as exc:
-        raise KeyError(
-            f"{hdf5_path}: missing '{trajectory}/groundtruth/attitude' or '/position' ({exc})"
-        ) from exc
+        raise KeyError(f"{hdf5_path}: missing '{trajectory}/groundtruth/attitude' or '/position' ({exc})") from exc
     if attitude.ndim != 2 or attitude.shape[1] != 4 or position.shape != (len(attitude), 3):
         raise ValueError(
             f"{hdf5_path}:{trajectory}: expected attitude (N, 4) and position (N, 3), got "

@@ -1,4 +1,4 @@
-"""TartanAir frames (spec data.md §4): PNG colour + .npy depth, 384×512, black pixels masked."""
+"""TartanAir frames (docs/data.md): PNG colour + .npy depth, 384×512, black pixels masked."""
 
 from __future__ import annotations
 
@@ -6,12 +6,14 @@ import numpy as np
 
 from m4depthu.data.base import AugmentationFlags, FrameSource
 from m4depthu.data.decode import check_same_size, read_color, read_tartanair_depth, resize_bilinear, resize_nearest
+from m4depthu.data.registry import register_source
 
 #: Native TartanAir resolution (H, W) and intrinsics (fx, fy, cx, cy) in native pixels.
 TARTANAIR_NATIVE_SIZE: tuple[int, int] = (480, 640)
 TARTANAIR_NATIVE_INTRINSICS: tuple[float, float, float, float] = (320.0, 320.0, 320.0, 240.0)
 
 
+@register_source("tartanair")
 class TartanAirSource(FrameSource):
     """TartanAir split (columns ``id camera_l depth qw qx qy qz tx ty tz``).
 
@@ -21,8 +23,7 @@ class TartanAirSource(FrameSource):
     Training augmentation: flips + colour.
     """
 
-    kind = "tartanair"
-    depth_is_sparse = False
+    depth_is_sparse = False  # dense rules; the 80 m cap of FrameSource
     depth_column = "depth"
     augmentations = AugmentationFlags(vertical_flip=True, horizontal_flip=True, color=True, color_inversion=True)
     download_hint = (

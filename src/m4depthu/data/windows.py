@@ -1,6 +1,6 @@
 """Torch datasets producing the batch format of docs/conventions.md.
 
-* :class:`TrainingWindowDataset` — spec training.md §4: each trajectory is cut into
+* :class:`TrainingWindowDataset` — docs/data.md: each trajectory is cut into
   non-overlapping chunks of ``db_seq_len`` rows (remainder dropped); each epoch, from every chunk
   a window of ``seq_len`` consecutive rows is taken at an offset drawn in
   {0, …, db_seq_len − seq_len}; ``new_traj = [True, False, …]``; camera of the first frame;

@@ -12,18 +12,19 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu import devices
-from m4depthu.errors import UserError
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
 from m4depthu.data.decode import DecodeError
+from m4depthu.data.registry import SourceModuleError, UnknownDatasetKind, import_source_module, is_registered
+from m4depthu.errors import UserError
 from m4depthu.evaluation.plots import SampleEstimate
-from m4depthu.evaluation.protocol import EvaluationProtocol
+from m4depthu.evaluation.protocol import EvaluationProtocol, EvaluationRules
 from m4depthu.inference.precision import refiner_precision, set_refiner_precision
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
 from m4depthu.model.network import M4DepthU
 from m4depthu.model.stream import DepthStream
+from m4depthu.uncertainty_mode import UncertaintyMode
 
 #: Table I labels of the two uncertainty strategies.
 METHOD_LABELS: dict[str, str] = {mode.value: mode.method_label for mode in UncertaintyMode}
@@ -45,7 +46,9 @@ class EvaluatedModel:
     precision: str = "float32"
     trained_size: tuple[int, int] | None = None  # the checkpoint's stored input_size (training resolution)
     frame_rows: list[dict[str, Any]] = field(default_factory=list)
-    step_seconds: list[float] = field(default_factory=list)  # network step wall time of each frame that continues a trajectory
+    step_seconds: list[float] = field(
+        default_factory=list
+    )  # network step wall time of each frame that continues a trajectory
     stream: DepthStream = field(init=False)
 
     def __post_init__(self) -> None:
@@ -124,9 +127,38 @@ def protocol_options(cfg: DictConfig) -> dict[str, Any]:
     return OmegaConf.to_container(protocol_cfg, resolve=True) if protocol_cfg is not None else {}
 
 
-def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metrics_device: torch.device | None = None) -> list[EvaluatedModel]:
+def evaluation_rules(cfg: DictConfig) -> EvaluationRules:
+    """The protocol rules eval.py applies to the test split: those the frame source of
+    ``data.kind`` declares (after importing ``data.source_module``), or, when ``dataset_name`` is
+    set (an override), those of the kind it names, else the reference's name rule (KITTI's iff
+    it contains "kitti").
+
+    Raises:
+        EvaluationError: no kind and no override, an unknown kind, a source module that does not import.
+    """
+    try:
+        import_source_module(cfg.data.get("source_module"))
+        override = cfg.get("dataset_name")
+        if override:
+            name = str(override)
+            return EvaluationRules.of_source(name) if is_registered(name) else EvaluationRules.from_dataset_name(name)
+        kind = cfg.data.get("kind")
+        if not kind:
+            raise EvaluationError(
+                "cannot tell the protocol rules: data.kind is not set (set it, or the override "
+                "dataset_name, e.g. midair, kitti, tartanair)"
+            )
+        return EvaluationRules.of_source(str(kind))
+    except (UnknownDatasetKind, SourceModuleError) as error:
+        raise EvaluationError(str(error)) from error
+
+
+def load_models(
+    cfg: DictConfig, device: torch.device, rules: EvaluationRules | str, metrics_device: torch.device | None = None
+) -> list[EvaluatedModel]:
     """Rebuild the network(s) of ``ckpt_path`` (and ``compare_ckpt_path``) on ``device``, with
-    their protocols on ``metrics_device`` (default ``device``)."""
+    their protocols on ``metrics_device`` (default ``device``): the evaluation ``rules``
+    (:func:`evaluation_rules`, or a registered dataset kind) with ``cfg.protocol``'s options."""
     if OmegaConf.is_missing(cfg, "ckpt_path") or cfg.get("ckpt_path") in (None, ""):
         raise EvaluationError("ckpt_path is not set: python eval.py ckpt_path=<checkpoint file> [data=<set>]")
     paths = [Path(str(cfg.ckpt_path))]
@@ -154,10 +186,12 @@ def load_models(cfg: DictConfig, device: torch.device, dataset_name: str, metric
     models = []
     for label, path, net, run_config, net_precision, size in zip(labels, paths, nets, run_configs, precisions, sizes):
         try:
-            protocol = EvaluationProtocol.from_dataset_name(dataset_name, uncertainty_mode=net.uncertainty_mode, **protocol_kwargs)
+            protocol = EvaluationProtocol.for_source(rules, uncertainty_mode=net.uncertainty_mode, **protocol_kwargs)
         except TypeError as error:
             raise EvaluationError(f"protocol={protocol_kwargs}: {error}") from error
-        models.append(EvaluatedModel(label, path, net, protocol.to(metrics_device or device), run_config, net_precision, size))
+        models.append(
+            EvaluatedModel(label, path, net, protocol.to(metrics_device or device), run_config, net_precision, size)
+        )
     return models
 
 
@@ -170,7 +204,9 @@ def build_datamodule(data_cfg: DictConfig, stage: str = "test") -> Any:
         datamodule.setup(stage)
     except (DatasetRootError, SplitError, DecodeError, FileNotFoundError) as error:
         what = "test" if stage == "test" else "validation"
-        raise EvaluationError(f"dataset not available ({data_cfg.get('kind')}, {what} split {split}): {_short(error)}") from error
+        raise EvaluationError(
+            f"dataset not available ({data_cfg.get('kind')}, {what} split {split}): {_short(error)}"
+        ) from error
     except ValueError as error:
         raise EvaluationError(f"invalid data configuration: {error}") from error
     return datamodule

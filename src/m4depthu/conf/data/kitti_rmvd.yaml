@@ -5,16 +5,14 @@
 # metrics.md's Table II with the time per frame. Full-size frames (370x1226 on these drives) are
 # fitted to image_size by `fit` (pad: bottom/right, intrinsics unchanged; crop: bottom-centre
 # window, principal point shifted); never resized. See docs/evaluation.md "Robust MVD benchmark".
+# The keys not written here are _base/dataset.yaml's defaults.
+defaults:
+  - _base/dataset@_here_
+  - _self_
+
 _target_: m4depthu.data.kitti_rmvd_datamodule.KittiRMVDDataModule
 kind: kitti_rmvd
 root: ${paths.kitti_root}
-train_split: null
-val_split: null
-val_kind: null
-val_root: null
-val_image_size: null
-val_seq_len: null
-val_trajectories: null
 # The key-frame CSVs (one per key frame), written from the KITTI root on first use when the folder
 # holds none (generate_split), or by: python -m m4depthu.data.kitti_rmvd_splits --root ... --out ...
 test_split: ${paths.kitti_rmvd_splits}/context${data.context_frames}_stride${data.context_stride}
@@ -25,15 +23,8 @@ context_frames: 3
 context_stride: 2
 fit: pad                # pad | crop
 image_size: [384, 1280] # multiple of 2^levels (64): pad 370x1226 -> 384x1280; crop e.g. [320, 1216]
-seq_len: 4
 db_seq_len: 4
 batch_size: 1
-global_batch_size: null
 num_workers: 2
 augment: false
-augmentations: null
-seed: ${oc.select:seed,42}
 split_hint: "generate the key-frame CSVs with: python -m m4depthu.data.kitti_rmvd_splits --root ${paths.kitti_root} --out ${data.test_split} (needs the 4 KITTI raw drives with oxts/ and calibration, and the annotated depth maps)"
-synthetic: null
-pin_memory: false
-persistent_workers: false

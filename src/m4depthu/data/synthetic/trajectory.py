@@ -39,8 +39,9 @@ def smooth_signal(rng: np.random.Generator, n: int, knot_every: int, lo: float, 
     i = np.floor(s).astype(np.int64)
     f = s - i
     p0, p1, p2, p3 = knots[i - 1], knots[i], knots[i + 1], knots[i + 2]
-    return 0.5 * ((2 * p1) + (-p0 + p2) * f + (2 * p0 - 5 * p1 + 4 * p2 - p3) * f ** 2
-                  + (-p0 + 3 * p1 - 3 * p2 + p3) * f ** 3)
+    return 0.5 * (
+        (2 * p1) + (-p0 + p2) * f + (2 * p0 - 5 * p1 + 4 * p2 - p3) * f**2 + (-p0 + 3 * p1 - 3 * p2 + p3) * f**3
+    )
 
 
 def _running_max(x: np.ndarray, half: int) -> np.ndarray:
@@ -55,12 +56,17 @@ def _gaussian_smooth(x: np.ndarray, sigma: float, half: int) -> np.ndarray:
     return np.convolve(np.pad(x, half, mode="edge"), k, mode="valid")
 
 
-def make_flight(rng: np.random.Generator, terrain: Terrain, n_gt: int, *,
-                speed_mps: tuple[float, float] = (6.0, 14.0),
-                agl_m: tuple[float, float] = (3.0, 20.0),
-                clearance_radius_m: float = 4.0,
-                heading_rate_rps: float = 0.2,
-                yaw_offset_deg: float = 12.0) -> Flight:
+def make_flight(
+    rng: np.random.Generator,
+    terrain: Terrain,
+    n_gt: int,
+    *,
+    speed_mps: tuple[float, float] = (6.0, 14.0),
+    agl_m: tuple[float, float] = (3.0, 20.0),
+    clearance_radius_m: float = 4.0,
+    heading_rate_rps: float = 0.2,
+    yaw_offset_deg: float = 12.0,
+) -> Flight:
     """Random smooth flight: speed, heading rate, height above ground, yaw offset, pitch, roll vary.
 
     The altitude follows the terrain's running maximum (over +-1.5 s and +-``clearance_radius_m``
@@ -78,7 +84,7 @@ def make_flight(rng: np.random.Generator, terrain: Terrain, n_gt: int, *,
         yaw_offset_deg: largest angle between the camera's heading and the flight path, degrees.
 
     The defaults give Mid-Air-like motion per split row (0.16 s): translation and rotation close
-    to the real Mid-Air poses' (``python bench/motion_statistics.py``, docs/synthetic.md); the
+    to the real Mid-Air poses' (``python bench/studies/motion_statistics.py``, docs/synthetic.md); the
     first version (3-9 m/s, 0.45 rad/s, 25 deg) moved 1.6x less and turned 2.8x more per row.
     """
     dt = 1.0 / GT_RATE_HZ
@@ -91,8 +97,7 @@ def make_flight(rng: np.random.Generator, terrain: Terrain, n_gt: int, *,
 
     ground = terrain.height(north, east)
     for dn, de in ((1, 0), (-1, 0), (0, 1), (0, -1), (0.7, 0.7), (-0.7, 0.7), (0.7, -0.7), (-0.7, -0.7)):
-        ground = np.maximum(ground, terrain.height(north + dn * clearance_radius_m,
-                                                   east + de * clearance_radius_m))
+        ground = np.maximum(ground, terrain.height(north + dn * clearance_radius_m, east + de * clearance_radius_m))
     half = int(1.5 * GT_RATE_HZ)
     ground = _gaussian_smooth(_running_max(ground.astype(np.float64), half), sigma=half / 3.0, half=half)
     altitude = ground + smooth_signal(rng, n_gt, 300, *agl_m)
