@@ -53,8 +53,11 @@ def test_uz_calibrated_sample_has_nominal_coverage_and_scipy_nll():
         assert out[f"Coverage{round(p * 100)}"].item() == pytest.approx(p, abs=_binomial_tolerance(p, n))
     assert out["MiscalibrationArea"].item() < 0.01
     m = valid
-    nll = -stats.laplace.logpdf(gt[m].double().numpy(), loc=outputs["depth"][m].double().numpy(),
-                                scale=outputs["uncertainty_depth"][m].double().numpy()).mean()
+    nll = -stats.laplace.logpdf(
+        gt[m].double().numpy(),
+        loc=outputs["depth"][m].double().numpy(),
+        scale=outputs["uncertainty_depth"][m].double().numpy(),
+    ).mean()
     assert out["NLL"].item() == pytest.approx(nll, rel=1e-6)
     # intervals equal scipy's (clipped at 0 below)
     model = DepthErrorModel.from_outputs(outputs, "probabilistic")
@@ -176,7 +179,7 @@ def test_coverage_by_depth_splits_the_pixels_by_ground_truth():
 
 # --------------------------------------------------------------------------- post-hoc calibration
 def test_single_scale_fit_recovers_the_overdispersion():
-    """beta = 0.05 makes the optimal sigma 20x the Laplace scale: the fit finds 1/20."""
+    """Beta = 0.05 makes the optimal sigma 20x the Laplace scale: the fit finds 1/20."""
     torch.manual_seed(6)
     abs_error = torch.distributions.Laplace(0.0, 1.0).sample((N,)).abs() / 20.0
     assert math.exp(fit_log_scale(abs_error)) == pytest.approx(1 / 20, rel=0.02)
@@ -225,14 +228,18 @@ def test_calibration_applies_one_factor_to_every_uncertainty_output():
 
 
 def test_calibration_map_round_trip_and_refusals():
-    cal = UncertaintyCalibration("probabilistic", [-1.0, 0.0, 2.0], [-2.0, -2.5, -3.0], "monotone", {"fitted_on": "val"})
+    cal = UncertaintyCalibration(
+        "probabilistic", [-1.0, 0.0, 2.0], [-2.0, -2.5, -3.0], "monotone", {"fitted_on": "val"}
+    )
     again = UncertaintyCalibration.from_dict(cal.to_dict())
     u = torch.logspace(-3, 3, 50)
     torch.testing.assert_close(again.factor(u), cal.factor(u))
     assert again.info == {"fitted_on": "val"}
     # knots: exact values; beyond them: constant
-    torch.testing.assert_close(cal.factor(torch.tensor([math.e**-1, 1.0, math.e**2, 1e-6, 1e6])),
-                               torch.exp(torch.tensor([-2.0, -2.5, -3.0, -2.0, -3.0])))
+    torch.testing.assert_close(
+        cal.factor(torch.tensor([math.e**-1, 1.0, math.e**2, 1e-6, 1e6])),
+        torch.exp(torch.tensor([-2.0, -2.5, -3.0, -2.0, -3.0])),
+    )
     with pytest.raises(CalibrationError, match="increase"):
         UncertaintyCalibration("probabilistic", [0.0, 1.0], [0.0, -1.5])  # u' would decrease
     with pytest.raises(CalibrationError, match="strictly increasing"):
@@ -311,7 +318,10 @@ def test_protocol_pools_calibration_on_the_ause_pixels():
     reference = CalibrationMetrics("probabilistic")
     for i in range(6):
         gt = 1 + 100 * torch.rand(1, 1, 16, 16)
-        outputs = {"depth": gt * (1 + 0.1 * torch.randn(1, 1, 16, 16)), "uncertainty_depth": 2 * torch.rand(1, 1, 16, 16)}
+        outputs = {
+            "depth": gt * (1 + 0.1 * torch.randn(1, 1, 16, 16)),
+            "uncertainty_depth": 2 * torch.rand(1, 1, 16, 16),
+        }
         protocol.update(outputs["depth"], outputs["uncertainty_depth"], gt, new_traj=i == 0, outputs=outputs)
         if i % 2 == 0 and i != 0:  # the AuSE frames (i % stride == 0), new_traj frames skipped, half resolution
             half = {k: v[..., 1::2, 1::2] for k, v in outputs.items()}

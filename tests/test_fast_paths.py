@@ -9,18 +9,25 @@ import torch
 import torch.nn.functional as F
 
 import m4depthu.model.fused_conv as fused_conv
-from tests import helpers
-from m4depthu.model.fast_paths import fast_paths
 from m4depthu.inference import Predictor
-from m4depthu.inference.precision import (cpu_has_native_bf16, onednn_has_bf16_convolution, precision_dtype, refiner_precision,
-                                          resolve_precision, set_refiner_precision)
-
-needs_bf16_convolution = pytest.mark.skipif(not onednn_has_bf16_convolution(),
-                                            reason="this CPU has no bfloat16 convolution (AVX2 only)")
+from m4depthu.inference.precision import (
+    cpu_has_native_bf16,
+    onednn_has_bf16_convolution,
+    precision_dtype,
+    refiner_precision,
+    resolve_precision,
+    set_refiner_precision,
+)
 from m4depthu.model import M4DepthU
 from m4depthu.model.encoder import FeaturePyramidEncoder
+from m4depthu.model.fast_paths import fast_paths
 from m4depthu.model.fused_conv import can_fuse, conv_leaky_relu
 from m4depthu.model.refiner import ParallaxRefiner
+from tests import helpers
+
+needs_bf16_convolution = pytest.mark.skipif(
+    not onednn_has_bf16_convolution(), reason="this CPU has no bfloat16 convolution (AVX2 only)"
+)
 
 needs_fused_kernel = pytest.mark.skipif(not fused_conv._AVAILABLE, reason="PyTorch built without oneDNN")
 
@@ -115,7 +122,9 @@ def test_precision_names_and_errors():
     assert precision_dtype("float32") is torch.float32 and precision_dtype("bf16") is torch.bfloat16
     assert precision_dtype("fp16") is torch.float16
     net = M4DepthU(levels=3, encoder_channels=(8, 8, 8))
-    with pytest.raises(ValueError, match=r"precision='int4'; expected one of \['float32', 'bf16', 'fp16', 'int8', 'auto'\]"):
+    with pytest.raises(
+        ValueError, match=r"precision='int4'; expected one of \['float32', 'bf16', 'fp16', 'int8', 'auto'\]"
+    ):
         set_refiner_precision(net, "int4")
     with pytest.raises(ValueError, match="'fp16' is for CUDA"):
         set_refiner_precision(net, "fp16")
@@ -146,8 +155,12 @@ def test_auto_precision_is_bf16_only_where_the_cpu_has_bf16_units(monkeypatch):
     import m4depthu.inference.precision as precision
 
     for native, convolution, avx2, int8, expected in (
-        (True, True, True, True, "bf16"), (False, True, False, True, "float32"), (True, False, False, True, "float32"),
-        (None, True, None, True, "float32"), (False, True, True, True, "int8"), (True, False, True, True, "int8"),
+        (True, True, True, True, "bf16"),
+        (False, True, False, True, "float32"),
+        (True, False, False, True, "float32"),
+        (None, True, None, True, "float32"),
+        (False, True, True, True, "int8"),
+        (True, False, True, True, "int8"),
         (False, True, True, False, "float32"),  # no oneDNN int8 convolutions in this torch
         (False, True, True, "inexact", "float32"),  # int8 convolutions that no scheme makes exact
     ):
@@ -155,7 +168,9 @@ def test_auto_precision_is_bf16_only_where_the_cpu_has_bf16_units(monkeypatch):
         monkeypatch.setattr(precision, "onednn_has_bf16_convolution", lambda convolution=convolution: convolution)
         monkeypatch.setattr(precision, "cpu_has_flag", lambda flag, avx2=avx2: avx2 if flag == "avx2" else None)
         monkeypatch.setattr(precision, "onednn_int8_available", lambda int8=int8: bool(int8))
-        monkeypatch.setattr(precision, "native_int8_scheme", lambda int8=int8: None if int8 == "inexact" else "a scheme")
+        monkeypatch.setattr(
+            precision, "native_int8_scheme", lambda int8=int8: None if int8 == "inexact" else "a scheme"
+        )
         assert resolve_precision("auto") == expected, (native, convolution, avx2, int8)
         assert resolve_precision("auto", "cuda") == "float32"  # GPU deploy path not measured yet
     assert resolve_precision("fp16") == "fp16"
@@ -181,15 +196,20 @@ def test_an_avx2_only_cpu_is_seen_and_bf16_refused(tmp_path):
     import sys
 
     # oneDNN capped to AVX2 stands for an AVX2-only CPU (a laptop, a drone computer).
-    code = ("from m4depthu.inference.precision import onednn_has_bf16_convolution, resolve_precision, set_refiner_precision\n"
-            "from m4depthu.model import M4DepthU\n"
-            "assert not onednn_has_bf16_convolution()\n"
-            "from m4depthu.inference.precision import cpu_has_flag\n"
-            "assert resolve_precision('auto') == ('int8' if cpu_has_flag('avx2') else 'float32')  # no bf16: int8\n"
-            "try:\n    set_refiner_precision(M4DepthU(levels=3, encoder_channels=(8, 8, 8)), 'bf16')\n"
-            "except ValueError as error:\n    print('refused:', error)\n")
+    code = (
+        "from m4depthu.inference.precision import onednn_has_bf16_convolution, "
+        "resolve_precision, set_refiner_precision\n"
+        "from m4depthu.model import M4DepthU\n"
+        "assert not onednn_has_bf16_convolution()\n"
+        "from m4depthu.inference.precision import cpu_has_flag\n"
+        "assert resolve_precision('auto') == ('int8' if cpu_has_flag('avx2') else 'float32')  # no bf16: int8\n"
+        "try:\n    set_refiner_precision(M4DepthU(levels=3, encoder_channels=(8, 8, 8)), 'bf16')\n"
+        "except ValueError as error:\n    print('refused:', error)\n"
+    )
     env = {**__import__("os").environ, "ONEDNN_MAX_CPU_ISA": "AVX2"}
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120, check=False)
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120, check=False
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "refused: precision='bf16' needs a CPU with bfloat16 convolutions" in done.stdout
 
@@ -204,11 +224,15 @@ def test_bf16_refiners_only_and_close_to_float32():
     dtypes = {name: p.dtype for name, p in reduced.named_parameters()}
 
     def output_conv(name):  # the last conv of each head writes the outputs: kept in float32
-        return any(f".refiner.{head}.{len(getattr(reduced.levels[0].refiner, head)) - 1}." in name
-                   for head in ("parallax_head", "uncertainty_head"))
+        return any(
+            f".refiner.{head}.{len(getattr(reduced.levels[0].refiner, head)) - 1}." in name
+            for head in ("parallax_head", "uncertainty_head")
+        )
 
     assert all((d is torch.bfloat16) == (".refiner." in name and not output_conv(name)) for name, d in dtypes.items())
-    assert sum(d is torch.bfloat16 for d in dtypes.values()) == 2 * 6 * len(reduced.levels)  # 6 trunk convs, weight + bias
+    assert sum(d is torch.bfloat16 for d in dtypes.values()) == 2 * 6 * len(
+        reduced.levels
+    )  # 6 trunk convs, weight + bias
     assert sum(output_conv(name) for name in dtypes) == 4 * len(reduced.levels)
     a, b = _stream(exact), _stream(reduced)
     for t, (x, y) in enumerate(zip(a, b)):

@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tests.helpers import tiny_net
 from m4depthu.model.graphed_step import GraphedStep
+from tests.helpers import tiny_net
 
 
 def frames(n: int, size: int = 64, seed: int = 0) -> list[tuple[torch.Tensor, ...]]:
@@ -16,7 +16,9 @@ def frames(n: int, size: int = 64, seed: int = 0) -> list[tuple[torch.Tensor, ..
     out = []
     for _ in range(n):
         image = torch.rand(1, 3, size, size, generator=g)
-        rotation = torch.nn.functional.normalize(torch.tensor([[1.0, 0.0, 0.0, 0.0]]) + 0.02 * torch.randn(1, 4, generator=g), dim=1)
+        rotation = torch.nn.functional.normalize(
+            torch.tensor([[1.0, 0.0, 0.0, 0.0]]) + 0.02 * torch.randn(1, 4, generator=g), dim=1
+        )
         translation = torch.tensor([[0.05, -0.02, 0.6]]) + 0.05 * torch.randn(1, 3, generator=g)
         focal = torch.tensor([[size / 2, size / 2]])
         principal = torch.tensor([[size / 2, size / 2]])

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 import torch
-from reference.golden import golden, to_nhwc
-from reference.inputs import golden_inputs, golden_weights
 
 from m4depthu.model import M4DepthU
 from m4depthu.model.reference_weights import load_reference_weights
+from reference.golden import golden, to_nhwc
+from reference.inputs import golden_inputs, golden_weights
 
 KEYS = ("depth", "para", "uncertainty_para", "rel_uncertainty_depth", "uncertainty_depth")
 
@@ -25,7 +25,9 @@ def inputs():
 
 
 def run_sequence(model, batch):
-    return model(batch["image"], batch["rotation"], batch["translation"], batch["focal"], batch["principal"], batch["new_traj"])
+    return model(
+        batch["image"], batch["rotation"], batch["translation"], batch["focal"], batch["principal"], batch["new_traj"]
+    )
 
 
 def max_rel(a: np.ndarray, b: np.ndarray) -> float:
@@ -35,7 +37,7 @@ def max_rel(a: np.ndarray, b: np.ndarray) -> float:
 def assert_close_to_reference(ours: np.ndarray, theirs: np.ndarray, what) -> None:
     """The reference computes its cost volumes in float16. Its rounding noise (~5e-4) is amplified
     by the gain-20 heads, through the depth conversion near s/rho = tz and through the recurrence:
-    our own float16-vs-float32 runs differ by as much (docs/fidelity.md, bench/fidelity_vs_reference.py).
+    our own float16-vs-float32 runs differ by as much (docs/fidelity.md, bench/studies/fidelity_vs_reference.py).
     So: the bulk of the pixels within 1e-3 (median) / 1e-2 (99th percentile), no pixel beyond 5e-2."""
     rel = np.abs(ours - theirs) / (np.abs(theirs) + 1e-6)
     assert np.median(rel) < 1e-3, (what, float(np.median(rel)))
@@ -68,8 +70,13 @@ def test_streaming_matches_reference_and_training_mode(inputs):
     with torch.no_grad():
         for t in range(3):
             out, state = model.step(
-                inputs["image"][:, t], inputs["rotation"][:, t], inputs["translation"][:, t],
-                inputs["focal"], inputs["principal"], new_traj=t == 0, state=state,
+                inputs["image"][:, t],
+                inputs["rotation"][:, t],
+                inputs["translation"][:, t],
+                inputs["focal"],
+                inputs["principal"],
+                new_traj=t == 0,
+                state=state,
             )
             streamed.append(out)
         sequence = run_sequence(model, inputs)
@@ -86,7 +93,16 @@ def test_streaming_matches_reference_and_training_mode(inputs):
 
 def test_streaming_reset_on_new_trajectory(inputs):
     model = build("relative")
-    args = lambda t: (inputs["image"][:, t], inputs["rotation"][:, t], inputs["translation"][:, t], inputs["focal"], inputs["principal"])  # noqa: E731
+
+    def args(t):
+        return (
+            inputs["image"][:, t],
+            inputs["rotation"][:, t],
+            inputs["translation"][:, t],
+            inputs["focal"],
+            inputs["principal"],
+        )
+
     with torch.no_grad():
         _, state = model.step(*args(0), new_traj=True, state=None)
         first, state = model.step(*args(1), new_traj=False, state=state)

@@ -18,6 +18,9 @@ calibrated; the central interval of coverage p is ``|L| <= -log(1 - p)``, mapped
 ``interval``; ``negative_log_likelihood`` is the density of the ground-truth depth (metres) under
 the model (for U_rho: the parallax density times the Jacobian |d rho / d z|).
 
+``DepthErrorModel`` holds the per-pixel parameters; each mode's formulas are methods of its
+representation (``UncertaintyMode.representation``, m4depthu.uncertainty_representation).
+
 Shapes: every map (B, 1, H, W) or any common shape; depth in metres.
 """
 
@@ -35,7 +38,7 @@ TINY = 1e-12
 
 
 def laplace_half_width(coverage: float) -> float:
-    """k such that P(|L| <= k) = coverage for L ~ Laplace(0, 1): ``-log(1 - coverage)``."""
+    """K such that P(|L| <= k) = coverage for L ~ Laplace(0, 1): ``-log(1 - coverage)``."""
     if not 0.0 < coverage < 1.0:
         raise ValueError(f"coverage must be in (0, 1), got {coverage}")
     return -math.log1p(-coverage)
@@ -46,6 +49,8 @@ class DepthErrorModel(NamedTuple):
 
     ``scale``: sigma_z in metres (probabilistic) or r = sigma_rho / rho_hat (relative, unitless).
     ``offset``: c in metres (relative; depth = c + d_hat * rho_hat / rho); zeros for probabilistic.
+    What the parameters mean is the mode's: every method asks ``mode.representation``
+    (m4depthu.uncertainty_representation) for its formulas.
     """
 
     mode: UncertaintyMode
@@ -57,14 +62,7 @@ class DepthErrorModel(NamedTuple):
     def from_outputs(cls, outputs: Mapping[str, torch.Tensor], mode: str) -> "DepthErrorModel":
         """From the network's full-resolution outputs (``M4DepthU.step``)."""
         mode = UncertaintyMode.parse(mode)
-        depth = outputs["depth"].double()
-        if mode is UncertaintyMode.PROBABILISTIC:
-            return cls(mode, depth, outputs["uncertainty_depth"].double(), torch.zeros_like(depth))
-        r = outputs["rel_uncertainty_para"].double()
-        delta_z = outputs["rel_uncertainty_depth"].double()
-        usable = r > TINY
-        d_hat = torch.where(usable, depth * delta_z / torch.where(usable, r, torch.ones_like(r)), depth)
-        return cls(mode, depth, r, depth - d_hat)
+        return cls(mode, *mode.representation.error_model_parameters(outputs))
 
     def select(self, mask: torch.Tensor) -> "DepthErrorModel":
         """The pixels where ``mask`` is true, as 1-D tensors."""
@@ -77,34 +75,13 @@ class DepthErrorModel(NamedTuple):
     def standardized_error(self, depth_gt: torch.Tensor) -> torch.Tensor:
         """L with ``gt = model(L)``: (g - z_hat) / sigma_z, or the parallax error
         (rho_gt - rho_hat) / sigma_rho (positive when the ground truth is nearer)."""
-        g = depth_gt.double()
-        scale = self.scale.clamp(min=TINY)
-        if self.mode is UncertaintyMode.PROBABILISTIC:
-            return (g - self.depth) / scale
-        d_hat = self.depth - self.offset
-        d_gt = (g - self.offset).clamp(min=TINY)
-        return (d_hat / d_gt - 1.0) / scale
+        return self.mode.representation.standardized_error(self, depth_gt)
 
     def interval(self, coverage: float) -> tuple[torch.Tensor, torch.Tensor]:
         """Central interval ``(lower, upper)`` in metres holding the depth with probability
         ``coverage``; ``lower >= 0``; for U_rho ``upper = inf`` where the parallax interval reaches 0."""
-        k = laplace_half_width(coverage)
-        if self.mode is UncertaintyMode.PROBABILISTIC:
-            return (self.depth - k * self.scale).clamp(min=0.0), self.depth + k * self.scale
-        d_hat = self.depth - self.offset
-        lower = self.offset + d_hat / (1.0 + k * self.scale)
-        shrink = 1.0 - k * self.scale
-        upper = torch.where(shrink > 0, self.offset + d_hat / shrink.clamp(min=TINY), torch.full_like(d_hat, math.inf))
-        return lower.clamp(min=0.0), upper
+        return self.mode.representation.interval(self, laplace_half_width(coverage))
 
     def negative_log_likelihood(self, depth_gt: torch.Tensor) -> torch.Tensor:
         """-log p(gt) in nats, with the density over depth in metres (comparable across modes)."""
-        g = depth_gt.double()
-        magnitude = self.standardized_error(depth_gt).abs()
-        scale = self.scale.clamp(min=TINY)
-        if self.mode is UncertaintyMode.PROBABILISTIC:
-            return math.log(2.0) + torch.log(scale) + magnitude
-        # p_z(g) = p_rho(rho_g) * |d rho / d z|, rho = a / (z - c): |d rho / d z| = rho_hat d_hat / (g - c)^2
-        d_hat = (self.depth - self.offset).clamp(min=TINY)
-        d_gt = (g - self.offset).clamp(min=TINY)
-        return math.log(2.0) + torch.log(scale) + magnitude - torch.log(d_hat) + 2.0 * torch.log(d_gt)
+        return self.mode.representation.negative_log_likelihood(self, depth_gt)

@@ -28,10 +28,13 @@ CURVE_LEVELS: tuple[float, ...] = tuple(round(j / 100, 2) for j in range(1, 100)
 
 
 def half_widths(levels: tuple[float, ...] = CURVE_LEVELS, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+    """``k_p = -log(1 - p)`` of each nominal coverage p (the bound on |L| of its central interval), (len(levels),)."""
     return -torch.log1p(-torch.tensor(levels, dtype=dtype))
 
 
-def observed_coverage(sorted_abs_error: torch.Tensor, log_factor: float, levels: tuple[float, ...] = CURVE_LEVELS) -> torch.Tensor:
+def observed_coverage(
+    sorted_abs_error: torch.Tensor, log_factor: float, levels: tuple[float, ...] = CURVE_LEVELS
+) -> torch.Tensor:
     """Observed coverage at each nominal level after scaling the uncertainty by exp(log_factor).
 
     ``sorted_abs_error``: |L| of the pixels, 1-D ascending (float64).
@@ -47,7 +50,7 @@ def miscalibration_area(observed: torch.Tensor, levels: tuple[float, ...] = CURV
 
 
 def fit_log_scale(abs_error: torch.Tensor, span: float = 12.0) -> float:
-    """log m minimising the miscalibration area of ``|L| / m`` (see the module docstring)."""
+    """Log m minimising the miscalibration area of ``|L| / m`` (see the module docstring)."""
     sorted_error = torch.sort(abs_error.double().reshape(-1)).values
     if sorted_error.numel() == 0:
         raise ValueError("cannot fit a calibration on zero pixels")

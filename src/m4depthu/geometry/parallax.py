@@ -12,6 +12,12 @@ Shapes: maps (B, 1, H, W); rotation (B, 4) quaternion (w, x, y, z) current -> pr
 (B, 3, 3) matrix (``as_rotation_matrix``);
 translation (B, 3) metres (current centre in the previous camera frame); focal (B, 2) and
 principal (B, 2) in pixels of the map. Depth in metres, parallax in pixels of the map.
+
+The functions here are pure geometry, one per uncertainty representation where the two differ
+(``relative_*``: M4Depth+U_rho's relative parallax uncertainty; ``inverse_parallax_*``: U_z's
+sigma_zeta). Which one a network uses is its uncertainty mode's choice
+(m4depthu.uncertainty_representation); ``parallax_to_depth`` and ``previous_depth_to_parallax``
+take the mode and let it choose.
 """
 
 from __future__ import annotations
@@ -24,7 +30,6 @@ import torch
 from m4depthu.geometry.camera import pixel_offsets
 from m4depthu.geometry.rotation import as_rotation_matrix
 from m4depthu.uncertainty_mode import UNCERTAINTY_MODES, UncertaintyMode  # noqa: F401 - UNCERTAINTY_MODES re-exported
-
 
 
 class VirtualCamera(NamedTuple):
@@ -89,6 +94,30 @@ class DepthEstimate(NamedTuple):
     accuracy_depth: torch.Tensor  # 1 / (1 + relative uncertainty)
 
 
+def parallax_depth(parallax: torch.Tensor, camera: VirtualCamera) -> torch.Tensor:
+    """Depth (metres) of a parallax map (pixels): ``z = (s / rho - tz) / z_V``, with rho and z
+    clamped to at least 1e-5."""
+    rho = torch.clamp(parallax, min=1e-5)
+    return torch.clamp((camera.s / rho - camera.tz) / camera.z_v, min=1e-5)
+
+
+def relative_depth_uncertainty(
+    rel_uncertainty_parallax: torch.Tensor, depth: torch.Tensor, camera: VirtualCamera
+) -> torch.Tensor:
+    """Relative depth uncertainty ``Delta z = Delta rho (1 - c / z)`` (unitless), with
+    ``c = -tz / z_V``: the relative parallax uncertainty Delta rho carried through ``z = a / rho + c``.
+    ``depth`` (metres) is the map's depth, stop-gradient at the caller's choice."""
+    c = -camera.tz / camera.z_v
+    return rel_uncertainty_parallax * (1.0 - c / depth)
+
+
+def inverse_parallax_depth_uncertainty(sigma_zeta: torch.Tensor, camera: VirtualCamera) -> torch.Tensor:
+    """Depth standard deviation ``sigma_z = |a| sigma_zeta`` (metres) of a standard deviation
+    sigma_zeta of the inverse parallax 1 / rho, with ``a = s / z_V`` clamped to at least 1e-6."""
+    a = camera.s / camera.z_v
+    return torch.abs(torch.clamp(a, min=1e-6)) * sigma_zeta
+
+
 def parallax_to_depth(
     parallax: torch.Tensor,
     uncertainty: torch.Tensor,
@@ -106,23 +135,14 @@ def parallax_to_depth(
         uncertainty: (B, 1, H, W) relative parallax uncertainty Delta rho (``mode="relative"``,
             M4Depth+U_rho) or sigma_zeta, the standard deviation of the inverse parallax
             (``mode="probabilistic"``, the U_z baseline).
+        mode: the uncertainty mode; its representation does the conversion
+            (``UncertaintyRepresentation.depth_estimate``).
         camera: the map's ``virtual_camera`` if already computed (saves recomputing it).
 
     The depth used inside the uncertainty conversion is detached (stop-gradient).
     """
     cam = camera or virtual_camera(parallax.shape[-2], parallax.shape[-1], rotation, translation, focal, principal)
-    rho = torch.clamp(parallax, min=1e-5)
-    depth = torch.clamp((cam.s / rho - cam.tz) / cam.z_v, min=1e-5)
-    depth_sg = depth.detach()
-    if mode == UncertaintyMode.RELATIVE:
-        c = -cam.tz / cam.z_v
-        rel = uncertainty * (1.0 - c / depth_sg)
-        return DepthEstimate(depth, rel, rel * depth, 1.0 / (1.0 + rel))
-    if mode == UncertaintyMode.PROBABILISTIC:
-        a = cam.s / cam.z_v
-        sigma_z = torch.abs(torch.clamp(a, min=1e-6)) * uncertainty
-        return DepthEstimate(depth, sigma_z / depth_sg, sigma_z, 1.0 / (1.0 + sigma_z / depth))
-    raise ValueError(f"unknown uncertainty mode {mode!r}; expected one of {UNCERTAINTY_MODES}")
+    return UncertaintyMode.parse(mode).representation.depth_estimate(parallax, uncertainty, cam)
 
 
 class ParallaxEstimate(NamedTuple):
@@ -135,7 +155,52 @@ class ParallaxEstimate(NamedTuple):
 
     def recurrent_uncertainty(self, mode: str) -> torch.Tensor:
         """The uncertainty channel fed forward in time: Delta rho (relative) or sigma_zeta."""
-        return self.rel_uncertainty_parallax if mode == UncertaintyMode.RELATIVE else self.uncertainty_parallax
+        return UncertaintyMode.parse(mode).representation.recurrent_parallax_uncertainty(self)
+
+
+class PreviousParallax(NamedTuple):
+    """The previous frame's depth seen as parallax on its own pixel grid, each (B, 1, H, W) except
+    ``tz`` (B, 1, 1, 1); all detached."""
+
+    parallax: torch.Tensor  # rho = s / |z - tz|, clamped to [e^-7, e^7] pixels
+    numerator: torch.Tensor  # s = |(fx tx - tz u, fy ty - tz v)|, pixels x metres
+    depth: torch.Tensor  # z of frame t-1, metres
+    tz: torch.Tensor  # forward translation, metres
+
+
+def previous_parallax(
+    previous_depth: torch.Tensor,
+    translation: torch.Tensor,
+    focal: torch.Tensor,
+    principal: torch.Tensor,
+) -> PreviousParallax:
+    """Parallax of the previous frame's depth (metres) on the previous frame's pixel grid
+    (``previous_depth_to_parallax`` without the uncertainty). The previous camera has the
+    orientation of the virtual camera, so no rotation is involved; everything is stop-gradient."""
+    previous_depth = previous_depth.detach()
+    u, v = pixel_offsets(previous_depth.shape[-2], previous_depth.shape[-1], principal, dtype=focal.dtype)
+    fx = focal[:, 0].view(-1, 1, 1, 1)
+    fy = focal[:, 1].view(-1, 1, 1, 1)
+    tx, ty, tz = (translation[:, k].view(-1, 1, 1, 1).detach() for k in range(3))
+    numerator = torch.sqrt((fx * tx - tz * u) ** 2 + (fy * ty - tz * v) ** 2)
+    rho = torch.clamp(numerator / torch.abs(previous_depth - tz), math.exp(-7.0), math.exp(7.0))
+    return PreviousParallax(rho, numerator, previous_depth, tz)
+
+
+def relative_previous_parallax_uncertainty(
+    previous: PreviousParallax, rel_uncertainty_depth: torch.Tensor
+) -> torch.Tensor:
+    """Relative parallax uncertainty Delta rho (unitless, at least 1e-6) of the previous depth z
+    with relative uncertainty Delta z: ``|rho(z) / rho(z (1 + Delta z)) - 1|``."""
+    denominator = torch.abs(previous.depth * (1.0 + rel_uncertainty_depth.detach()) - previous.tz) * previous.parallax
+    ratio = torch.where(denominator == 0, torch.zeros_like(previous.numerator), previous.numerator / denominator)
+    return torch.clamp(torch.abs(1.0 / torch.clamp(ratio, min=1e-6) - 1.0), min=1e-6)
+
+
+def inverse_parallax_previous_uncertainty(previous: PreviousParallax, uncertainty_depth: torch.Tensor) -> torch.Tensor:
+    """Standard deviation sigma_zeta of the inverse parallax of the previous depth with standard
+    deviation sigma_z (metres): ``sigma_z / s`` (s clamped to at least 1e-6)."""
+    return uncertainty_depth.detach() / torch.clamp(previous.numerator, min=1e-6)
 
 
 def previous_depth_to_parallax(
@@ -156,22 +221,8 @@ def previous_depth_to_parallax(
         previous_uncertainty: (B, 1, H, W) Delta z (``mode="relative"``) or sigma_z in metres
             (``mode="probabilistic"``).
         translation: (B, 3) motion from t-1 to t (current centre in the previous frame).
+        mode: the uncertainty mode; its representation converts the uncertainty
+            (``UncertaintyRepresentation.previous_parallax``).
     """
-    previous_depth = previous_depth.detach()
-    previous_uncertainty = previous_uncertainty.detach()
-    u, v = pixel_offsets(previous_depth.shape[-2], previous_depth.shape[-1], principal, dtype=focal.dtype)
-    fx = focal[:, 0].view(-1, 1, 1, 1)
-    fy = focal[:, 1].view(-1, 1, 1, 1)
-    tx, ty, tz = (translation[:, k].view(-1, 1, 1, 1).detach() for k in range(3))
-    numerator = torch.sqrt((fx * tx - tz * u) ** 2 + (fy * ty - tz * v) ** 2)
-    rho = torch.clamp(numerator / torch.abs(previous_depth - tz), math.exp(-7.0), math.exp(7.0))
-    if mode == UncertaintyMode.RELATIVE:
-        denominator = torch.abs(previous_depth * (1.0 + previous_uncertainty) - tz) * rho
-        ratio = torch.where(denominator == 0, torch.zeros_like(numerator), numerator / denominator)
-        rel = torch.clamp(torch.abs(1.0 / torch.clamp(ratio, min=1e-6) - 1.0), min=1e-6)
-        return ParallaxEstimate(rho, rel, rel * rho, 1.0 / (1.0 + rel))
-    if mode == UncertaintyMode.PROBABILISTIC:
-        sigma_zeta = previous_uncertainty / torch.clamp(numerator, min=1e-6)
-        rel = sigma_zeta * rho
-        return ParallaxEstimate(rho, rel, sigma_zeta, 1.0 / (1.0 + rel))
-    raise ValueError(f"unknown uncertainty mode {mode!r}; expected one of {UNCERTAINTY_MODES}")
+    previous = previous_parallax(previous_depth, translation, focal, principal)
+    return UncertaintyMode.parse(mode).representation.previous_parallax(previous, previous_uncertainty)

@@ -29,7 +29,7 @@ class MultiLevelLoss(nn.Module):
         straight_through_clip: False (reference): the predicted depth enters the log-depth term as
             ``log(clip(z, min_depth, max_depth))``, so a prediction outside the range gets no depth
             gradient at all; a network that starts by predicting beyond max_depth almost
-            everywhere can stay there (measured: 1 of 3 seeds of a 64x64 run, docs/training.md).
+            everywhere can stay there (docs/training.md, "The recipes").
             True: the same value, with the gradient of the unclipped log depth (straight-through),
             which pulls such predictions back into the range. Off in the paper presets.
     """
@@ -64,7 +64,7 @@ class MultiLevelLoss(nn.Module):
         self.straight_through_clip = bool(straight_through_clip)
 
     def predicted_log_depth(self, depth: torch.Tensor) -> torch.Tensor:
-        """log of the predicted depth as the depth term sees it (see ``straight_through_clip``)."""
+        """Log of the predicted depth as the depth term sees it (see ``straight_through_clip``)."""
         clipped = self.log_depth(depth)
         if not self.straight_through_clip:
             return clipped
@@ -74,7 +74,9 @@ class MultiLevelLoss(nn.Module):
     def log_depth(self, depth: torch.Tensor) -> torch.Tensor:
         return torch.log(torch.clamp(depth, self.min_depth, self.max_depth))
 
-    def uncertainty_term(self, pred: dict, frame: dict, size: tuple[int, int], full_size: tuple[int, int]) -> torch.Tensor:
+    def uncertainty_term(
+        self, pred: dict, frame: dict, size: tuple[int, int], full_size: tuple[int, int]
+    ) -> torch.Tensor:
         raise NotImplementedError
 
     def frame_targets(self, batch: dict, t: int) -> dict:
@@ -107,7 +109,9 @@ class MultiLevelLoss(nn.Module):
                 size = tuple(pred["depth"].shape[-2:])
                 weight = level_weight(index) / (frames - 1)
                 gt_log, mask = downscale_map(frame["log_depth"], size, self.sparse_depth)
-                depth_loss = depth_loss + weight * masked_mean(torch.abs(gt_log - self.predicted_log_depth(pred["depth"])), mask)
+                depth_loss = depth_loss + weight * masked_mean(
+                    torch.abs(gt_log - self.predicted_log_depth(pred["depth"])), mask
+                )
                 uncertainty_loss = uncertainty_loss + weight * self.uncertainty_term(pred, frame, size, full_size)
         total = depth_loss + self.uncertainty_weight * uncertainty_loss
         return {"loss": total, "depth_loss": depth_loss, "uncertainty_loss": uncertainty_loss}

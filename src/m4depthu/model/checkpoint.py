@@ -65,9 +65,11 @@ def load_failure_reason(path: str | Path, error: BaseException) -> str:
     if isinstance(error, pickle.UnpicklingError) or "Weights only load failed" in message:
         refused = _unsupported_global(message)
         what = f" (e.g. {refused})" if refused else ""
-        return (f"it holds Python objects{what}, not only tensors and plain values: m4depthu never unpickles "
-                "objects (opening the file could run code) and its own checkpoints hold none, so this file "
-                "was written by other code or modified")
+        return (
+            f"it holds Python objects{what}, not only tensors and plain values: m4depthu never unpickles "
+            "objects (opening the file could run code) and its own checkpoints hold none, so this file "
+            "was written by other code or modified"
+        )
     if isinstance(error, EOFError) or not message:
         return f"it ends before its content does ({size} bytes: cut short?)" if size else type(error).__name__
     # The first sentence of torch's reason, never its advice to load with weights_only=False.
@@ -122,8 +124,10 @@ def check_finite(checkpoint: dict[str, Any], path: str | Path, sections: tuple[s
         CheckpointError: naming the file and the first non-finite tensor.
     """
     if (name := first_non_finite(checkpoint, sections)) is not None:
-        raise CheckpointError(f"checkpoint {path} holds non-finite values (NaN or inf) in {name}: "
-                              "its weights cannot give a depth; use an earlier checkpoint of the run")
+        raise CheckpointError(
+            f"checkpoint {path} holds non-finite values (NaN or inf) in {name}: "
+            "its weights cannot give a depth; use an earlier checkpoint of the run"
+        )
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
@@ -143,9 +147,12 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
 
 
 def network_config_from_checkpoint(checkpoint: dict[str, Any]) -> M4DepthUConfig:
+    """The ``M4DepthUConfig`` stored in a loaded checkpoint; ``CheckpointError`` on a wrong format or unknown keys."""
     meta = checkpoint["m4depthu"]
     if meta.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"unsupported checkpoint format_version {meta.get('format_version')!r} (expected {FORMAT_VERSION})")
+        raise CheckpointError(
+            f"unsupported checkpoint format_version {meta.get('format_version')!r} (expected {FORMAT_VERSION})"
+        )
     stored = meta.get("network_config")
     if not isinstance(stored, dict):
         raise CheckpointError("the checkpoint's m4depthu entry has no network_config table")
@@ -176,13 +183,20 @@ def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> 
         raise CheckpointError(f"{path}: its network_config does not build a network: {error}") from error
     state = {k[len(STATE_PREFIX) :]: v for k, v in checkpoint["state_dict"].items() if k.startswith(STATE_PREFIX)}
     expected = net.state_dict()
-    wrong = [f"{k} {tuple(v.shape)} (network: {tuple(expected[k].shape)})" for k, v in state.items()
-             if k in expected and tuple(v.shape) != tuple(expected[k].shape)]
+    wrong = [
+        f"{k} {tuple(v.shape)} (network: {tuple(expected[k].shape)})"
+        for k, v in state.items()
+        if k in expected and tuple(v.shape) != tuple(expected[k].shape)
+    ]
     if wrong:
-        raise CheckpointError(f"{path}: {len(wrong)} weights have the wrong shape for the stored configuration, e.g. {wrong[:3]}")
+        raise CheckpointError(
+            f"{path}: {len(wrong)} weights have the wrong shape for the stored configuration, e.g. {wrong[:3]}"
+        )
     missing, unexpected = net.load_state_dict(state, strict=False)
     if missing or unexpected:
-        raise CheckpointError(f"{path}: weights do not fit the stored configuration (missing {missing[:3]}, unexpected {unexpected[:3]})")
+        raise CheckpointError(
+            f"{path}: weights do not fit the stored configuration (missing {missing[:3]}, unexpected {unexpected[:3]})"
+        )
     stored = checkpoint["m4depthu"].get("uncertainty_calibration")
     if stored is not None:
         try:
@@ -206,7 +220,9 @@ def write_calibrated_checkpoint(source: str | Path, target: str | Path, calibrat
     checkpoint = read_checkpoint(source)
     config = network_config_from_checkpoint(checkpoint)
     if calibration.mode != config.uncertainty_mode:
-        raise CheckpointError(f"{source}: a {calibration.mode.value!r} calibration does not fit its {config.uncertainty_mode!r} network")
+        raise CheckpointError(
+            f"{source}: a {calibration.mode.value!r} calibration does not fit its {config.uncertainty_mode!r} network"
+        )
     checkpoint["m4depthu"] = {**checkpoint["m4depthu"], "uncertainty_calibration": calibration.to_dict()}
     result_files.save_torch(checkpoint, target)
     return target

@@ -15,12 +15,12 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from m4depthu.model.fast_paths import FAST_PATHS
 from m4depthu.geometry.parallax import VirtualCamera
 from m4depthu.geometry.warp import bilinear_sample
+from m4depthu.model.fast_paths import FAST_PATHS
 
 #: Use the hand-written backwards of the SNCV and of the PSCV correlation when a gradient is
-#: recorded (benchmarks A/B them; bench/fidelity_vs_reference.py switches them off to emulate
+#: recorded (benchmarks A/B them; bench/studies/fidelity_vs_reference.py switches them off to emulate
 #: the reference's float16 products).
 
 
@@ -91,9 +91,16 @@ def parallax_sweeping_cost_volume(
     cols = camera.i_v + candidates * (camera.delta_x / camera.s) + cx - 0.5
     rows = camera.j_v + candidates * (camera.delta_y / camera.s) + cy - 0.5
     # One sampling call for all candidates: stack them along the output height.
-    sampled = bilinear_sample(previous, rows.reshape(batch, n_candidates * height, width), cols.reshape(batch, n_candidates * height, width))
+    sampled = bilinear_sample(
+        previous, rows.reshape(batch, n_candidates * height, width), cols.reshape(batch, n_candidates * height, width)
+    )
     sampled = sampled.reshape(batch, channels, n_candidates, height, width)
-    if FAST_PATHS.pscv_custom_backward and torch.is_grad_enabled() and (current.requires_grad or sampled.requires_grad) and not torch.jit.is_tracing():
+    if (
+        FAST_PATHS.pscv_custom_backward
+        and torch.is_grad_enabled()
+        and (current.requires_grad or sampled.requires_grad)
+        and not torch.jit.is_tracing()
+    ):
         cost = _GroupCorrelation.apply(current, sampled, groups)
     else:
         cost = _group_mean_products(current.unsqueeze(2), sampled, groups)  # (B, G, M, H, W)
@@ -193,7 +200,12 @@ def spatial_neighbourhood_cost_volume(features: torch.Tensor, groups: int, searc
         return stacked_sncv(features, groups, search_range)
     batch, _, height, width = features.shape
     size = 2 * search_range + 1
-    if FAST_PATHS.sncv_custom_backward and torch.is_grad_enabled() and features.requires_grad and not torch.jit.is_tracing():
+    if (
+        FAST_PATHS.sncv_custom_backward
+        and torch.is_grad_enabled()
+        and features.requires_grad
+        and not torch.jit.is_tracing()
+    ):
         cost_volume = _SNCVFunction.apply(features, groups, search_range)
     else:
         cost_volume = F.leaky_relu(_sncv_pre_activation(features, groups, search_range), 0.1)
@@ -207,6 +219,8 @@ def stacked_sncv(features: torch.Tensor, groups: int, search_range: int = 3) -> 
     batch, channels, height, width = features.shape
     size = 2 * search_range + 1
     padded = F.pad(features, (search_range,) * 4)
-    shifted = torch.stack([padded[:, :, dy : dy + height, dx : dx + width] for dy in range(size) for dx in range(size)], dim=1)
+    shifted = torch.stack(
+        [padded[:, :, dy : dy + height, dx : dx + width] for dy in range(size) for dx in range(size)], dim=1
+    )
     product = (shifted * features.unsqueeze(1)).reshape(batch, size * size, groups, channels // groups, height, width)
     return F.leaky_relu(product.mean(dim=3).reshape(batch, size * size * groups, height, width), 0.1)

@@ -31,8 +31,9 @@ def domain_invariant_normalize(x: torch.Tensor, eps: float = 1e-12) -> torch.Ten
 
 class _DomainInvariantNormalize(torch.autograd.Function):
     """``domain_invariant_normalize`` with a hand-written backward. At level 1 it runs on
-    full-resolution maps, where autograd's chain of a dozen elementwise gradients was about half
-    of the encoder's training time (docs/performance.md). With y = (x - mean) * inv,
+    full-resolution maps, where autograd's chain of a dozen elementwise gradients were a large
+    share of the encoder's training time (docs/performance.md, "Fast paths in the code").
+    With y = (x - mean) * inv,
     inv = 1 / (var + eps), r = 1 / sqrt(max(sum_c y^2, eps)) and z = y r:
     g_y = r g_z - y r^3 sum_c(g_z y)  (second term only where sum_c y^2 > eps),
     g_d = inv g_y - (2 / N) y sum_pixels(g_y y),  g_x = g_d - mean_pixels(g_d)."""
@@ -53,7 +54,11 @@ class _DomainInvariantNormalize(torch.autograd.Function):
         y, inv, r, unclamped = ctx.saved_tensors
         pixels = y.shape[2] * y.shape[3]
         # elementwise ops on mixed layouts (channels-last y, NCHW gradient) take a slow strided path
-        layout = torch.channels_last if y.is_contiguous(memory_format=torch.channels_last) and not y.is_contiguous() else torch.contiguous_format
+        layout = (
+            torch.channels_last
+            if y.is_contiguous(memory_format=torch.channels_last) and not y.is_contiguous()
+            else torch.contiguous_format
+        )
         grad_z = grad_z.contiguous(memory_format=layout)
         along_y = (grad_z * y).sum(dim=1, keepdim=True)
         grad_y = grad_z * r - y * (r * r * r * along_y * unclamped)

@@ -8,16 +8,17 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from m4depthu.model.fast_paths import FAST_PATHS
 from m4depthu.geometry.padding import pad_tf_same
 from m4depthu.model.dinl import DomainInvariantNorm
+from m4depthu.model.fast_paths import FAST_PATHS
 from m4depthu.model.fused_conv import conv_leaky_relu
 from m4depthu.model.init import he_normal_truncated_
 
 DEFAULT_ENCODER_CHANNELS = (16, 32, 64, 96, 128, 192)
 # When training on CPU, run the encoder in channels-last (NHWC) layout: oneDNN's backward of its
-# few-channel convolutions is 2-3x faster there (docs/performance.md); inference is as fast in
-# either layout. The features are handed on in NCHW; the values are equal up to float rounding.
+# few-channel convolutions is faster there (docs/performance.md, "Fast paths in the code");
+# inference is as fast in either layout. The features are handed on in NCHW; the values are equal
+# up to float rounding.
 
 
 class FeaturePyramidEncoder(nn.Module):

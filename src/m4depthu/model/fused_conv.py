@@ -1,8 +1,8 @@
 """Convolution followed by LeakyReLU, fused into one oneDNN call on CPU at inference.
 
 A separate LeakyReLU reads and writes every activation once more: at level 1 (128 x 192 x 192
-floats per layer) that pass costs as much as a fifth of the convolution itself on this CPU
-(docs/performance.md). oneDNN applies the activation as a post-op while the output is still in
+floats per layer) that pass is a sizeable share of the convolution's own cost (docs/performance.md,
+"Fast paths in the code"). oneDNN applies the activation as a post-op while the output is still in
 registers, with the same float32 arithmetic, so the fused and the unfused results are equal.
 
 The fused kernel (``torch.ops.mkldnn._convolution_pointwise``, the one Inductor's CPU backend
@@ -86,7 +86,15 @@ def float_conv_leaky_relu(conv: nn.Conv2d, x: torch.Tensor, negative_slope: floa
     """:func:`conv_leaky_relu` of a float convolution: fused on CPU at inference (:func:`can_fuse`)."""
     if can_fuse(conv, x):
         return torch.ops.mkldnn._convolution_pointwise(
-            x, conv.weight, conv.bias, list(conv.padding), list(conv.stride), list(conv.dilation), conv.groups,
-            "leaky_relu", [negative_slope], "",
+            x,
+            conv.weight,
+            conv.bias,
+            list(conv.padding),
+            list(conv.stride),
+            list(conv.dilation),
+            conv.groups,
+            "leaky_relu",
+            [negative_slope],
+            "",
         )
     return F.leaky_relu(conv(x), negative_slope)

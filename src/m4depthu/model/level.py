@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-
 import torch
 from torch import nn
 
-from m4depthu.model.fast_paths import FAST_PATHS
-from m4depthu.uncertainty_mode import UncertaintyMode
 from m4depthu.geometry.parallax import (
     parallax_to_depth,
     previous_depth_to_parallax,
@@ -16,7 +13,10 @@ from m4depthu.geometry.parallax import (
 from m4depthu.geometry.resize import upsample_legacy_bilinear
 from m4depthu.geometry.warp import reproject
 from m4depthu.model.cost_volumes import parallax_sweeping_cost_volume, spatial_neighbourhood_cost_volume
+from m4depthu.model.fast_paths import FAST_PATHS
 from m4depthu.model.refiner import PARALLAX_HEAD_OUTPUTS, ParallaxRefiner
+from m4depthu.uncertainty_mode import UncertaintyMode
+from m4depthu.uncertainty_representation import UncertaintyRepresentation
 
 MEMORY_CHANNELS = PARALLAX_HEAD_OUTPUTS - 1
 PSCV_RANGE = 4
@@ -76,6 +76,12 @@ class DecoderLevel(nn.Module):
         self.refiner = ParallaxRefiner(self.input_channels, uncertainty_head_layers)
 
     @property
+    def representation(self) -> UncertaintyRepresentation:
+        """What differs between the uncertainty modes (the decoder's uncertainty outputs, the
+        temporal prior's scaling): m4depthu.uncertainty_representation."""
+        return self.mode.representation
+
+    @property
     def input_channels(self) -> int:
         k = self.groups
         channels = (2 * PSCV_RANGE + 1) * k + 2
@@ -96,16 +102,13 @@ class DecoderLevel(nn.Module):
             }
         # One resize for the four maps (the resize is per channel, so the values are those of four).
         stacked = torch.cat([coarser["para"], coarser["uncertainty_para"], coarser["depth"], coarser["other"]], dim=1)
-        para, uncertainty_para, depth, other = upsample_legacy_bilinear(stacked, (height, width)).split([1, 1, 1, MEMORY_CHANNELS], dim=1)
+        para, uncertainty_para, depth, other = upsample_legacy_bilinear(stacked, (height, width)).split(
+            [1, 1, 1, MEMORY_CHANNELS], dim=1
+        )
         return {"para": para * 2.0, "uncertainty_para": uncertainty_para * 2.0, "depth": depth, "other": other}
 
     def _outputs(self, para, uncertainty_para, other, camera, motion) -> dict[str, torch.Tensor]:
-        if self.mode == UncertaintyMode.RELATIVE:
-            rel_uncertainty_para = uncertainty_para / para.detach()
-            conversion_input = rel_uncertainty_para
-        else:
-            rel_uncertainty_para = uncertainty_para * para.detach()
-            conversion_input = uncertainty_para
+        rel_uncertainty_para, conversion_input = self.representation.decoder_uncertainties(para, uncertainty_para)
         estimate = parallax_to_depth(para, conversion_input, *motion, mode=self.mode, camera=camera)
         return {
             "other": other,
@@ -154,7 +157,9 @@ class DecoderLevel(nn.Module):
 
         scale = self.log_scale
         inputs = [
-            parallax_sweeping_cost_volume(features, previous_features, priors["para"], camera, principal, self.groups, PSCV_RANGE),
+            parallax_sweeping_cost_volume(
+                features, previous_features, priors["para"], camera, principal, self.groups, PSCV_RANGE
+            ),
             torch.log(priors["para"] * scale),
             torch.log(priors["uncertainty_para"] * scale),
         ]
@@ -163,12 +168,13 @@ class DecoderLevel(nn.Module):
         if self.use_sncv:
             inputs.append(spatial_neighbourhood_cost_volume(features, self.groups, SNCV_RANGE))
         if self.use_time_recurrence:
-            prior = previous_depth_to_parallax(previous_depth, previous_uncertainty, translation, focal, principal, mode=self.mode)
+            prior = previous_depth_to_parallax(
+                previous_depth, previous_uncertainty, translation, focal, principal, mode=self.mode
+            )
             temporal = torch.cat([prior.parallax, prior.recurrent_uncertainty(self.mode)], dim=1)
             temporal = reproject(temporal, priors["depth"], *motion)
             inputs.append(torch.log(temporal[:, :1] * scale))
-            uncertainty_scale = 1.0 if self.mode == UncertaintyMode.RELATIVE else scale
-            inputs.append(torch.log(temporal[:, 1:] * uncertainty_scale))
+            inputs.append(torch.log(temporal[:, 1:] * self.representation.temporal_uncertainty_scale(scale)))
         refiner_input = torch.cat(inputs, dim=1)
         if FAST_PATHS.refiner_channels_last_on_cpu and refiner_input.device.type == "cpu":
             refiner_input = refiner_input.contiguous(memory_format=torch.channels_last)

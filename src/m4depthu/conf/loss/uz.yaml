@@ -1,6 +1,6 @@
 # M4Depth+U_z: the probabilistic baseline (Laplace likelihood on the linear depth).
 _target_: m4depthu.losses.ProbabilisticDepthLoss
-uncertainty_mode: probabilistic
+uncertainty_mode: probabilistic  # the mode ProbabilisticDepthLoss trains (it refuses another); the network is built in it
 beta: 0.05  # reference code default; the paper writes beta = 0.02
 uncertainty_weight: 1.0
 min_depth: 0.01

@@ -5,10 +5,12 @@ defaults:
   # model/scheduler=... replaces it.
 
 _target_: m4depthu.training.module.M4DepthULitModule
+# The network, built by the module in its loss's uncertainty mode: the loss alone chooses the mode
+# (loss=urho: relative, loss=uz: probabilistic), so there is no model.net.uncertainty_mode key.
 net:
   _target_: m4depthu.model.M4DepthU
+  _partial_: true
   levels: 6
-  uncertainty_mode: ${loss.uncertainty_mode}  # chosen by the loss group: relative (urho) / probabilistic (uz)
   uncertainty_head_layers: 0  # internal value; the reference CLI's default "1" means 0 here
   use_dinl: true
   use_sncv: true

@@ -1,4 +1,4 @@
-# The reference's optimiser: Keras Adam (epsilon outside the bias correction, spec training.md §1).
+# The reference's optimiser: Keras Adam (epsilon outside the bias correction; docs/training.md).
 # lr 1e-4 constant, betas 0.9 / 0.999, epsilon 1e-7; no schedule, decay or clipping.
 _target_: m4depthu.training.keras_adam.KerasAdam
 _partial_: true
