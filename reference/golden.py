@@ -13,6 +13,7 @@ GOLDEN_DIR = Path(__file__).parent / "golden"
 
 @lru_cache(maxsize=None)
 def golden(name: str) -> dict[str, np.ndarray]:
+    """The arrays of ``golden/<name>.npz`` by name (channels-last, as the TF reference wrote them), cached."""
     with np.load(GOLDEN_DIR / f"{name}.npz") as data:
         return {key: data[key] for key in data.files}
 
@@ -23,4 +24,5 @@ def nchw(array: np.ndarray) -> torch.Tensor:
 
 
 def to_nhwc(tensor: torch.Tensor) -> np.ndarray:
+    """(B, C, H, W) torch -> (B, H, W, C) numpy, to compare with a golden."""
     return tensor.detach().permute(0, 2, 3, 1).numpy()

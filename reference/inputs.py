@@ -29,6 +29,7 @@ def _conv_id(key: str) -> tuple[int, float]:
 
 
 def golden_weights() -> dict[str, np.ndarray]:
+    """The deterministic weights of the model goldens, by TF checkpoint key (:func:`reference_keys`), float32."""
     weights = {}
     for key, shape in reference_keys().items():
         if "/dn_layers/" in key:
@@ -49,7 +50,9 @@ def golden_weights() -> dict[str, np.ndarray]:
 
 def golden_inputs() -> dict[str, torch.Tensor]:
     """The 2 x 3-frame 128x128 sequence of the model goldens, in the project's batch layout."""
-    b, t, y, x, ch = np.meshgrid(np.arange(2), np.arange(3), np.arange(128), np.arange(128), np.arange(3), indexing="ij")
+    b, t, y, x, ch = np.meshgrid(
+        np.arange(2), np.arange(3), np.arange(128), np.arange(128), np.arange(3), indexing="ij"
+    )
     img = 0.5 + 0.35 * np.sin(0.11 * x * (1 + 0.2 * ch) + 0.07 * y + 0.9 * t + 0.5 * b) * np.cos(0.05 * y - 0.3 * ch)
     b, t, y, x = b[..., 0], t[..., 0], y[..., 0], x[..., 0]
     depth = 4 + 30 * (1 + np.sin(0.043 * x + 0.031 * y + 0.2 * t + b))

@@ -18,8 +18,13 @@ from tests.helpers import compose_train
 
 #: A tiny run: 12 steps in epochs of 5 batches, validated every 2 steps on 12 frames, 1 thread.
 TINY_RUN = [
-    "trainer.max_steps=12", "trainer.val_check_interval=2", "trainer.limit_train_batches=5",
-    "trainer.limit_val_batches=12", "trainer.limit_test_batches=12", "test_baselines=false", "cpu_threads=1",
+    "trainer.max_steps=12",
+    "trainer.val_check_interval=2",
+    "trainer.limit_train_batches=5",
+    "trainer.limit_val_batches=12",
+    "trainer.limit_test_batches=12",
+    "test_baselines=false",
+    "cpu_threads=1",
     "data.batch_size=1",
 ]
 
@@ -92,8 +97,12 @@ def kill_at(step: int, where: str = "train") -> dict:
 def training_state(last: Path) -> dict:
     """Weights, optimizer state and loop counters of a ``last.ckpt``."""
     checkpoint = torch.load(last, map_location="cpu", weights_only=True)
-    return {"state_dict": checkpoint["state_dict"], "optimizer_states": checkpoint["optimizer_states"],
-            "global_step": checkpoint["global_step"], "epoch": checkpoint["epoch"]}
+    return {
+        "state_dict": checkpoint["state_dict"],
+        "optimizer_states": checkpoint["optimizer_states"],
+        "global_step": checkpoint["global_step"],
+        "epoch": checkpoint["epoch"],
+    }
 
 
 def assert_same(a, b, name: str = "") -> None:

@@ -45,8 +45,10 @@ BAD_PARAMETER_RUNS: dict[str, list[str]] = {
 def rgb_image(seed: int, t: int) -> np.ndarray:
     """A smooth moving uint8 RGB pattern (HEIGHT, WIDTH, 3)."""
     y, x = np.mgrid[:HEIGHT, :WIDTH].astype(np.float64)
-    channels = [127 + 110 * np.sin(0.17 * (x + 2.5 * t + seed) * (1 + 0.2 * c) + 0.08 * y) * np.cos(0.06 * y - 0.5 * c + seed)
-                for c in range(3)]
+    channels = [
+        127 + 110 * np.sin(0.17 * (x + 2.5 * t + seed) * (1 + 0.2 * c) + 0.08 * y) * np.cos(0.06 * y - 0.5 * c + seed)
+        for c in range(3)
+    ]
     return np.round(np.stack(channels, -1)).astype(np.uint8)
 
 
@@ -97,9 +99,10 @@ class ImageSpec:
 class Scenario:
     """Actions: ("camera_info", width, height) | ("pose", stamp_ns, position, quaternion_xyzw) (a
     geometry_msgs/PoseStamped on ``pose``) | ("odom", stamp_ns, position, quaternion_xyzw) (a
-    nav_msgs/Odometry on ``odom``, in its pose.pose) | ("image", ImageSpec) | ("wait_output", stamp_ns) (until the node published the 4 maps of that
-    stamp) | ("sleep", seconds) | ("burst", seconds after each image; sleeps are skipped from there
-    on) | ("wait_all",) (until the node published nothing for 1 s)."""
+    nav_msgs/Odometry on ``odom``, in its pose.pose) | ("image", ImageSpec) | ("wait_output", stamp_ns)
+    (until the node published the 4 maps of that stamp) | ("sleep", seconds) | ("burst", seconds after
+    each image; sleeps are skipped from there on) | ("wait_all",) (until the node published nothing for
+    1 s)."""
 
     name: str
     actions: list[tuple] = field(default_factory=list)
@@ -112,9 +115,19 @@ def _stamp(base_s: int, index: int, offset_ns: int = 0) -> int:
     return base_s * 1_000_000_000 + index * FRAME_PERIOD_NS + offset_ns
 
 
-def _frame(scenario: Scenario, seed: int, base_s: int, index: int, encoding: str = "rgb8", padding: int = 0,
-           published: bool = True, pose: bool = True, rgb: np.ndarray | None = None, offset_ns: int = 0,
-           pose_seconds: float | None = None) -> ImageSpec:
+def _frame(
+    scenario: Scenario,
+    seed: int,
+    base_s: int,
+    index: int,
+    encoding: str = "rgb8",
+    padding: int = 0,
+    published: bool = True,
+    pose: bool = True,
+    rgb: np.ndarray | None = None,
+    offset_ns: int = 0,
+    pose_seconds: float | None = None,
+) -> ImageSpec:
     """Append an image (and, with ``pose``, its pose at its stamp, or at ``pose_seconds``, before it)."""
     stamp = _stamp(base_s, index, offset_ns)
     rgb = rgb_image(seed, index) if rgb is None else rgb
@@ -144,7 +157,9 @@ def scenarios() -> list[Scenario]:
 
     exact = Scenario("exact")  # poses at the images' stamps; every encoding; a padded row step
     exact.actions.append(("camera_info", WIDTH, HEIGHT))
-    for i, (encoding, padding) in enumerate([("rgb8", 0), ("bgr8", 0), ("rgba8", 0), ("bgra8", 0), ("mono8", 0), ("rgb8", 8)]):
+    for i, (encoding, padding) in enumerate(
+        [("rgb8", 0), ("bgr8", 0), ("rgba8", 0), ("bgra8", 0), ("mono8", 0), ("rgb8", 8)]
+    ):
         _frame(exact, 1, 900, i, encoding, padding, published=i > 0)
     out.append(exact)
 
@@ -279,24 +294,49 @@ def main(checkpoint: str, out_path: str) -> int:
     def on_output(topic):
         def callback(message):
             with lock:
-                received.append({
-                    "topic": topic, "stamp_ns": message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec,
-                    "frame_id": message.header.frame_id, "encoding": message.encoding, "height": message.height,
-                    "width": message.width, "step": message.step, "is_bigendian": message.is_bigendian,
-                    "data": bytes(message.data), "time": time.time(), "session": session[0]})
+                received.append(
+                    {
+                        "topic": topic,
+                        "stamp_ns": message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec,
+                        "frame_id": message.header.frame_id,
+                        "encoding": message.encoding,
+                        "height": message.height,
+                        "width": message.width,
+                        "step": message.step,
+                        "is_bigendian": message.is_bigendian,
+                        "data": bytes(message.data),
+                        "time": time.time(),
+                        "session": session[0],
+                    }
+                )
+
         return callback
 
     def on_diagnostics(message):
         values = {kv.key: kv.value for status in message.status for kv in status.values}
-        levels = [int.from_bytes(status.level, "little") if isinstance(status.level, bytes) else int(status.level)
-                  for status in message.status]
+        levels = [
+            int.from_bytes(status.level, "little") if isinstance(status.level, bytes) else int(status.level)
+            for status in message.status
+        ]
         stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
         with lock:
-            diagnostics.append((stamp, {**values, "_level": max(levels), "_message": message.status[0].message,
-                                        "_name": message.status[0].name}, session[0]))
+            diagnostics.append(
+                (
+                    stamp,
+                    {
+                        **values,
+                        "_level": max(levels),
+                        "_message": message.status[0].message,
+                        "_name": message.status[0].name,
+                    },
+                    session[0],
+                )
+            )
 
-    outputs = [driver.create_subscription(Image, topic, on_output(topic), reliable)
-               for topic in ("depth", "depth_uncertainty", "depth_lower", "depth_upper")]
+    outputs = [
+        driver.create_subscription(Image, topic, on_output(topic), reliable)
+        for topic in ("depth", "depth_uncertainty", "depth_lower", "depth_upper")
+    ]
     subscriptions = outputs + [driver.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 50)]
     executor = SingleThreadedExecutor()
     executor.add_node(driver)
@@ -307,8 +347,9 @@ def main(checkpoint: str, out_path: str) -> int:
         """Until the node subscribed to every one of ``publishers`` and publishes every output."""
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and process.poll() is None:
-            matched = (all(p.get_subscription_count() > 0 for p in publishers)
-                       and all(s.get_publisher_count() > 0 for s in subscriptions))
+            matched = all(p.get_subscription_count() > 0 for p in publishers) and all(
+                s.get_publisher_count() > 0 for s in subscriptions
+            )
             if matched:
                 break
             time.sleep(0.05)
@@ -318,6 +359,7 @@ def main(checkpoint: str, out_path: str) -> int:
 
     def header(stamp_ns, frame_id):
         from std_msgs.msg import Header
+
         h = Header(frame_id=frame_id)
         h.stamp.sec, h.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         return h
@@ -357,8 +399,13 @@ def main(checkpoint: str, out_path: str) -> int:
                 time.sleep(0.005 if burst is None else 0.0)  # the pose first, then its image
             elif kind == "image":
                 spec = action[1]
-                message = Image(header=header(spec.stamp_ns, spec.frame_id), height=HEIGHT, width=WIDTH,
-                                encoding=spec.encoding, step=spec.step)
+                message = Image(
+                    header=header(spec.stamp_ns, spec.frame_id),
+                    height=HEIGHT,
+                    width=WIDTH,
+                    encoding=spec.encoding,
+                    step=spec.step,
+                )
                 message.data = spec.data
                 image_pub.publish(message)
                 if burst is not None:
@@ -401,8 +448,11 @@ def main(checkpoint: str, out_path: str) -> int:
         # The second session: the first node left the graph, then one with pose_type:=odom joins it.
         odom_started = time.monotonic()
         deadline = time.monotonic() + 10
-        while (image_pub.get_subscription_count() or any(s.get_publisher_count() for s in outputs)
-               or pose_pub.get_subscription_count()):
+        while (
+            image_pub.get_subscription_count()
+            or any(s.get_publisher_count() for s in outputs)
+            or pose_pub.get_subscription_count()
+        ):
             if time.monotonic() > deadline:
                 raise RuntimeError("the first node's subscriptions and publishers stay in the graph after it exited")
             time.sleep(0.02)
@@ -411,7 +461,10 @@ def main(checkpoint: str, out_path: str) -> int:
         odom_process = start_node("odom", ODOM_NODE_PARAMETERS)
         join(odom_process, (image_pub, info_pub, odom_pub))
         odom_session["startup_s"] = time.monotonic() - odom_started
-        odom_session["subscribers"] = {"pose": pose_pub.get_subscription_count(), "odom": odom_pub.get_subscription_count()}
+        odom_session["subscribers"] = {
+            "pose": pose_pub.get_subscription_count(),
+            "odom": odom_pub.get_subscription_count(),
+        }
         odom_session["scenario"] = play(odom_scenario())  # as result["scenarios"][name]
         odom_session["returncode"], odom_session["node_log"] = stop_node("odom")
     except Exception as error:  # noqa: BLE001 - reported to the test

@@ -12,6 +12,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import get_class, get_method, instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
+
 from tests.helpers import CONF, compose_config
 
 GROUPS = ("model/optimizer", "model/scheduler", "loss", "logger", "trainer")
@@ -97,8 +98,13 @@ def check_trainer(cfg: DictConfig, name: str) -> None:
         assert isinstance(trainer.strategy, DDPStrategy) and trainer.num_devices == expected.devices, name
 
 
-CHECKS = {"model/optimizer": check_optimizer, "model/scheduler": check_scheduler, "loss": check_loss,
-          "logger": check_logger, "trainer": check_trainer}
+CHECKS = {
+    "model/optimizer": check_optimizer,
+    "model/scheduler": check_scheduler,
+    "loss": check_loss,
+    "logger": check_logger,
+    "trainer": check_trainer,
+}
 
 
 @pytest.mark.slow
@@ -114,7 +120,9 @@ def test_every_group_option_is_what_gets_instantiated(context, tmp_path, monkeyp
                 CHECKS[group](cfg, option)
 
 
-@pytest.mark.parametrize("context", [(), ("experiment=cpu_urho",), ("data=midair",)], ids=["default", "cpu_urho", "midair"])
+@pytest.mark.parametrize(
+    "context", [(), ("experiment=cpu_urho",), ("data=midair",)], ids=["default", "cpu_urho", "midair"]
+)
 def test_the_command_line_scheduler_wins_over_the_training_sets_schedule(context):
     """data=synthetic's schedule chooses warmup_cosine and data=midair's constant; the command line
     replaces either, with none of the other option's keys left behind."""

@@ -42,18 +42,21 @@ def test_key_value_and_argparse_forms_parse_alike():
     assert _parser().parse_args(["src_path=runs/beta=0.02", "out=-x.ckpt"]).target == "-x.ckpt"
 
 
-@pytest.mark.parametrize("argv, needles", [
-    (["in", "out", "sise=3"], ["unknown key 'sise' in 'sise=3'", "src_path, out, size, mode", "./sise=3"]),
-    (["in", "out", "size="], ["malformed argument 'size=': no value after '='"]),
-    (["in", "out", "=3"], ["malformed argument '=3'"]),
-    (["in", "out", "size=big"], ["size=big: not a valid int"]),
-    (["in", "out", "mode=c"], ["mode=c: expected one of a, b"]),
-    (["in", "out=x"], ["either all as tokens or all as key=value", "src_path=... out=..."]),
-    (["src_path=in"], ["missing required argument out=... (or <target> as positional argument 2)"]),
-    (["in"], ["missing required argument out=..."]),
-    (["in", "out", "size=1", "size=2"], ["size given twice"]),
-    (["in", "out", "extra"], ["unrecognized arguments: extra"]),
-])
+@pytest.mark.parametrize(
+    "argv, needles",
+    [
+        (["in", "out", "sise=3"], ["unknown key 'sise' in 'sise=3'", "src_path, out, size, mode", "./sise=3"]),
+        (["in", "out", "size="], ["malformed argument 'size=': no value after '='"]),
+        (["in", "out", "=3"], ["malformed argument '=3'"]),
+        (["in", "out", "size=big"], ["size=big: not a valid int"]),
+        (["in", "out", "mode=c"], ["mode=c: expected one of a, b"]),
+        (["in", "out=x"], ["either all as tokens or all as key=value", "src_path=... out=..."]),
+        (["src_path=in"], ["missing required argument out=... (or <target> as positional argument 2)"]),
+        (["in"], ["missing required argument out=..."]),
+        (["in", "out", "size=1", "size=2"], ["size given twice"]),
+        (["in", "out", "extra"], ["unrecognized arguments: extra"]),
+    ],
+)
 def test_bad_tokens_are_one_line_naming_the_token_with_exit_status_2(argv, needles, capsys):
     with pytest.raises(SystemExit) as excinfo:
         _parser().parse_args(argv)
@@ -68,7 +71,9 @@ def test_a_parser_without_positionals_refuses_a_bare_token(capsys):
     assert parser.parse_args(["ckpt_path=a=b.ckpt"]).ckpt == "a=b.ckpt"
     with pytest.raises(SystemExit) as excinfo:
         parser.parse_args(["best.ckpt"])
-    assert "malformed argument 'best.ckpt': expected key=value with a key among ckpt_path" in _one_error_line(capsys, excinfo)
+    assert "malformed argument 'best.ckpt': expected key=value with a key among ckpt_path" in _one_error_line(
+        capsys, excinfo
+    )
     with pytest.raises(SystemExit) as excinfo:
         parser.parse_args([])
     assert "missing required argument ckpt_path=... (or --ckpt ...)" in _one_error_line(capsys, excinfo)
@@ -82,17 +87,48 @@ def export_calls(monkeypatch):
     monkeypatch.setattr(onnx_export, "require_extra", lambda module, extra, purpose: None)
     net = SimpleNamespace(config=SimpleNamespace(levels=4), uncertainty_mode="relative")  # what main prints
     monkeypatch.setattr(onnx_export, "load_network", lambda path: calls.append(("load", path)) or net)
-    monkeypatch.setattr(onnx_export, "export_onnx", lambda net, out, h, w, opset: calls.append(("export", out, h, w, opset)) or Path(out))
-    monkeypatch.setattr(onnx_export, "compare_with_pytorch", lambda net, path, frames: calls.append(("check", frames)) or {})
+    monkeypatch.setattr(
+        onnx_export,
+        "export_onnx",
+        lambda net, out, h, w, opset: calls.append(("export", out, h, w, opset)) or Path(out),
+    )
+    monkeypatch.setattr(
+        onnx_export, "compare_with_pytorch", lambda net, path, frames: calls.append(("check", frames)) or {}
+    )
     return calls
 
 
 def test_export_onnx_takes_both_styles(export_calls):
-    assert onnx_export.main(["ckpt_path=best.ckpt", "out=m4depthu.onnx", "height=128", "width=256", "check=5", "opset=18"]) == 0
+    assert (
+        onnx_export.main(["ckpt_path=best.ckpt", "out=m4depthu.onnx", "height=128", "width=256", "check=5", "opset=18"])
+        == 0
+    )
     keyed = list(export_calls)
     export_calls.clear()
-    assert onnx_export.main(["--ckpt", "best.ckpt", "--out", "m4depthu.onnx", "--height", "128", "--width", "256", "--check", "5", "--opset", "18"]) == 0
-    assert keyed == export_calls == [("load", Path("best.ckpt")), ("export", Path("m4depthu.onnx"), 128, 256, 18), ("check", 5)]
+    assert (
+        onnx_export.main(
+            [
+                "--ckpt",
+                "best.ckpt",
+                "--out",
+                "m4depthu.onnx",
+                "--height",
+                "128",
+                "--width",
+                "256",
+                "--check",
+                "5",
+                "--opset",
+                "18",
+            ]
+        )
+        == 0
+    )
+    assert (
+        keyed
+        == export_calls
+        == [("load", Path("best.ckpt")), ("export", Path("m4depthu.onnx"), 128, 256, 18), ("check", 5)]
+    )
 
 
 def test_export_onnx_refuses_an_unknown_key_in_one_line(export_calls, capsys):
@@ -111,7 +147,7 @@ def test_export_onnx_without_the_onnx_extra_says_which_extra_to_install(module, 
     out = tmp_path / "m.onnx"
     assert onnx_export.main([f"ckpt_path={tmp_path / 'none.ckpt'}", f"out={out}", *argv]) == 2
     (line,) = capsys.readouterr().err.splitlines()
-    assert line.startswith(f"m4depthu-export-onnx: error: ") and f"needs the {module} package" in line
+    assert line.startswith("m4depthu-export-onnx: error: ") and f"needs the {module} package" in line
     assert 'pip install "m4depthu[onnx]"' in line and 'pip install -e ".[onnx]"' in line
     assert not out.exists()
 
@@ -120,18 +156,32 @@ def test_export_onnx_without_the_onnx_extra_says_which_extra_to_install(module, 
 def convert_calls(monkeypatch):
     """convert_tf_checkpoint.main with TensorFlow's reader, the network and the saving recorded."""
     calls = []
-    monkeypatch.setattr(convert_tf_checkpoint, "read_tensorflow_variables", lambda path: calls.append(("read", path)) or {})
+    monkeypatch.setattr(
+        convert_tf_checkpoint, "read_tensorflow_variables", lambda path: calls.append(("read", path)) or {}
+    )
     monkeypatch.setattr(convert_tf_checkpoint, "M4DepthU", lambda **kwargs: calls.append(("network", kwargs)) or "net")
     monkeypatch.setattr(convert_tf_checkpoint, "load_reference_weights", lambda net, variables: None)
-    monkeypatch.setattr(convert_tf_checkpoint, "save_network", lambda net, out, extra: calls.append(("save", out, extra["converted_from"])))
+    monkeypatch.setattr(
+        convert_tf_checkpoint,
+        "save_network",
+        lambda net, out, extra: calls.append(("save", out, extra["converted_from"])),
+    )
     return calls
 
 
 def test_convert_tf_takes_both_styles(convert_calls):
-    assert convert_tf_checkpoint.main(["out=converted.ckpt", "tf_ckpt_path=tf_dir", "uncertainty_mode=probabilistic", "levels=5"]) == 0
+    assert (
+        convert_tf_checkpoint.main(
+            ["out=converted.ckpt", "tf_ckpt_path=tf_dir", "uncertainty_mode=probabilistic", "levels=5"]
+        )
+        == 0
+    )
     keyed = list(convert_calls)
     convert_calls.clear()
-    assert convert_tf_checkpoint.main(["tf_dir", "converted.ckpt", "--uncertainty-mode", "probabilistic", "--levels", "5"]) == 0
+    assert (
+        convert_tf_checkpoint.main(["tf_dir", "converted.ckpt", "--uncertainty-mode", "probabilistic", "--levels", "5"])
+        == 0
+    )
     network = {"levels": 5, "uncertainty_mode": "probabilistic", "uncertainty_head_layers": 0}
     assert keyed == convert_calls == [("read", "tf_dir"), ("network", network), ("save", "converted.ckpt", "tf_dir")]
 
@@ -141,7 +191,9 @@ def test_convert_tf_without_tensorflow_says_which_extra_to_install(monkeypatch, 
     out = tmp_path / "converted.ckpt"
     assert convert_tf_checkpoint.main([f"tf_ckpt_path={tmp_path}", f"out={out}"]) == 2
     (line,) = capsys.readouterr().err.splitlines()
-    assert line.startswith("m4depthu-convert-tf: error: converting a TensorFlow checkpoint needs the tensorflow package")
+    assert line.startswith(
+        "m4depthu-convert-tf: error: converting a TensorFlow checkpoint needs the tensorflow package"
+    )
     assert 'pip install "m4depthu[tensorflow]"' in line and 'pip install -e ".[tensorflow]"' in line
     assert not out.exists()
 

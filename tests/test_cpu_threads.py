@@ -45,9 +45,9 @@ def test_load_arriving_moves_to_one_thread_within_a_few_units_and_back_when_it_g
     used = run(governor, LOADED, 400, applied)
     first_one = used.index(1)
     assert first_one <= 3  # two slow units fill the median, then the probe starts
-    assert used[first_one:first_one + 10].count(1) >= 9
+    assert used[first_one : first_one + 10].count(1) >= 9
     # Under load: each periodic probe of 2 threads is abandoned after one unit.
-    slowdown = sum(LOADED[c] for c in used[first_one + 10:]) / (LOADED[1] * len(used[first_one + 10:]))
+    slowdown = sum(LOADED[c] for c in used[first_one + 10 :]) / (LOADED[1] * len(used[first_one + 10 :]))
     assert slowdown < 1.25
     assert max(LOADED[c] for c in used) / QUIET[2] <= 14.0
     back = run(governor, QUIET, 120, applied)
@@ -113,8 +113,8 @@ def test_noisy_units_do_not_turn_into_probes():
 
 
 def test_depth_stream_reports_continuation_frames_only():
-    from tests.helpers import tiny_net
     from m4depthu.model.stream import DepthStream
+    from tests.helpers import tiny_net
 
     class Recorder:
         def __init__(self):
@@ -125,9 +125,13 @@ def test_depth_stream_reports_continuation_frames_only():
 
     recorder = Recorder()
     stream = DepthStream(tiny_net(), recorder)
-    frame = {"image": torch.rand(1, 3, 64, 64), "rotation": torch.tensor([[1.0, 0.0, 0.0, 0.0]]),
-             "translation": torch.tensor([[0.0, 0.0, 0.5]]), "focal": torch.tensor([[32.0, 32.0]]),
-             "principal": torch.tensor([[32.0, 32.0]])}
+    frame = {
+        "image": torch.rand(1, 3, 64, 64),
+        "rotation": torch.tensor([[1.0, 0.0, 0.0, 0.0]]),
+        "translation": torch.tensor([[0.0, 0.0, 0.5]]),
+        "focal": torch.tensor([[32.0, 32.0]]),
+        "principal": torch.tensor([[32.0, 32.0]]),
+    }
     with torch.inference_mode():
         for t in range(5):
             stream.step({**frame, "new_traj": t in (0, 3)})

@@ -25,6 +25,7 @@ def _partial_write_then(error):
     def write(tmp):
         tmp.write_bytes(b"half")
         raise error
+
     return write
 
 
@@ -37,8 +38,13 @@ def test_enospc_while_writing_says_disk_full_and_keeps_the_previous_file(tmp_pat
     assert target.read_text() == "previous" and os.listdir(tmp_path) == ["metrics.json"]
 
 
-@pytest.mark.parametrize("message", ["[enforce fail at inline_container.cc:672] . unexpected pos 27489920 vs 27489808",
-                                     "16384 requested and 15328 written"])
+@pytest.mark.parametrize(
+    "message",
+    [
+        "[enforce fail at inline_container.cc:672] . unexpected pos 27489920 vs 27489808",
+        "16384 requested and 15328 written",
+    ],
+)
 def test_an_errnoless_partial_write_on_an_almost_full_disk_says_disk_full(tmp_path, monkeypatch, message):
     # torch.save's and numpy's partial writes carry no errno: the free space decides
     error = RuntimeError(message) if "pos" in message else OSError(message)
@@ -57,7 +63,9 @@ def test_a_checkpoint_save_on_a_full_disk_keeps_the_previous_checkpoint(tmp_path
     def failing_save(obj, target):
         with open(target, "wb") as handle:
             handle.write(b"PK")
-        raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 704 vs 598") from OSError(errno.ENOSPC, "No space")
+        raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 704 vs 598") from OSError(
+            errno.ENOSPC, "No space"
+        )
 
     monkeypatch.setattr(torch, "save", failing_save)
     with pytest.raises(DiskFullError, match=f"disk full at {path}"):
@@ -71,7 +79,8 @@ def test_a_full_disk_met_by_a_logger_is_one_line_and_exit_status_2(capsys):
         exit_if_disk_full("train.py", OSError(errno.ENOSPC, "No space left on device", "/runs/x/metrics.csv"))
     assert exit_.value.code == 2
     assert capsys.readouterr().err.splitlines() == [
-        "train.py: error: disk full at /runs/x/metrics.csv: no space left to write it; free some space and run again"]
+        "train.py: error: disk full at /runs/x/metrics.csv: no space left to write it; free some space and run again"
+    ]
     exit_if_disk_full("train.py", OSError(errno.EACCES, "Permission denied", "/x"))  # not a full disk: no exit
 
 
@@ -97,9 +106,14 @@ def test_a_real_full_tmpfs(tmp_path):
     folder = tmp_path / "fs"
     folder.mkdir()
     script = f"mount -t tmpfs -o size=1m tmpfs {folder} && exec {sys.executable} -c '{PROBE}' {folder}"
-    result = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True, cwd=REPO, timeout=120)
+    result = subprocess.run(
+        ["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True, cwd=REPO, timeout=120
+    )
     if result.returncode != 0 and "Traceback" not in result.stderr:  # unshare or mount not permitted
         pytest.skip(f"cannot mount a tmpfs here: {result.stderr.strip()[:200]}")
     assert result.returncode == 0, result.stderr[-2000:]
-    assert result.stdout.splitlines() == [f"disk full at {folder}/last.ckpt: no space left to write it (its previous version "
-                                          f"is kept); free some space and run again", "1000"]
+    assert result.stdout.splitlines() == [
+        f"disk full at {folder}/last.ckpt: no space left to write it (its previous version "
+        f"is kept); free some space and run again",
+        "1000",
+    ]

@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import warnings
 import sys
+import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -20,12 +20,12 @@ import torch
 from hydra.utils import instantiate
 from matplotlib.image import imread
 
-from tests.helpers import REPO, compose_config
 from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.evaluation.run import EvaluationError, evaluate, method_labels, sample_targets, trajectory_key
+from m4depthu.inference.precision import onednn_has_bf16_convolution
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import load_network, save_network
-from m4depthu.inference.precision import onednn_has_bf16_convolution
+from tests.helpers import REPO, compose_config
 
 ROWS = 3  # rows kept per trajectory CSV (AuSE frames: i % 4 == 0 and not new_traj -> 4, 8)
 SIZE = 64
@@ -44,7 +44,13 @@ def env(tmp_path_factory):
     run_config = {"data": {"train_split": "midair/train_data"}, "loss": {"uncertainty_mode": "relative"}}
     save_network(M4DepthU(uncertainty_mode="relative"), tmp / "urho.ckpt", extra={"run_config": run_config})
     save_network(M4DepthU(uncertainty_mode="probabilistic"), tmp / "uz.ckpt")
-    base = [f"paths.cache_dir={REPO / 'data_cache'}", "data=synthetic", "data.num_workers=0", f"data.image_size=[{SIZE},{SIZE}]", "progress=false"]
+    base = [
+        f"paths.cache_dir={REPO / 'data_cache'}",
+        "data=synthetic",
+        "data.num_workers=0",
+        f"data.image_size=[{SIZE},{SIZE}]",
+        "progress=false",
+    ]
     dm = instantiate(_compose([*base, "ckpt_path=x"]).data)
     dm.prepare_data()  # generates the synthetic set if this machine has none yet
     full_split = Path(dm.test_split)
@@ -78,10 +84,23 @@ def _independent(cfg, ckpt: Path):
     with torch.inference_mode():
         for batch in dm.test_dataloader():
             new_traj = bool(batch["new_traj"][0, 0])
-            outputs, state = net.step(batch["image"][:, 0], batch["rotation"][:, 0], batch["translation"][:, 0],
-                                      batch["focal"], batch["principal"], new_traj, None if new_traj else state)
-            (row,) = protocol.update(outputs["depth"], net.prediction_uncertainty(outputs), batch["depth"][:, 0], new_traj,
-                                     return_frame_metrics=True, outputs=outputs)
+            outputs, state = net.step(
+                batch["image"][:, 0],
+                batch["rotation"][:, 0],
+                batch["translation"][:, 0],
+                batch["focal"],
+                batch["principal"],
+                new_traj,
+                None if new_traj else state,
+            )
+            (row,) = protocol.update(
+                outputs["depth"],
+                net.prediction_uncertainty(outputs),
+                batch["depth"][:, 0],
+                new_traj,
+                return_frame_metrics=True,
+                outputs=outputs,
+            )
             if row is not None:
                 per_traj.setdefault(batch["sample_id"][0].rsplit(":", 1)[0], []).append(row["AbsRel"])
     return {k: float(v) for k, v in protocol.compute().items()}, per_traj
@@ -94,7 +113,14 @@ def _is_png(path: Path) -> bool:
 @pytest.mark.slow
 def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env, single):
     cfg, results, out = single
-    for name in ("metrics.json", "metrics.md", "per_trajectory.csv", "per_frame.csv", "sparsification_curves.csv", "config.yaml"):
+    for name in (
+        "metrics.json",
+        "metrics.md",
+        "per_trajectory.csv",
+        "per_frame.csv",
+        "sparsification_curves.csv",
+        "config.yaml",
+    ):
         assert (out / name).is_file(), name
     assert not [p for p in out.rglob(".*") if p.is_file()], "temporary files left behind"
     expected, per_traj = _independent(cfg, env["tmp"] / "urho.ckpt")
@@ -102,8 +128,26 @@ def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env,
     assert list(summary["methods"]) == ["M4Depth+U_rho"] and list(results) == ["M4Depth+U_rho"]
     assert summary["methods"]["M4Depth+U_rho"]["trained_on"] == "midair/train_data"
     got = summary["methods"]["M4Depth+U_rho"]["metrics"]
-    for name in ("AbsRel", "SqRel", "RMSE", "RMSE_log", "Delta1", "Delta2", "Delta3", "AuSE_AbsRel", "AuSE_RMSE_log", "AuSE_Delta", "num_images", "AuSE_num_pixels",
-                 "NLL", "Coverage50", "Coverage90", "MiscalibrationArea", "Width90", "CalibrationNumPixels"):
+    for name in (
+        "AbsRel",
+        "SqRel",
+        "RMSE",
+        "RMSE_log",
+        "Delta1",
+        "Delta2",
+        "Delta3",
+        "AuSE_AbsRel",
+        "AuSE_RMSE_log",
+        "AuSE_Delta",
+        "num_images",
+        "AuSE_num_pixels",
+        "NLL",
+        "Coverage50",
+        "Coverage90",
+        "MiscalibrationArea",
+        "Width90",
+        "CalibrationNumPixels",
+    ):
         assert math.isfinite(got[name]), name
         assert got[name] == pytest.approx(expected[name], rel=1e-6, abs=1e-6), name
     n_traj = len(env["csvs"])
@@ -120,7 +164,10 @@ def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env,
             assert column in got, column
     assert "`Delta1`: δ<1.25" in table and "`MiscalibrationArea`:" in table  # the legend says what each key is
     assert f"| M4Depth+U_rho | {got['AbsRel']:.3f} | {got['AuSE_AbsRel']:.3f} |" in table
-    assert "Uncertainty calibration" in table and f"| M4Depth+U_rho | {got['NLL']:.3f} | {got['Coverage50']:.3f} |" in table
+    assert (
+        "Uncertainty calibration" in table
+        and f"| M4Depth+U_rho | {got['NLL']:.3f} | {got['Coverage50']:.3f} |" in table
+    )
     assert got["CalibrationNumPixels"] == got["AuSE_num_pixels"]
     method = summary["methods"]["M4Depth+U_rho"]
     assert method["uncertainty_calibration"] is None
@@ -157,8 +204,16 @@ def test_single_checkpoint_writes_everything_and_matches_an_independent_run(env,
 def test_comparison_mode_reports_both_rows(env, single):
     _, single_results, _ = single
     out = env["tmp"] / "compare"
-    cfg = _compose([*env["base"], f"ckpt_path={env['tmp'] / 'urho.ckpt'}", f"compare_ckpt_path={env['tmp'] / 'uz.ckpt'}",
-                    f"paths.output_dir={out}", "num_samples=1", "per_frame_metrics=false"])
+    cfg = _compose(
+        [
+            *env["base"],
+            f"ckpt_path={env['tmp'] / 'urho.ckpt'}",
+            f"compare_ckpt_path={env['tmp'] / 'uz.ckpt'}",
+            f"paths.output_dir={out}",
+            "num_samples=1",
+            "per_frame_metrics=false",
+        ]
+    )
     results = evaluate(cfg)
     assert list(results) == ["M4Depth+U_rho", "M4Depth+U_z"]
     for name, value in single_results["M4Depth+U_rho"].items():  # the second network does not disturb the first
@@ -184,7 +239,9 @@ def test_checkpoint_errors_are_clear(env, tmp_path):
         evaluate(_compose([*base, f"ckpt_path={tmp_path / 'nope.ckpt'}"]))
     torch.save({"weights": torch.zeros(1)}, tmp_path / "other.ckpt")
     with pytest.raises(EvaluationError, match=r"compare_ckpt_path=.*other\.ckpt.*not an m4depthu checkpoint"):
-        evaluate(_compose([*base, f"ckpt_path={env['tmp'] / 'urho.ckpt'}", f"compare_ckpt_path={tmp_path / 'other.ckpt'}"]))
+        evaluate(
+            _compose([*base, f"ckpt_path={env['tmp'] / 'urho.ckpt'}", f"compare_ckpt_path={tmp_path / 'other.ckpt'}"])
+        )
     assert not list(tmp_path.glob("metrics*"))
 
 
@@ -193,9 +250,18 @@ def test_missing_dataset_exits_with_the_data_module_message(env, tmp_path):
     """Through the real script: exit status 2, the message, no traceback."""
     missing = tmp_path / "no_tartanair"
     proc = subprocess.run(
-        [sys.executable, str(REPO / "eval.py"), "data=tartanair_winter", f"ckpt_path={env['tmp'] / 'urho.ckpt'}",
-         f"paths.tartanair_root={missing}", f"hydra.run.dir={tmp_path / 'run'}"],
-        cwd=REPO, capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            str(REPO / "eval.py"),
+            "data=tartanair_winter",
+            f"ckpt_path={env['tmp'] / 'urho.ckpt'}",
+            f"paths.tartanair_root={missing}",
+            f"hydra.run.dir={tmp_path / 'run'}",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2, proc.stderr
     assert "eval.py: error: dataset not available" in proc.stderr
@@ -210,8 +276,14 @@ def test_helpers():
         trajectory_key("traj_0001.csv")
     assert sample_targets(100, 4) == [20, 40, 60, 80]
     assert sample_targets(3, 0) == [] and sample_targets(0, 4) == []
-    assert method_labels(["relative", "probabilistic"], [Path("a.ckpt"), Path("b.ckpt")]) == ["M4Depth+U_rho", "M4Depth+U_z"]
-    assert method_labels(["relative", "relative"], [Path("a.ckpt"), Path("b.ckpt")]) == ["M4Depth+U_rho (a)", "M4Depth+U_rho (b)"]
+    assert method_labels(["relative", "probabilistic"], [Path("a.ckpt"), Path("b.ckpt")]) == [
+        "M4Depth+U_rho",
+        "M4Depth+U_z",
+    ]
+    assert method_labels(["relative", "relative"], [Path("a.ckpt"), Path("b.ckpt")]) == [
+        "M4Depth+U_rho (a)",
+        "M4Depth+U_rho (b)",
+    ]
 
 
 @pytest.mark.skipif(not onednn_has_bf16_convolution(), reason="this CPU has no bfloat16 convolution (AVX2 only)")
@@ -222,8 +294,17 @@ def test_deploy_precision_compared_on_the_same_frames(env, single):
     _, single_results, _ = single
     out = env["tmp"] / "bf16"
     ckpt = env["tmp"] / "urho.ckpt"
-    cfg = _compose([*env["base"], f"ckpt_path={ckpt}", f"compare_ckpt_path={ckpt}", "compare_precision=bf16",
-                    f"paths.output_dir={out}", "num_samples=0", "plots=false"])
+    cfg = _compose(
+        [
+            *env["base"],
+            f"ckpt_path={ckpt}",
+            f"compare_ckpt_path={ckpt}",
+            "compare_precision=bf16",
+            f"paths.output_dir={out}",
+            "num_samples=0",
+            "plots=false",
+        ]
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # CPU without bf16 units
         results = evaluate(cfg)
@@ -239,9 +320,21 @@ def test_deploy_precision_compared_on_the_same_frames(env, single):
     with pytest.raises(EvaluationError, match=r"^precision: precision='half'; expected one of"):
         evaluate(_compose([*env["base"], f"ckpt_path={ckpt}", "precision=half", f"paths.output_dir={out / 'bad'}"]))
     with pytest.raises(EvaluationError, match=r"^compare_precision: precision='fp16' is for CUDA"):
-        evaluate(_compose([*env["base"], f"ckpt_path={ckpt}", f"compare_ckpt_path={ckpt}", "compare_precision=fp16",
-                           f"paths.output_dir={out / 'bad'}"]))
-    assert method_labels(["relative", "relative"], [ckpt, ckpt], ["float32", "bf16"]) == ["M4Depth+U_rho", "M4Depth+U_rho bf16"]
+        evaluate(
+            _compose(
+                [
+                    *env["base"],
+                    f"ckpt_path={ckpt}",
+                    f"compare_ckpt_path={ckpt}",
+                    "compare_precision=fp16",
+                    f"paths.output_dir={out / 'bad'}",
+                ]
+            )
+        )
+    assert method_labels(["relative", "relative"], [ckpt, ckpt], ["float32", "bf16"]) == [
+        "M4Depth+U_rho",
+        "M4Depth+U_rho bf16",
+    ]
 
 
 def _cut_split(source: Path, target: Path, names: list[str], rows: int) -> None:
@@ -263,15 +356,31 @@ def test_calibrate_fits_on_validation_writes_a_copy_and_reports_before_and_after
     out = env["tmp"] / "calibrate"
     ckpt = env["tmp"] / "urho.ckpt"
     before = ckpt.read_bytes()
-    cfg = _compose([*env["base"], f"ckpt_path={ckpt}", f"data.val_split={val_split}", "calibrate=true",
-                    "calibration.method=scale", f"paths.output_dir={out}", "num_samples=0"])
+    cfg = _compose(
+        [
+            *env["base"],
+            f"ckpt_path={ckpt}",
+            f"data.val_split={val_split}",
+            "calibrate=true",
+            "calibration.method=scale",
+            f"paths.output_dir={out}",
+            "num_samples=0",
+        ]
+    )
     results = evaluate(cfg)
     assert list(results) == ["M4Depth+U_rho", "M4Depth+U_rho calibrated"]
     assert ckpt.read_bytes() == before
     raw, calibrated = results["M4Depth+U_rho"], results["M4Depth+U_rho calibrated"]
     for name, value in single_results["M4Depth+U_rho"].items():  # the row before calibration is the plain evaluation
         assert raw[name] == pytest.approx(value, rel=1e-6, abs=1e-9), name
-    for name in ("AbsRel", "RMSE_log", "Delta1", "AuSE_AbsRel", "AuSE_RMSE_log", "AuSE_Delta"):  # one scale keeps the ranking
+    for name in (
+        "AbsRel",
+        "RMSE_log",
+        "Delta1",
+        "AuSE_AbsRel",
+        "AuSE_RMSE_log",
+        "AuSE_Delta",
+    ):  # one scale keeps the ranking
         assert calibrated[name] == pytest.approx(raw[name], rel=1e-6), name
     assert calibrated["Coverage50"] != raw["Coverage50"]
     copy = out / "urho.calibrated.ckpt"
@@ -289,13 +398,24 @@ def test_calibrate_fits_on_validation_writes_a_copy_and_reports_before_and_after
     assert summary["methods"]["M4Depth+U_rho calibrated"]["checkpoint"] == str(copy)
     assert summary["methods"]["M4Depth+U_rho calibrated"]["uncertainty_calibration"]["method"] == "scale"
     # evaluating the copy later applies its calibration
-    again = evaluate(_compose([*env["base"], f"ckpt_path={copy}", f"paths.output_dir={out / 'again'}", "num_samples=0", "plots=false"]))
+    again = evaluate(
+        _compose(
+            [*env["base"], f"ckpt_path={copy}", f"paths.output_dir={out / 'again'}", "num_samples=0", "plots=false"]
+        )
+    )
     assert again["M4Depth+U_rho"]["Coverage50"] == pytest.approx(calibrated["Coverage50"], rel=1e-9)
 
 
 def test_calibrate_needs_a_validation_split(env, tmp_path):
-    cfg = _compose([*env["base"], f"ckpt_path={env['tmp'] / 'urho.ckpt'}", "calibrate=true", "data.val_split=null",
-                    f"paths.output_dir={tmp_path}"])
+    cfg = _compose(
+        [
+            *env["base"],
+            f"ckpt_path={env['tmp'] / 'urho.ckpt'}",
+            "calibrate=true",
+            "data.val_split=null",
+            f"paths.output_dir={tmp_path}",
+        ]
+    )
     with pytest.raises(EvaluationError, match="data.val_split"):
         evaluate(cfg)
 
@@ -306,12 +426,22 @@ def test_results_also_go_to_the_chosen_loggers(env, single):
     out = env["tmp"] / "logged"
     from omegaconf import OmegaConf, open_dict
 
-    cfg = _compose([*env["base"], f"ckpt_path={env['tmp'] / 'urho.ckpt'}", f"paths.output_dir={out}", "num_samples=1", "logger=csv"])
+    cfg = _compose(
+        [
+            *env["base"],
+            f"ckpt_path={env['tmp'] / 'urho.ckpt'}",
+            f"paths.output_dir={out}",
+            "num_samples=1",
+            "logger=csv",
+        ]
+    )
     with open_dict(cfg):  # two loggers at once, as a logger config listing several would give
         cfg.logger.tensorboard = OmegaConf.load(REPO / "conf" / "logger" / "tensorboard.yaml").tensorboard
     evaluate(cfg)
     logged = pd.read_csv(next((out / "csv").rglob("metrics.csv")))
-    assert logged["eval/M4Depth+U_rho/AbsRel"].iloc[0] == pytest.approx(single_results["M4Depth+U_rho"]["AbsRel"], rel=1e-6)
+    assert logged["eval/M4Depth+U_rho/AbsRel"].iloc[0] == pytest.approx(
+        single_results["M4Depth+U_rho"]["AbsRel"], rel=1e-6
+    )
     assert "eval/M4Depth+U_rho/Coverage90" in logged.columns
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -326,8 +456,17 @@ def test_a_checkpoint_evaluated_at_another_size_than_trained_is_warned_about(env
     net = load_network(env["tmp"] / "urho.ckpt")
     ckpt = tmp_path / "trained128.ckpt"
     save_network(net, ckpt, extra={"input_size": [128, 128]})
-    cfg = _compose([*env["base"], f"ckpt_path={ckpt}", f"paths.output_dir={tmp_path / 'out'}", "num_samples=0", "plots=false",
-                    "max_frames=2", "per_frame_metrics=false"])
+    cfg = _compose(
+        [
+            *env["base"],
+            f"ckpt_path={ckpt}",
+            f"paths.output_dir={tmp_path / 'out'}",
+            "num_samples=0",
+            "plots=false",
+            "max_frames=2",
+            "per_frame_metrics=false",
+        ]
+    )
     evaluate(cfg)
     out = capsys.readouterr().out
     assert f"warning: {ckpt} was trained at [128, 128] but is evaluated at data.image_size=[{SIZE}, {SIZE}]" in out

@@ -64,10 +64,15 @@ def test_derived_motion_reprojects_a_plane_from_the_previous_frame():
     """The motion from two world-from-camera poses maps previous-frame data onto the current grid."""
     height, width, f = 48, 64, 40.0
     principal = np.array([width / 2, height / 2])
-    poses = np.stack([make_pose(quaternion_to_matrix(q / np.linalg.norm(q)), p) for q, p in (
-        (np.array([1.0, 0.02, -0.03, 0.01]), np.array([0.1, -0.05, 0.0])),
-        (np.array([1.0, -0.01, 0.05, 0.02]), np.array([0.3, 0.05, 0.6])),
-    )])
+    poses = np.stack(
+        [
+            make_pose(quaternion_to_matrix(q / np.linalg.norm(q)), p)
+            for q, p in (
+                (np.array([1.0, 0.02, -0.03, 0.01]), np.array([0.1, -0.05, 0.0])),
+                (np.array([1.0, -0.01, 0.05, 0.02]), np.array([0.3, 0.05, 0.6])),
+            )
+        ]
+    )
     normal, offset = np.array([0.1, -0.2, 1.0]) / np.linalg.norm([0.1, -0.2, 1.0]), 8.0  # plane n.X = offset (world)
 
     def plane_points(pose):
@@ -103,8 +108,14 @@ def test_derived_motion_reprojects_a_plane_from_the_previous_frame():
     assert error.max() < 0.02  # bilinear interpolation of a smooth texture
     # the inverse motion (a convention error) does not reproject
     q_wrong, t_wrong = relative_motion(poses[1], poses[0])
-    wrong = reproject(as_t(texture(points_prev))[None, None], as_t(depth_curr)[None, None], as_t(q_wrong)[None], as_t(t_wrong)[None],
-                      as_t([[f, f]]), as_t(principal)[None])[0, 0].numpy()
+    wrong = reproject(
+        as_t(texture(points_prev))[None, None],
+        as_t(depth_curr)[None, None],
+        as_t(q_wrong)[None],
+        as_t(t_wrong)[None],
+        as_t([[f, f]]),
+        as_t(principal)[None],
+    )[0, 0].numpy()
     assert np.abs(wrong - texture(points_curr))[inside].max() > 0.3
 
 
@@ -183,9 +194,12 @@ def test_euroc_csv_reads_nanosecond_stamps_exactly_and_its_wxyz_quaternion(tmp_p
 
     path = tmp_path / "data.csv"
     # EuRoC's state_groundtruth_estimate0/data.csv: 8 pose columns then velocities and biases (ignored)
-    path.write_text("#timestamp [ns], p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_RS_R_x\n"
-                    "1403636579763555584,4.688,-1.786,0.783,0.7071067811865476,0,0,0.7071067811865476,0.1\n"
-                    "1403636579768555520,4.690,-1.786,0.783,1,0,0,0,0.1\n")
+    path.write_text(
+        "#timestamp [ns], p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z "
+        "[m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_RS_R_x\n"
+        "1403636579763555584,4.688,-1.786,0.783,0.7071067811865476,0,0,0.7071067811865476,0.1\n"
+        "1403636579768555520,4.690,-1.786,0.783,1,0,0,0,0.1\n"
+    )
     timed = load_euroc(path)
     assert timed.stamps_ns.tolist() == [1403636579763555584, 1403636579768555520]  # no float rounding
     np.testing.assert_allclose(timed.poses[0, :3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)  # 90 deg about z
@@ -201,7 +215,9 @@ def test_csv_with_named_columns_and_a_missing_column(tmp_path):
 
     path = tmp_path / "vio.csv"
     path.write_text("# time_ms, qw, qx, qy, qz, px, py, pz\n1500.5, 1, 0, 0, 0, 1, 2, 3\n1510.5, 1, 0, 0, 0, 1, 2, 4\n")
-    columns = csv_columns({"t": "time_ms", "x": "px", "y": "py", "z": "pz", "qx": "qx", "qy": "qy", "qz": "qz", "qw": "qw"})
+    columns = csv_columns(
+        {"t": "time_ms", "x": "px", "y": "py", "z": "pz", "qx": "qx", "qy": "qy", "qz": "qz", "qw": "qw"}
+    )
     timed = load_csv(path, columns, "ms")
     assert timed.stamps_ns.tolist() == [1_500_500_000, 1_510_500_000]
     np.testing.assert_allclose(timed.poses[:, :3, 3], [[1, 2, 3], [1, 2, 4]])

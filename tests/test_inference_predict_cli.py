@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 import torch
 
-from tests.helpers import REPO as ROOT, compose_config
 from m4depthu import result_files
 from m4depthu.inference import writers
 from m4depthu.inference.poses import make_pose, quaternion_to_matrix, save_kitti, save_tum
+from m4depthu.inference.precision import onednn_has_bf16_convolution
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import save_network
-from m4depthu.inference.precision import onednn_has_bf16_convolution
-
+from tests.helpers import REPO as ROOT
+from tests.helpers import compose_config
 
 
 def load_predict_module():
@@ -33,9 +33,13 @@ def scene(tmp_path_factory):
     y, x = np.mgrid[:48, :80]
     for t in range(4):
         bgr = np.stack([127 + 100 * np.sin(0.2 * (x + 2 * t) + 0.5 * c) * np.cos(0.13 * y) for c in range(3)], -1)
-        cv2.imwrite(str(root / "images" / f"frame_{3 - t:02d}.png"), np.round(bgr).astype(np.uint8))  # name order != write order
+        cv2.imwrite(
+            str(root / "images" / f"frame_{3 - t:02d}.png"), np.round(bgr).astype(np.uint8)
+        )  # name order != write order
     q = [np.array([1.0, 0.0, 0.02 * t, 0.0]) for t in range(4)]
-    poses = make_pose(quaternion_to_matrix(np.stack([v / np.linalg.norm(v) for v in q])), [[0.0, 0.0, 0.5 * t] for t in range(4)])
+    poses = make_pose(
+        quaternion_to_matrix(np.stack([v / np.linalg.norm(v) for v in q])), [[0.0, 0.0, 0.5 * t] for t in range(4)]
+    )
     save_tum(root / "traj.txt", np.arange(4) * 0.1, poses)
     save_kitti(root / "kitti.txt", poses)
     torch.manual_seed(0)
@@ -74,11 +78,15 @@ def test_predict_script_end_to_end(scene, tmp_path):
     ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no outputs/predict/<date>/<time>/ in the current folder
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "out"
+    ]  # no outputs/predict/<date>/<time>/ in the current folder
     assert (out / ".hydra").is_dir() and (out / "predict.log").exists()  # Hydra's bookkeeping is in output_dir
     stems = [f"frame_{i:02d}" for i in range(4)]
     for folder in ("depth", "uncertainty", "rel_uncertainty", "depth_lower", "depth_upper"):
-        assert sorted(p.name for p in (out / folder).iterdir()) == sorted([f"{s}.npy" for s in stems] + [f"{s}.png" for s in stems])
+        assert sorted(p.name for p in (out / folder).iterdir()) == sorted(
+            [f"{s}.npy" for s in stems] + [f"{s}.png" for s in stems]
+        )
     assert sorted(p.name for p in (out / "preview").iterdir()) == [f"{s}.png" for s in stems]
     video = cv2.VideoCapture(str(out / "preview.mp4"))
     assert video.isOpened() and video.get(cv2.CAP_PROP_FRAME_COUNT) == 4
@@ -88,7 +96,8 @@ def test_predict_script_end_to_end(scene, tmp_path):
     lines = (out / "frames.csv").read_text().splitlines()
     assert lines[0] == "index,image,valid,status,depth_median_m"
     assert [line.split(",")[1:4] for line in lines[1:]] == [
-        [f"{s}.png", str(int(i > 0)), "ok" if i else "first_frame"] for i, s in enumerate(stems)]
+        [f"{s}.png", str(int(i > 0)), "ok" if i else "first_frame"] for i, s in enumerate(stems)
+    ]
     # first frame: no estimate, written as 0 = invalid; later frames: float32 maps at image size, PNG = round(256 d)
     np.testing.assert_array_equal(np.load(out / "depth" / "frame_00.npy"), 0.0)
     depth = np.load(out / "depth" / "frame_02.npy")
@@ -116,14 +125,25 @@ def test_same_maps_as_the_predictor_and_kitti_poses(scene, tmp_path):
     from m4depthu.inference.poses import load_kitti
 
     predict = load_predict_module()
-    out = predict.run(config(scene, tmp_path / "k", pose_format="kitti", poses=str(scene / "kitti.txt"), save_png="false", save_preview="false"))
+    out = predict.run(
+        config(
+            scene,
+            tmp_path / "k",
+            pose_format="kitti",
+            poses=str(scene / "kitti.txt"),
+            save_png="false",
+            save_preview="false",
+        )
+    )
     predictor = Predictor.from_checkpoint(scene / "net.ckpt", input_size=(32, 64))
     for i, pose in enumerate(load_kitti(scene / "kitti.txt")):
         rgb = cv2.cvtColor(cv2.imread(str(scene / "images" / f"frame_{i:02d}.png")), cv2.COLOR_BGR2RGB)
         result = predictor.step(rgb, (60, 60, 40, 24), pose=pose)
         if i:
             np.testing.assert_allclose(np.load(out / "depth" / f"frame_{i:02d}.npy"), result.depth, rtol=1e-5)
-            np.testing.assert_allclose(np.load(out / "uncertainty" / f"frame_{i:02d}.npy"), result.uncertainty, rtol=1e-5)
+            np.testing.assert_allclose(
+                np.load(out / "uncertainty" / f"frame_{i:02d}.npy"), result.uncertainty, rtol=1e-5
+            )
     assert not (out / "depth" / "frame_00.png").exists()
 
 
@@ -155,8 +175,16 @@ def test_predict_errors_name_what_is_wrong(scene, tmp_path):
 
 @pytest.mark.slow
 def test_script_exit_code_and_message(scene, tmp_path):
-    command = [sys.executable, str(ROOT / "predict.py"), f"input={scene / 'images'}", f"poses={scene / 'traj.txt'}",
-               "pose_format=kitti", "intrinsics=[60,60,40,24]", f"ckpt_path={scene / 'net.ckpt'}", f"hydra.run.dir={tmp_path}"]
+    command = [
+        sys.executable,
+        str(ROOT / "predict.py"),
+        f"input={scene / 'images'}",
+        f"poses={scene / 'traj.txt'}",
+        "pose_format=kitti",
+        "intrinsics=[60,60,40,24]",
+        f"ckpt_path={scene / 'net.ckpt'}",
+        f"hydra.run.dir={tmp_path}",
+    ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert done.returncode == 2
     assert "8 numbers, expected 12" in done.stderr and "Traceback" not in done.stderr
@@ -192,7 +220,9 @@ def test_png16_encoding_and_previews():
     rgb = writers.colorize(np.array([[1.0, 10.0, 100.0, 0.0]]), (1.0, 100.0), writers.DEPTH_COLORMAP)
     assert rgb.shape == (1, 4, 3) and rgb.dtype == np.uint8 and rgb[0, 3].tolist() == [0, 0, 0]
     assert rgb[0, 0].tolist() != rgb[0, 2].tolist()
-    panel = writers.preview_panel(np.zeros((20, 30, 3), np.uint8), np.ones((20, 30)), np.ones((20, 30)), True, height=40)
+    panel = writers.preview_panel(
+        np.zeros((20, 30, 3), np.uint8), np.ones((20, 30)), np.ones((20, 30)), True, height=40
+    )
     assert panel.shape == (40, 2 * (3 * 30 + 2 * 72), 3)  # image | depth | its colour bar | uncertainty | its bar
 
 
@@ -201,20 +231,25 @@ def test_previews_use_the_projects_colour_maps_with_colour_bars():
 
     depth = np.tile(np.geomspace(2.0, 50.0, 30), (20, 1))
     unc = np.full((20, 30), 0.5)
-    panel = writers.preview_panel(np.zeros((20, 30, 3), np.uint8), depth, unc, True, depth_range=(2.0, 50.0), uncertainty_range=(0.1, 1.0))
+    panel = writers.preview_panel(
+        np.zeros((20, 30, 3), np.uint8), depth, unc, True, depth_range=(2.0, 50.0), uncertainty_range=(0.1, 1.0)
+    )
     near = visualization.colorize(np.array([[0.0]]), visualization.DEPTH_COLORMAP)[0, 0]
     far = visualization.colorize(np.array([[1.0]]), visualization.DEPTH_COLORMAP)[0, 0]
-    np.testing.assert_array_equal(panel[10, 30], near)   # nearest column of the depth map
+    np.testing.assert_array_equal(panel[10, 30], near)  # nearest column of the depth map
     np.testing.assert_array_equal(panel[10, 59], far)
     bar = panel[:, 60:132]
-    np.testing.assert_array_equal(bar[0, 0], far)   # the bar's top is the far end (high value)
+    np.testing.assert_array_equal(bar[0, 0], far)  # the bar's top is the far end (high value)
     np.testing.assert_array_equal(bar[-1, 0], near)
     assert (bar[:, -30:] < 128).any()  # labelled (dark text on white)
     # the same colour maps in the training pictures' helpers
     import inspect
 
     assert inspect.signature(visualization.colorize_depth).parameters["cmap"].default == visualization.DEPTH_COLORMAP
-    assert inspect.signature(visualization.colorize_uncertainty).parameters["cmap"].default == visualization.UNCERTAINTY_COLORMAP
+    assert (
+        inspect.signature(visualization.colorize_uncertainty).parameters["cmap"].default
+        == visualization.UNCERTAINTY_COLORMAP
+    )
 
 
 @pytest.mark.skipif(not onednn_has_bf16_convolution(), reason="this CPU has no bfloat16 convolution (AVX2 only)")
@@ -259,9 +294,14 @@ def test_bad_input_is_refused_before_anything_is_written(scene, tmp_path):
 def test_checkpoints_that_do_not_rebuild_give_one_clear_error(scene, tmp_path):
     predict = load_predict_module()
     saved = torch.load(scene / "net.ckpt", weights_only=True)
-    unknown = dict(saved, m4depthu=dict(saved["m4depthu"], network_config=dict(saved["m4depthu"]["network_config"], wings=2)))
+    unknown = dict(
+        saved, m4depthu=dict(saved["m4depthu"], network_config=dict(saved["m4depthu"]["network_config"], wings=2))
+    )
     torch.save(unknown, tmp_path / "unknown.ckpt")
-    with pytest.raises(predict.PredictError, match=r"ckpt_path=.*unknown\.ckpt: .*keys this version of m4depthu does not know: \['wings'\]"):
+    with pytest.raises(
+        predict.PredictError,
+        match=r"ckpt_path=.*unknown\.ckpt: .*keys this version of m4depthu does not know: \['wings'\]",
+    ):
         predict.run(config(scene, tmp_path / "o", ckpt_path=str(tmp_path / "unknown.ckpt")))
     state = dict(saved["state_dict"])
     name = next(k for k, v in state.items() if v.ndim == 4)
@@ -277,7 +317,9 @@ def test_an_output_folder_holding_a_run_is_refused_unless_overwrite(scene, tmp_p
     predict.run(config(scene, out, save_preview="false"))
     (out / "depth" / "frame_99.npy").write_bytes(b"stale")  # a frame of an older, longer run: in its manifest
     manifest = json.loads((out / "predict_manifest.json").read_text())
-    (out / "predict_manifest.json").write_text(json.dumps(dict(manifest, files=manifest["files"] + ["depth/frame_99.npy"])))
+    (out / "predict_manifest.json").write_text(
+        json.dumps(dict(manifest, files=manifest["files"] + ["depth/frame_99.npy"]))
+    )
     (out / "depth" / "mine.txt").write_text("mine")  # a user's file in predict.py's folder: in no manifest
     (out / "notes.txt").write_text("mine")
     with pytest.raises(predict.PredictError, match=r"output_dir=.* is not empty .*overwrite=true"):
@@ -348,15 +390,20 @@ def test_frames_of_another_size_are_refused_unless_they_share_a_camera(scene, tm
     small = mixed / "frame_02.png"
     cv2.imwrite(str(small), cv2.resize(cv2.imread(str(small)), (40, 24), interpolation=cv2.INTER_AREA))
     out = tmp_path / "out"
-    with pytest.raises(predict.PredictError, match=r"frame_02\.png is 40x24 \(WxH\) but frame_00\.png is 80x48: .*"
-                                                   r"intrinsics_scale_with_size=true"):
+    with pytest.raises(
+        predict.PredictError,
+        match=r"frame_02\.png is 40x24 \(WxH\) but frame_00\.png is 80x48: .*"
+        r"intrinsics_scale_with_size=true",
+    ):
         predict.run(config(scene, out, input=str(mixed), **FAST))
     assert not out.exists()
     out = predict.run(config(scene, out, input=str(mixed), intrinsics_scale_with_size="true", **FAST))
     predictor = Predictor.from_checkpoint(scene / "net.ckpt", input_size=(32, 64))
     for i, pose in enumerate(load_tum(scene / "traj.txt")[1]):
         rgb = cv2.cvtColor(cv2.imread(str(mixed / f"frame_{i:02d}.png")), cv2.COLOR_BGR2RGB)
-        result = predictor.step(rgb, (30, 30, 20, 12) if i == 2 else (60, 60, 40, 24), pose=pose)  # the camera at half size
+        result = predictor.step(
+            rgb, (30, 30, 20, 12) if i == 2 else (60, 60, 40, 24), pose=pose
+        )  # the camera at half size
         if i >= 2:
             depth = np.load(out / "depth" / f"frame_{i:02d}.npy")
             assert depth.shape == rgb.shape[:2]
@@ -367,8 +414,11 @@ def test_frames_of_another_size_are_refused_unless_they_share_a_camera(scene, tm
 def test_a_principal_point_outside_the_image_is_refused(scene, tmp_path):
     predict = load_predict_module()
     out = tmp_path / "out"
-    with pytest.raises(predict.PredictError, match=r"intrinsics: cx=1e\+09 is outside the image \(frame_00\.png is 80x48: "
-                                                   r"cx must be in \[0, 80\]"):
+    with pytest.raises(
+        predict.PredictError,
+        match=r"intrinsics: cx=1e\+09 is outside the image \(frame_00\.png is 80x48: "
+        r"cx must be in \[0, 80\]",
+    ):
         predict.run(config(scene, out, intrinsics="[60,60,1e9,24]"))
     with pytest.raises(predict.PredictError, match=r"intrinsics: cy=-1 is outside the image .*cy must be in \[0, 48\]"):
         predict.run(config(scene, out, intrinsics="[60,60,40,-1]"))
@@ -383,11 +433,18 @@ def test_overwrite_replaces_only_the_files_predict_wrote(scene, tmp_path):
     rgb = copy_images(scene, seq / "rgb")
     (seq / "depth").mkdir()
     (seq / "depth" / "0001.png").write_bytes(b"sensor")
-    with pytest.raises(predict.PredictError, match=r"output_dir=.*seq: depth/ was not written by predict\.py \(there is "
-                                                   r"no predict_manifest\.json\).*move it away or choose another output_dir"):
+    with pytest.raises(
+        predict.PredictError,
+        match=r"output_dir=.*seq: depth/ was not written by predict\.py \(there is "
+        r"no predict_manifest\.json\).*move it away or choose another output_dir",
+    ):
         predict.run(config(scene, seq, input=str(rgb), overwrite="true", **FAST))
     assert sorted(p.relative_to(seq).as_posix() for p in seq.rglob("*")) == [
-        "depth", "depth/0001.png", "rgb", *[f"rgb/frame_{i:02d}.png" for i in range(4)]]
+        "depth",
+        "depth/0001.png",
+        "rgb",
+        *[f"rgb/frame_{i:02d}.png" for i in range(4)],
+    ]
     (seq / "depth").rename(seq / "sensor_depth")
     predict.run(config(scene, seq, input=str(rgb), overwrite="true", **FAST))
     listed = json.loads((seq / "predict_manifest.json").read_text())["files"]

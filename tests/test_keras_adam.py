@@ -6,20 +6,23 @@ import math
 
 import pytest
 import torch
-from tests.helpers import compose_train
 
 from m4depthu.training.keras_adam import KerasAdam
 from m4depthu.training.run import build_module
+from tests.helpers import compose_train
 
 
 def keras_reference(weight: float, grads: list[float], lr=1e-4, b1=0.9, b2=0.999, eps=1e-7) -> list[float]:
-    """Scalar Keras Adam written out step by step (the formula of spec training.md §1)."""
+    """Scalar Keras Adam written out step by step.
+
+    The formula of docs/training.md, "Keras's Adam is the reference's optimiser".
+    """
     m = v = 0.0
     out = []
     for t, g in enumerate(grads, start=1):
         m = b1 * m + (1 - b1) * g
         v = b2 * v + (1 - b2) * g * g
-        weight -= lr * math.sqrt(1 - b2 ** t) / (1 - b1 ** t) * m / (math.sqrt(v) + eps)
+        weight -= lr * math.sqrt(1 - b2**t) / (1 - b1**t) * m / (math.sqrt(v) + eps)
         out.append(weight)
     return out
 
@@ -62,7 +65,7 @@ def test_differs_from_torch_adam_with_the_same_eps_and_equals_it_with_the_per_st
     w = torch.nn.Parameter(torch.tensor([1.0, -2.0], dtype=torch.float64))
     opt = torch.optim.Adam([w], lr=1e-4)
     for t, g in enumerate(grads, start=1):
-        opt.param_groups[0]["eps"] = 1e-7 / math.sqrt(1 - 0.999 ** t)
+        opt.param_groups[0]["eps"] = 1e-7 / math.sqrt(1 - 0.999**t)
         w.grad = torch.tensor(g, dtype=torch.float64)
         opt.step()
         torch.testing.assert_close(w.detach(), keras[t - 1], rtol=0, atol=1e-15)
@@ -102,7 +105,9 @@ def test_parameters_with_different_step_counts_and_dtypes_each_follow_their_own_
         opt.step()
     assert int(opt.state[a]["step"]) == 4 and int(opt.state[b]["step"]) == 3
     assert a.item() == pytest.approx(keras_reference(1.0, grads_a, lr=1e-3)[-1], abs=1e-15)
-    assert b.item() == pytest.approx(keras_reference(-2.0, [g for g in grads_b if g is not None], lr=1e-3)[-1], abs=1e-15)
+    assert b.item() == pytest.approx(
+        keras_reference(-2.0, [g for g in grads_b if g is not None], lr=1e-3)[-1], abs=1e-15
+    )
     assert c.dtype == torch.float32
     expected_c = [keras_reference(0.5, grads_a, lr=1e-3)[-1], keras_reference(0.25, [-g for g in grads_a], lr=1e-3)[-1]]
     torch.testing.assert_close(c.detach(), torch.tensor(expected_c, dtype=torch.float32), rtol=1e-6, atol=1e-7)
@@ -118,12 +123,15 @@ def test_bad_hyperparameters_are_refused():
         KerasAdam([w], eps=-1.0)
 
 
-@pytest.mark.parametrize("overrides, expected", [
-    ((), KerasAdam),
-    (("experiment=paper_midair_urho",), KerasAdam),
-    (("experiment=paper_midair_uz",), KerasAdam),
-    (("model/optimizer=adam",), torch.optim.Adam),
-])
+@pytest.mark.parametrize(
+    "overrides, expected",
+    [
+        ((), KerasAdam),
+        (("experiment=paper_midair_urho",), KerasAdam),
+        (("experiment=paper_midair_uz",), KerasAdam),
+        (("model/optimizer=adam",), torch.optim.Adam),
+    ],
+)
 @pytest.mark.slow
 def test_configs_choose_the_optimizer(tmp_path, overrides, expected):
     cfg = compose_train(tmp_path, *overrides)

@@ -35,8 +35,11 @@ def launch_file(monkeypatch):
         "launch": _module("launch", LaunchDescription=list),
         "launch.actions": _module(
             "launch.actions",
-            DeclareLaunchArgument=lambda name, default_value, description: SimpleNamespace(name=name, default=default_value),
-            OpaqueFunction=lambda function: SimpleNamespace(function=function)),
+            DeclareLaunchArgument=lambda name, default_value, description: SimpleNamespace(
+                name=name, default=default_value
+            ),
+            OpaqueFunction=lambda function: SimpleNamespace(function=function),
+        ),
         "launch.substitutions": _module("launch.substitutions", LaunchConfiguration=_Configuration),
         "launch_ros": _module("launch_ros"),
         "launch_ros.actions": _module("launch_ros.actions", Node=lambda **kwargs: kwargs),
@@ -61,15 +64,26 @@ def test_every_node_parameter_is_a_launch_argument_with_the_nodes_default(launch
     node = _launch(launch_file, checkpoint="best.ckpt")
     (parameters,) = node["parameters"]
     # What is not given is the node's own default (input_size: not passed at all).
-    assert parameters == {name: value for name, value in DEFAULTS.items() if value is not None} | {"checkpoint": "best.ckpt"}
+    assert parameters == {name: value for name, value in DEFAULTS.items() if value is not None} | {
+        "checkpoint": "best.ckpt"
+    }
     assert node["executable"] == "m4depthu-ros" and node["name"] == "m4depthu"
     topics = ["image", "camera_info", "pose", "odom", "depth", "depth_uncertainty", "depth_lower", "depth_upper"]
     assert node["remappings"] == [(topic, topic) for topic in topics]
 
 
 def test_launch_arguments_are_typed_as_ros_types_parameter_text(launch_file):
-    node = _launch(launch_file, checkpoint="1", input_size="[384, 512]", cpu_threads="2", precision="bf16",
-                   max_pose_delay="0.02", image="/cam/image_raw", pose_type="odom", odom="/vio/odom")
+    node = _launch(
+        launch_file,
+        checkpoint="1",
+        input_size="[384, 512]",
+        cpu_threads="2",
+        precision="bf16",
+        max_pose_delay="0.02",
+        image="/cam/image_raw",
+        pose_type="odom",
+        odom="/vio/odom",
+    )
     (parameters,) = node["parameters"]
     assert parameters["checkpoint"] == "1" and parameters["input_size"] == [384, 512]
     assert parameters["cpu_threads"] == 2 and parameters["max_pose_delay"] == 0.02 and parameters["pose_type"] == "odom"

@@ -2,25 +2,26 @@
 
 from __future__ import annotations
 
-import pytest
 import hydra
 import lightning as L
+import pytest
 import torch
 from torch.utils.data import DataLoader
-from tests.helpers import compose_train
 
-from m4depthu.model.stream import DepthStream
 from m4depthu.data.windows import TrainingWindowDataset
 from m4depthu.evaluation.protocol import EvaluationProtocol
+from m4depthu.model.stream import DepthStream
 from m4depthu.training.run import build_module
+from tests.helpers import compose_train
 
 
 @torch.no_grad()
 def evaluate(module, datamodule, generator):
     """Stream the training flights' 4-frame windows; metrics with the learned and a random uncertainty."""
     learned, random = EvaluationProtocol(ause_stride=1), EvaluationProtocol(ause_stride=1)
-    windows = TrainingWindowDataset(datamodule.train_dataset.source, seq_len=4, db_seq_len=4, augment=False,
-                                    evaluation=True)
+    windows = TrainingWindowDataset(
+        datamodule.train_dataset.source, seq_len=4, db_seq_len=4, augment=False, evaluation=True
+    )
     net = module.net.eval()
     stream = DepthStream(net)
     for batch in DataLoader(windows, batch_size=1):
@@ -41,8 +42,15 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
     # The recipe this test was measured with (the default run's until 2026-12-15): its warm-up +
     # cosine schedule spans 300 steps (of which 200 run below) and the reference's hard depth clip.
     # The default run's 800-step schedule would leave the lr near its peak at step 200.
-    cfg = compose_train(tmp_path, "data.batch_size=3", "model.optimizer.lr=3e-4", "data.augment=false",
-                        "data.val_split=null", "trainer.max_steps=300", "loss.straight_through_clip=false")
+    cfg = compose_train(
+        tmp_path,
+        "data.batch_size=3",
+        "model.optimizer.lr=3e-4",
+        "data.augment=false",
+        "data.val_split=null",
+        "trainer.max_steps=300",
+        "loss.straight_through_clip=false",
+    )
     L.seed_everything(0)
     datamodule = hydra.utils.instantiate(cfg.data)
     datamodule.setup("fit")
@@ -50,18 +58,28 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
     generator = torch.Generator().manual_seed(0)
     untrained, _ = evaluate(module, datamodule, generator)
 
-    trainer = L.Trainer(accelerator="cpu", max_steps=200, logger=False, enable_progress_bar=False,
-                        enable_model_summary=False, enable_checkpointing=False, limit_val_batches=0)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        max_steps=200,
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        enable_checkpointing=False,
+        limit_val_batches=0,
+    )
     trainer.fit(module, datamodule=datamodule)
     trained, random = evaluate(module, datamodule, generator)
 
-    print(f"AbsRel untrained {float(untrained['AbsRel']):.3f} -> trained {float(trained['AbsRel']):.3f}; "
-          f"RMSE_log {float(untrained['RMSE_log']):.3f} -> {float(trained['RMSE_log']):.3f}; "
-          f"AuSE_AbsRel learned {float(trained['AuSE_AbsRel']):.4f} vs random {float(random['AuSE_AbsRel']):.4f}")
-    # Measured (2026-12-13, torch Adam, synthetic generator v1, 2 threads, lr 3e-4, 200 steps): AbsRel 0.767 -> 0.504, RMSE_log 2.56 ->
-    # 0.57, AuSE_AbsRel 0.186 vs 0.324 for a random uncertainty (0.543 / 0.59 / 0.190 vs 0.361 before
-    # the hand-written backwards, which round differently). (The exact values move with the
-    # generated data and the thread count; lr 1e-3 gave 0.43 or 0.69 on two data versions.)
+    print(
+        f"AbsRel untrained {float(untrained['AbsRel']):.3f} -> trained {float(trained['AbsRel']):.3f}; "
+        f"RMSE_log {float(untrained['RMSE_log']):.3f} -> {float(trained['RMSE_log']):.3f}; "
+        f"AuSE_AbsRel learned {float(trained['AuSE_AbsRel']):.4f} vs random {float(random['AuSE_AbsRel']):.4f}"
+    )
+    # Measured (2026-12-13, torch Adam, synthetic generator v1, 2 threads, lr 3e-4, 200 steps): AbsRel
+    # 0.767 -> 0.504, RMSE_log 2.56 -> 0.57, AuSE_AbsRel 0.186 vs 0.324 for a random uncertainty (0.543
+    # / 0.59 / 0.190 vs 0.361 before the hand-written backwards, which round differently). (The exact
+    # values move with the generated data and the thread count; lr 1e-3 gave 0.43 or 0.69 on two data
+    # versions.)
     assert trained["AbsRel"] < 0.8 * untrained["AbsRel"]
     assert trained["RMSE_log"] < 0.5 * untrained["RMSE_log"]
     assert trained["AuSE_AbsRel"] < 0.8 * random["AuSE_AbsRel"]

@@ -24,7 +24,7 @@ def _random_set(n_img=3, h=24, w=30, seed=0):
     return g, e, u, valid
 
 
-# ---------------------------------------------------------------- naive reference (spec §3)
+# ---------------------------------------------------------------- naive reference (docs/metrics.md)
 def _naive_curve(err_sorted: np.ndarray, sqrt_post: bool) -> np.ndarray:
     n = err_sorted.size
     nb, stop = 999, int(0.02 * 999)

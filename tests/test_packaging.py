@@ -9,7 +9,6 @@ import tomllib
 from importlib import metadata
 
 import pytest
-
 from packaging.markers import Marker, default_environment
 from packaging.requirements import Requirement
 from packaging.specifiers import SpecifierSet
@@ -68,14 +67,17 @@ def test_dependencies_are_ranges_with_lower_bounds():
         assert lower_bound(requirement) is not None, f"{requirement}: no lower bound"
         upper = operators & {"<", "<="}
         assert bool(upper) == (canonicalize_name(requirement.name) in UPPER_BOUNDED), (
-            f"{requirement}: upper bounds only where a break is known ({sorted(UPPER_BOUNDED)})")
+            f"{requirement}: upper bounds only where a break is known ({sorted(UPPER_BOUNDED)})"
+        )
 
 
 def test_torch_takes_the_patch_releases_of_the_tested_minor():
     (torch,) = [r for r in all_requirements() if r.name == "torch"]
     assert torch.specifier.contains("2.13.1") and torch.specifier.contains("2.13.0+cpu")
     assert not torch.specifier.contains("2.14.0")
-    assert str(torch.specifier) in {str(SpecifierSet(s)) for s in re.findall(r'"torch(>=[^"]+)"', (REPO / "README.md").read_text())}
+    assert str(torch.specifier) in {
+        str(SpecifierSet(s)) for s in re.findall(r'"torch(>=[^"]+)"', (REPO / "README.md").read_text())
+    }
 
 
 def test_ci_constraints_pin_exactly_the_installed_versions():
@@ -91,13 +93,16 @@ def test_ci_constraints_pin_exactly_the_installed_versions():
         installed = metadata.version(name)
         # pip's reading of a pin: torch==2.13.0 accepts the installed 2.13.0+cpu, nothing else.
         assert SpecifierSet(f"=={version}").contains(installed, prereleases=True), (
-            f"constraints/ci.txt pins {name}=={version}, installed {installed} (constraints/freeze.py)")
+            f"constraints/ci.txt pins {name}=={version}, installed {installed} (constraints/freeze.py)"
+        )
         assert version == public(installed)
     for requirement in direct_requirements():
         if requirement.marker is not None and not requirement.marker.evaluate(default_environment()):
             continue
         assert requirement.specifier.contains(pinned[canonicalize_name(requirement.name)], prereleases=True), (
-            f"constraints/ci.txt: {requirement.name}=={pinned[canonicalize_name(requirement.name)]} is outside {requirement}")
+            f"constraints/ci.txt: {requirement.name}=={pinned[canonicalize_name(requirement.name)]} is outside "
+            f"{requirement}"
+        )
 
 
 def test_lowest_constraints_follow_the_lower_bounds():
@@ -106,14 +111,17 @@ def test_lowest_constraints_follow_the_lower_bounds():
     assert set(pinned) == set(direct), "constraints/lowest.txt: one pin per direct dependency"
     for name, requirement in direct.items():
         version, bound = Version(pinned[name]), lower_bound(requirement)
-        assert requirement.specifier.contains(version), f"constraints/lowest.txt: {name}=={version} is outside {requirement}"
+        assert requirement.specifier.contains(version), (
+            f"constraints/lowest.txt: {name}=={version} is outside {requirement}"
+        )
         assert version.release[: len(bound.release)] == bound.release, (
-            f"constraints/lowest.txt: {name}=={version} is not the lower bound {bound} of pyproject.toml")
+            f"constraints/lowest.txt: {name}=={version} is not the lower bound {bound} of pyproject.toml"
+        )
 
 
 def quick_start_commands() -> list[str]:
     text = (REPO / "README.md").read_text()
-    section = text[text.index("## Quick start"):]
+    section = text[text.index("## Quick start") :]
     block = re.search(r"```bash\n(.*?)```", section, re.S)[1]
     return [line for line in block.splitlines() if line.strip()]
 
@@ -144,11 +152,19 @@ def test_the_ros_extra_is_marked_where_its_wheels_exist():
     for requirement in ros:
         assert str(requirement.marker) == str(Marker(ros_wheels.ROS_WHEELS_MARKER)), requirement
     for platform_name, machine, version, covered in [
-        ("linux", "x86_64", (3, 11), True), ("linux", "x86_64", (3, 14), True), ("linux", "x86_64", (3, 15), False),
-        ("linux", "aarch64", (3, 12), False), ("darwin", "arm64", (3, 12), False), ("win32", "AMD64", (3, 11), False),
+        ("linux", "x86_64", (3, 11), True),
+        ("linux", "x86_64", (3, 14), True),
+        ("linux", "x86_64", (3, 15), False),
+        ("linux", "aarch64", (3, 12), False),
+        ("darwin", "arm64", (3, 12), False),
+        ("win32", "AMD64", (3, 11), False),
     ]:
-        environment = {**default_environment(), "sys_platform": platform_name, "platform_machine": machine,
-                       "python_version": "%d.%d" % version}
+        environment = {
+            **default_environment(),
+            "sys_platform": platform_name,
+            "platform_machine": machine,
+            "python_version": "%d.%d" % version,
+        }
         assert Marker(ros_wheels.ROS_WHEELS_MARKER).evaluate(environment) is covered
         assert ros_wheels.ros_wheels_cover(platform_name, machine, version) is covered
     assert PROJECT["scripts"]["m4depthu-ros"] == "m4depthu.ros.node:main"

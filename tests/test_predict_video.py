@@ -11,7 +11,6 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation, Slerp
 
-from tests.helpers import compose_config
 from m4depthu.data.synthetic.climate import CLIMATES
 from m4depthu.data.synthetic.generate import trajectory_scene
 from m4depthu.data.synthetic.render import render
@@ -21,6 +20,7 @@ from m4depthu.inference.poses import CAMERA_AXES, invert_pose, make_pose, quater
 from m4depthu.inference.predictor import Predictor
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import save_network
+from tests.helpers import compose_config
 
 FRAMES = 6
 EPOCH_NS = 1403636579000000000  # a EuRoC-like clock
@@ -53,9 +53,19 @@ def flight(tmp_path_factory):
 
 def config(flight, out, **overrides):
     root = flight["root"]
-    values = {"input": str(root / "flight.avi"), "poses": str(root / "body.csv"), "pose_format": "euroc",
-              "camera_axes": "ned", "intrinsics": "[16,16,16,16]", "ckpt_path": str(root / "net.ckpt"),
-              "input_size": "[32,32]", "output_dir": str(out), "min_baseline": 0, **FAST, **overrides}
+    values = {
+        "input": str(root / "flight.avi"),
+        "poses": str(root / "body.csv"),
+        "pose_format": "euroc",
+        "camera_axes": "ned",
+        "intrinsics": "[16,16,16,16]",
+        "ckpt_path": str(root / "net.ckpt"),
+        "input_size": "[32,32]",
+        "output_dir": str(out),
+        "min_baseline": 0,
+        **FAST,
+        **overrides,
+    }
     return compose_config("predict", [f"{k}={v}" for k, v in values.items()])
 
 
@@ -85,7 +95,9 @@ def hand_poses(flight, frame_stamps_s):
 def save_tum_exact(path, stamps_s, poses):
     """TUM with 17 significant digits (save_tum's 9 decimals would differ between two frames' files)."""
     q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
-    path.write_text("".join(" ".join(f"{v:.17g}" for v in (t, *p[:3, 3], *v)) + "\n" for t, p, v in zip(stamps_s, poses, q)))
+    path.write_text(
+        "".join(" ".join(f"{v:.17g}" for v in (t, *p[:3, 3], *v)) + "\n" for t, p, v in zip(stamps_s, poses, q))
+    )
 
 
 def read_rows(path):
@@ -122,8 +134,10 @@ def test_video_and_euroc_poses_by_time_give_the_hand_computed_motions(flight, tm
 
 
 def test_container_stamps_tum_time_offset_and_a_frame_before_the_poses(flight, tmp_path, caplog):
-    out = _run(config(flight, tmp_path / "o", poses=str(flight["root"] / "body.tum"), pose_format="tum",
-                      time_offset=-99.997), caplog)
+    out = _run(
+        config(flight, tmp_path / "o", poses=str(flight["root"] / "body.tum"), pose_format="tum", time_offset=-99.997),
+        caplog,
+    )
     table = read_rows(out / "frames.csv")
     # container stamps 0, 40 ms, ...; poses from 3 ms on: frame 0 is before them
     assert [r["stamp_s"] for r in table[:2]] == ["0.000000000", "0.040000000"]
@@ -160,7 +174,9 @@ def camera_run(flight, tmp_path_factory):
     change[:3, :3] = CAMERA_AXES["ned"]
     camera = flight["body"] @ change
     save_tum_exact(folder / "camera.tum", flight["pose_stamps_s"], camera)
-    out = _run(config(flight, folder / "out", poses=str(folder / "camera.tum"), pose_format="tum", camera_axes="opencv"))
+    out = _run(
+        config(flight, folder / "out", poses=str(folder / "camera.tum"), pose_format="tum", camera_axes="opencv")
+    )
     return camera, out
 
 
@@ -176,14 +192,28 @@ def test_body_poses_with_the_extrinsic_give_the_camera_runs_outputs(flight, came
         q = Rotation.from_matrix(camera_from_imu[:3, :3]).as_quat()
         value = "[" + ",".join(f"{v:.17g}" for v in (*camera_from_imu[:3, 3], *q)) + "]"
     else:
-        value = "[" + ",".join("[" + ",".join(f"{v:.17g}" for v in row) + "]" for row in invert_pose(camera_from_imu)) + "]"
-    out = _run(config(flight, tmp_path / "imu", poses=str(tmp_path / "imu.tum"), pose_format="tum",
-                      camera_axes="opencv", **{key: value}))
+        value = (
+            "[" + ",".join("[" + ",".join(f"{v:.17g}" for v in row) + "]" for row in invert_pose(camera_from_imu)) + "]"
+        )
+    out = _run(
+        config(
+            flight,
+            tmp_path / "imu",
+            poses=str(tmp_path / "imu.tum"),
+            pose_format="tum",
+            camera_axes="opencv",
+            **{key: value},
+        )
+    )
     for n in range(1, FRAMES):
-        np.testing.assert_allclose(np.load(out / "depth" / f"{n:06d}.npy"), np.load(reference / "depth" / f"{n:06d}.npy"),
-                                   rtol=1e-5)
-    np.testing.assert_allclose(pose_files.load_tum_timed(out / "poses_estimated.txt").poses,
-                               pose_files.load_tum_timed(reference / "poses_estimated.txt").poses, atol=1e-7)
+        np.testing.assert_allclose(
+            np.load(out / "depth" / f"{n:06d}.npy"), np.load(reference / "depth" / f"{n:06d}.npy"), rtol=1e-5
+        )
+    np.testing.assert_allclose(
+        pose_files.load_tum_timed(out / "poses_estimated.txt").poses,
+        pose_files.load_tum_timed(reference / "poses_estimated.txt").poses,
+        atol=1e-7,
+    )
 
 
 def test_keyframes_by_baseline_and_stride_are_listed_as_skipped(flight, tmp_path):
@@ -203,12 +233,19 @@ def test_keyframes_by_baseline_and_stride_are_listed_as_skipped(flight, tmp_path
     assert sorted(p.stem for p in (out / "depth").iterdir()) == [f"{n:06d}" for n in expected]
     assert len((out / "poses_estimated.csv").read_text().splitlines()) == 1 + len(expected)
     out = _run(config(flight, tmp_path / "s", image_timestamps=str(frames_ns), frame_stride=4))
-    assert [r["status"] for r in read_rows(out / "frames.csv")] == ["first_frame", *["not_keyframe"] * 3, "ok", "not_keyframe"]
+    assert [r["status"] for r in read_rows(out / "frames.csv")] == [
+        "first_frame",
+        *["not_keyframe"] * 3,
+        "ok",
+        "not_keyframe",
+    ]
     assert json.loads((out / "predict_info.json").read_text())["frames"]["skipped"]["not_keyframe"] == 4
     # min_baseline=auto (the default) with frames associated by time: the measured default
     from m4depthu.inference.run import DEFAULT_MIN_BASELINE
 
-    out = _run(config(flight, tmp_path / "auto", image_timestamps=str(frames_ns), min_baseline="auto", save_npy="false"))
+    out = _run(
+        config(flight, tmp_path / "auto", image_timestamps=str(frames_ns), min_baseline="auto", save_npy="false")
+    )
     info = json.loads((out / "predict_info.json").read_text())
     assert info["keyframes"]["min_baseline_m"] == DEFAULT_MIN_BASELINE > 0
     expected = np.flatnonzero(select_keyframes(centres, np.ones(FRAMES, bool), DEFAULT_MIN_BASELINE)).tolist()
@@ -247,13 +284,24 @@ def test_bad_recorded_inputs_are_one_line_and_write_nothing(flight, tmp_path):
     save_kitti(kitti, flight["body"][:FRAMES])
     cases = [
         ({"input": str(bad_video)}, r"^input=.*flight\.mp4: OpenCV cannot open it as a video"),
-        ({"image_timestamps": str(backwards)}, r"^image_timestamps=.*: frame stamps must increase strictly, but frame 4 \(000004\)"),
-        ({"poses": str(columns), "pose_format": "csv"}, r"^poses=.*columns\.csv: csv pose file .*: no column t: 'timestamp', x: 'x'"),
-        ({"image_timestamps": str(root / "frames_ns.txt"), "time_offset": 3600},
-         r"^poses=.*: no frame of input=.* has a pose within max_pose_delay=0.05 s"),
+        (
+            {"image_timestamps": str(backwards)},
+            r"^image_timestamps=.*: frame stamps must increase strictly, but frame 4 \(000004\)",
+        ),
+        (
+            {"poses": str(columns), "pose_format": "csv"},
+            r"^poses=.*columns\.csv: csv pose file .*: no column t: 'timestamp', x: 'x'",
+        ),
+        (
+            {"image_timestamps": str(root / "frames_ns.txt"), "time_offset": 3600},
+            r"^poses=.*: no frame of input=.* has a pose within max_pose_delay=0.05 s",
+        ),
         ({"camera_from_body": "[1,2,3]"}, r"^camera_from_body: 3 numbers; expected a 4x4 matrix"),
         ({"min_baseline": -1}, r"^min_baseline=-1: expected a finite number >= 0"),
-        ({"pose_format": "kitti", "poses": str(kitti), "image_timestamps": str(root / "frames_ns.txt")}, r"^image_timestamps=.*pose_format=kitti has no stamps"),
+        (
+            {"pose_format": "kitti", "poses": str(kitti), "image_timestamps": str(root / "frames_ns.txt")},
+            r"^image_timestamps=.*pose_format=kitti has no stamps",
+        ),
     ]
     for overrides, message in cases:
         out = tmp_path / "never"
@@ -265,18 +313,36 @@ def test_bad_recorded_inputs_are_one_line_and_write_nothing(flight, tmp_path):
     named = tmp_path / "named.csv"
     body, stamps_s = flight["body"], flight["pose_stamps_s"]
     q = Rotation.from_matrix(body[:, :3, :3]).as_quat()
-    named.write_text("time,px,py,pz,qx,qy,qz,qw\n" + "".join(
-        f"{int(EPOCH_NS + round(t * 1e9))},{p[0]:.12f},{p[1]:.12f},{p[2]:.12f},{v[0]:.12f},{v[1]:.12f},{v[2]:.12f},{v[3]:.12f}\n"
-        for t, p, v in zip(stamps_s, body[:, :3, 3], q)))
-    out = _run(config(flight, tmp_path / "named", poses=str(named), pose_format="csv", pose_time_unit="ns",
-                      image_timestamps=str(root / "frames_ns.txt"),
-                      pose_columns="{t:time,x:px,y:py,z:pz,qx:qx,qy:qy,qz:qz,qw:qw}"))
+    named.write_text(
+        "time,px,py,pz,qx,qy,qz,qw\n"
+        + "".join(
+            f"{int(EPOCH_NS + round(t * 1e9))},{p[0]:.12f},{p[1]:.12f},{p[2]:.12f},"
+            f"{v[0]:.12f},{v[1]:.12f},{v[2]:.12f},{v[3]:.12f}\n"
+            for t, p, v in zip(stamps_s, body[:, :3, 3], q)
+        )
+    )
+    out = _run(
+        config(
+            flight,
+            tmp_path / "named",
+            poses=str(named),
+            pose_format="csv",
+            pose_time_unit="ns",
+            image_timestamps=str(root / "frames_ns.txt"),
+            pose_columns="{t:time,x:px,y:py,z:pz,qx:qx,qy:qy,qz:qz,qw:qw}",
+        )
+    )
     rows = (out / "poses_estimated.csv").read_text().splitlines()
     assert rows[0] == "time,px,py,pz,qx,qy,qz,qw" and rows[1].split(",")[0] == str(EPOCH_NS + 3_000_000)
-    np.testing.assert_allclose(pose_files.load_csv(out / "poses_estimated.csv", {"t": "time", "x": "px", "y": "py", "z": "pz",
-                                                                                 "qx": "qx", "qy": "qy", "qz": "qz", "qw": "qw"},
-                                                   "ns").poses,
-                               hand_poses(flight, 0.04 * np.arange(FRAMES) + 0.003), atol=1e-8)
+    np.testing.assert_allclose(
+        pose_files.load_csv(
+            out / "poses_estimated.csv",
+            {"t": "time", "x": "px", "y": "py", "z": "pz", "qx": "qx", "qy": "qy", "qz": "qz", "qw": "qw"},
+            "ns",
+        ).poses,
+        hand_poses(flight, 0.04 * np.arange(FRAMES) + 0.003),
+        atol=1e-8,
+    )
 
 
 def _run(cfg, caplog=None):
@@ -304,7 +370,9 @@ def test_frame_stamps_from_names_and_files(tmp_path):
         frame_stamps(str(file), "ms", ["a", "b", "c"], None)
     with pytest.raises(FrameInputError, match=r"^image_timestamps=names: image name 'left_0' is not a number"):
         frame_stamps("names", "auto", ["left_0"], None)
-    with pytest.raises(FrameInputError, match=r"frame 1 \(b\) at 1\.000000000 s follows frame 0 \(a\) at 1\.000000000 s"):
+    with pytest.raises(
+        FrameInputError, match=r"frame 1 \(b\) at 1\.000000000 s follows frame 0 \(a\) at 1\.000000000 s"
+    ):
         frame_stamps(str(_write(tmp_path, "1\n1\n")), "s", ["a", "b"], None)
     with pytest.raises(FrameInputError, match=r"image_timestamps_unit='min'"):
         frame_stamps("auto", "min", ["a"], None)

@@ -4,14 +4,19 @@ the checkpoints of the training, those saved before the interruption included.""
 from __future__ import annotations
 
 import pytest
-from tests.resume_kill import ScoreByStep, kill_at, run_folder, tiny_train
 
 from m4depthu.training.checkpoint_callback import RunCheckpoint
+from tests.resume_kill import kill_at, run_folder, tiny_train
 
 # The best score comes before the kill (step 4), then only worse ones.
 SCORES = {2: 3.0, 4: 1.0, 6: 2.5, 8: 2.0}
-CONTROLLED = ["trainer.max_steps=8", "data.image_size=[32,32]", "model.net.levels=4", "callbacks.model_checkpoint.monitor=fake/score",
-              "callbacks.model_checkpoint.filename='step{step:07d}'"]
+CONTROLLED = [
+    "trainer.max_steps=8",
+    "data.image_size=[32,32]",
+    "model.net.levels=4",
+    "callbacks.model_checkpoint.monitor=fake/score",
+    "callbacks.model_checkpoint.filename='step{step:07d}'",
+]
 
 
 def _score():
@@ -49,9 +54,13 @@ def test_selection_is_restored_from_another_folder_without_files_that_are_gone(t
     (old / "a.ckpt").write_bytes(b"x")
     (old / "b.ckpt").write_bytes(b"x")
     state = RunCheckpoint(dirpath=old, monitor="val/x", mode="min", save_top_k=2).state_dict()
-    state.update(best_k_models={str(old / "a.ckpt"): torch.tensor(2.0), str(old / "b.ckpt"): torch.tensor(1.0)},
-                 best_model_path=str(old / "b.ckpt"), best_model_score=torch.tensor(1.0),
-                 kth_best_model_path=str(old / "a.ckpt"), kth_value=torch.tensor(2.0))
+    state.update(
+        best_k_models={str(old / "a.ckpt"): torch.tensor(2.0), str(old / "b.ckpt"): torch.tensor(1.0)},
+        best_model_path=str(old / "b.ckpt"),
+        best_model_score=torch.tensor(1.0),
+        kth_best_model_path=str(old / "a.ckpt"),
+        kth_value=torch.tensor(2.0),
+    )
     new = RunCheckpoint(dirpath=tmp_path / "new", monitor="val/x", mode="min", save_top_k=2)
     new.load_state_dict(state)
     assert new.best_model_path == str(old / "b.ckpt") and float(new.best_model_score) == 1.0

@@ -25,7 +25,8 @@ from m4depthu.inference import Predictor
 from m4depthu.inference.poses import make_pose
 from m4depthu.inference.time_association import pose_from_position_quaternion
 from m4depthu.model.checkpoint import save_network
-from tests import helpers, ros_graph_driver as driver
+from tests import helpers
+from tests import ros_graph_driver as driver
 
 pytestmark = pytest.mark.slow
 
@@ -39,7 +40,10 @@ def _namespace_problem() -> str | None:
         return "unshare or ip (util-linux, iproute2) is missing: no private network namespace for DDS"
     probe = subprocess.run(["unshare", "-rn", "sh", "-c", "ip link set lo up"], capture_output=True, text=True)
     if probe.returncode != 0:
-        return f"unshare -rn is not permitted here ({probe.stderr.strip() or probe.returncode}): DDS tests need a private network"
+        return (
+            f"unshare -rn is not permitted here ({probe.stderr.strip() or probe.returncode}): DDS tests need a "
+            "private network"
+        )
     return None
 
 
@@ -52,9 +56,16 @@ def session(tmp_path_factory):
     checkpoint = folder / "tiny.ckpt"
     save_network(helpers.tiny_net(4), checkpoint, extra={"input_size": [32, 32]})
     out = folder / "session.pkl"
-    env = {**os.environ, "ROS_DOMAIN_ID": str(os.getpid() % 100 + 1), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    command = f'ip link set lo up && exec "{sys.executable}" "{REPO / "tests" / "ros_graph_driver.py"}" "{checkpoint}" "{out}"'
+    env = {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(os.getpid() % 100 + 1),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+    }
+    command = (
+        f'ip link set lo up && exec "{sys.executable}" '
+        f'"{REPO / "tests" / "ros_graph_driver.py"}" "{checkpoint}" "{out}"'
+    )
     run = subprocess.run(["unshare", "-rn", "sh", "-c", command], env=env, capture_output=True, text=True, timeout=400)
     assert run.returncode == 0 and out.is_file(), f"driver failed ({run.returncode}): {run.stderr[-3000:]}"
     with open(out, "rb") as f:
@@ -132,8 +143,12 @@ def assert_equal_maps(session, expected: dict, exact: bool = True) -> None:
     for stamp, result in expected.items():
         maps = published(session, stamp)
         assert set(maps) == {"depth", "depth_uncertainty", "depth_lower", "depth_upper", "frame_id"}, stamp
-        pairs = [("depth", result.depth), ("depth_uncertainty", result.uncertainty),
-                 ("depth_lower", result.depth_lower), ("depth_upper", result.depth_upper)]
+        pairs = [
+            ("depth", result.depth),
+            ("depth_uncertainty", result.uncertainty),
+            ("depth_lower", result.depth_lower),
+            ("depth_upper", result.depth_upper),
+        ]
         for topic, value in pairs:
             if exact:
                 np.testing.assert_array_equal(maps[topic], value, err_msg=f"{topic} at {stamp}")
@@ -150,8 +165,7 @@ def counts_delta(session, name: str) -> dict[str, int]:
     names = [s.name for s in driver.scenarios()]
     after = session["scenarios"][name]["diagnostics"]
     before = session["scenarios"][names[names.index(name) - 1]]["diagnostics"] if names.index(name) else {}
-    return {k: int(v) - int(before.get(k, 0)) for k, v in after.items()
-            if not k.startswith("_") and str(v).isdigit()}
+    return {k: int(v) - int(before.get(k, 0)) for k, v in after.items() if not k.startswith("_") and str(v).isdigit()}
 
 
 # --- tests ----------------------------------------------------------------------------------------
@@ -234,14 +248,23 @@ def test_a_faster_publisher_drops_frames_and_dropping_is_exact(session):
     by_stamp = {spec.stamp_ns: spec for spec in images}
     frames = [(spec, exact_pose(s, spec.stamp_ns)) for spec in [images[0]] + [by_stamp[t] for t in stamps]]
     assert_equal_maps(session, run_predictor(session["checkpoint"], frames))  # motion from the last estimated frame
-    assert delta["frames_received"] == (delta["frames_estimated"] + delta["frames_trajectory_start"]
-                                        + delta["frames_dropped"] + delta["frames_skipped"])
+    assert delta["frames_received"] == (
+        delta["frames_estimated"] + delta["frames_trajectory_start"] + delta["frames_dropped"] + delta["frames_skipped"]
+    )
 
 
 def test_every_frame_is_accounted_for_and_the_node_exits_cleanly(session):
     final = session["scenarios"]["dropped"]["diagnostics"]
-    counted = sum(int(final[k]) for k in ("frames_estimated", "frames_trajectory_start", "frames_dropped",
-                                          "frames_skipped", "frames_in_progress"))
+    counted = sum(
+        int(final[k])
+        for k in (
+            "frames_estimated",
+            "frames_trajectory_start",
+            "frames_dropped",
+            "frames_skipped",
+            "frames_in_progress",
+        )
+    )
     assert int(final["frames_received"]) == counted
     assert int(final["frames_estimated"]) == len({m["stamp_ns"] for m in session["received"]})
     assert session["node_returncode"] == 0

@@ -32,8 +32,10 @@ print(run_folders.unique_run_dir(sys.argv[1]))
 
 def test_two_processes_claiming_the_same_time_get_different_folders(tmp_path):
     base = str(tmp_path / "runs" / "2026-01-01_00-00-00")
-    processes = [subprocess.Popen([sys.executable, "-c", CLAIM, base], stdout=subprocess.PIPE, text=True, cwd=REPO)
-                 for _ in range(2)]
+    processes = [
+        subprocess.Popen([sys.executable, "-c", CLAIM, base], stdout=subprocess.PIPE, text=True, cwd=REPO)
+        for _ in range(2)
+    ]
     folders = {process.communicate(timeout=60)[0].strip() for process in processes}
     assert folders == {base, f"{base}_1"}
 

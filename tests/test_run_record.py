@@ -17,26 +17,42 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
-from tests.helpers import REPO, TINY, tiny_net
 
 from m4depthu.loggers import HPARAM_TEST_METRICS
 from m4depthu.training.run_record import build_run_record, count_parameters, flatten_config, git_state
+from tests.helpers import REPO, TINY, tiny_net
 
 SMALL_NET = ("model.net.levels=4", "+model.net.encoder_channels=[8,8,8,16]")
 BETAS = (0.02, 0.05)
 
 
 def test_flatten_config_gives_dotted_keys_with_lists_as_json_text():
-    flat = flatten_config({"loss": {"beta": 0.02, "mode": "relative"}, "data": {"image_size": [64, 64], "seed": None},
-                           "logger": {}, "tags": ["dev", "beta"], "test": True})
-    assert flat == {"loss.beta": 0.02, "loss.mode": "relative", "data.image_size": "[64, 64]", "data.seed": None,
-                    "logger": "{}", "tags": '["dev", "beta"]', "test": True}
+    flat = flatten_config(
+        {
+            "loss": {"beta": 0.02, "mode": "relative"},
+            "data": {"image_size": [64, 64], "seed": None},
+            "logger": {},
+            "tags": ["dev", "beta"],
+            "test": True,
+        }
+    )
+    assert flat == {
+        "loss.beta": 0.02,
+        "loss.mode": "relative",
+        "data.image_size": "[64, 64]",
+        "data.seed": None,
+        "logger": "{}",
+        "tags": '["dev", "beta"]',
+        "test": True,
+    }
 
 
 def test_git_state_is_the_checkout_of_the_package_and_none_for_a_copy_outside_git(tmp_path):
     commit, dirty = git_state(REPO / "src" / "m4depthu")
     if (REPO / ".git").exists():
-        head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True
+        ).stdout.strip()
         assert commit == head and isinstance(dirty, bool)
     package = tmp_path / "site-packages" / "m4depthu"  # as a wheel installs it
     package.mkdir(parents=True)
@@ -76,16 +92,18 @@ def wandb_offline_config(run_folder: Path) -> dict:
         if block - pos % block < 7:  # a block's tail too short for a header is padding
             pos += block - pos % block
             continue
-        _, length, kind = struct.unpack("<IHB", raw[pos:pos + 7])
+        _, length, kind = struct.unpack("<IHB", raw[pos : pos + 7])
         if kind == 0:
             pos += block - pos % block
             continue
-        pending.append(raw[pos + 7:pos + 7 + length])
+        pending.append(raw[pos + 7 : pos + 7 + length])
         pos += 7 + length
         if kind in (1, 4):  # FULL or LAST: a whole record
             record = wandb_internal_pb2.Record.FromString(b"".join(pending))
             pending = []
-            updates = {"config": lambda r: r.config.update, "run": lambda r: r.run.config.update}.get(record.WhichOneof("record_type"))
+            updates = {"config": lambda r: r.config.update, "run": lambda r: r.run.config.update}.get(
+                record.WhichOneof("record_type")
+            )
             if updates:
                 config.update({item.key: json.loads(item.value_json) for item in updates(record)})
     return config
@@ -110,10 +128,20 @@ def tensorboard_hparams(folder: Path) -> tuple[list[str], dict, dict[str, float]
 def test_a_two_job_beta_sweep_records_each_job_in_every_logger_its_checkpoint_and_the_sweep_summary(tmp_path):
     overrides = [o for o in TINY if not o.startswith(("~", "logger="))] + ["~callbacks.progress_bar"]
     command = [
-        sys.executable, "train.py", "-m", f"loss.beta={BETAS[0]},{BETAS[1]}", "logger=[csv,tensorboard,wandb]",
-        "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=6",
-        "trainer.limit_test_batches=6", "test_baselines=false",
-        f"paths.log_dir={tmp_path}", f"paths.cache_dir={REPO / 'data_cache'}", *overrides, *SMALL_NET,
+        sys.executable,
+        "train.py",
+        "-m",
+        f"loss.beta={BETAS[0]},{BETAS[1]}",
+        "logger=[csv,tensorboard,wandb]",
+        "trainer.max_steps=2",
+        "trainer.val_check_interval=2",
+        "trainer.limit_val_batches=6",
+        "trainer.limit_test_batches=6",
+        "test_baselines=false",
+        f"paths.log_dir={tmp_path}",
+        f"paths.cache_dir={REPO / 'data_cache'}",
+        *overrides,
+        *SMALL_NET,
     ]
     env = {k: v for k, v in os.environ.items() if not k.startswith("WANDB_")}
     env.update(WANDB_MODE="offline", WANDB_SILENT="true")
@@ -165,7 +193,9 @@ def test_a_two_job_beta_sweep_records_each_job_in_every_logger_its_checkpoint_an
             assert float(row["best_value"]) == pytest.approx(float(best))
         else:  # JSON has no inf: the job's row holds null, the table an empty cell
             assert row["best_value"] == ""
-        assert float(row["test/AbsRel"]) == pytest.approx(test_metrics["AbsRel"]) and math.isfinite(float(row["test/AbsRel"]))
+        assert float(row["test/AbsRel"]) == pytest.approx(test_metrics["AbsRel"]) and math.isfinite(
+            float(row["test/AbsRel"])
+        )
         assert row["run_dir"] == job.name
     markdown = (sweep / "sweep_summary.md").read_text()
     table = [line for line in markdown.splitlines() if line.startswith("| ") and not line.startswith("| job")]

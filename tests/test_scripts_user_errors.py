@@ -3,21 +3,22 @@
 
 from __future__ import annotations
 
-import pytest
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 
-from tests.helpers import REPO
 from m4depthu.errors import remove_if_only_bookkeeping
 from m4depthu.model.checkpoint import save_network
 from m4depthu.model.network import M4DepthU
-
+from tests.helpers import REPO
 
 
 def run_script(script: str, *args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(REPO / script), *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, str(REPO / script), *args], cwd=cwd, capture_output=True, text=True, timeout=300
+    )
 
 
 def assert_user_error(result: subprocess.CompletedProcess, script: str, *needles: str) -> None:
@@ -32,8 +33,14 @@ def assert_user_error(result: subprocess.CompletedProcess, script: str, *needles
 @pytest.mark.slow
 def test_train_with_a_missing_dataset_creates_nothing(tmp_path):
     run_dir = tmp_path / "run"
-    result = run_script("train.py", "data=midair", f"paths.midair_root={tmp_path / 'no_midair'}",
-                        f"hydra.run.dir={run_dir}", "logger=wandb", f"paths.log_dir={tmp_path / 'logs'}")
+    result = run_script(
+        "train.py",
+        "data=midair",
+        f"paths.midair_root={tmp_path / 'no_midair'}",
+        f"hydra.run.dir={run_dir}",
+        "logger=wandb",
+        f"paths.log_dir={tmp_path / 'logs'}",
+    )
     assert_user_error(result, "train.py", "midair dataset root not found", str(tmp_path / "no_midair"))
     assert not run_dir.exists()
     assert not (tmp_path / "logs").exists()
@@ -42,8 +49,14 @@ def test_train_with_a_missing_dataset_creates_nothing(tmp_path):
 @pytest.mark.slow
 def test_train_with_enforce_tags_and_no_tags_creates_nothing(tmp_path):
     run_dir = tmp_path / "run"
-    result = run_script("train.py", "extras.enforce_tags=true", "tags=[]", f"hydra.run.dir={run_dir}", "logger=wandb",
-                        f"paths.log_dir={tmp_path / 'logs'}")
+    result = run_script(
+        "train.py",
+        "extras.enforce_tags=true",
+        "tags=[]",
+        f"hydra.run.dir={run_dir}",
+        "logger=wandb",
+        f"paths.log_dir={tmp_path / 'logs'}",
+    )
     assert_user_error(result, "train.py", "no tags", "tags=[beta_sweep]", "extras.enforce_tags=false")
     assert not run_dir.exists()
     assert not (tmp_path / "logs").exists()
@@ -52,8 +65,9 @@ def test_train_with_enforce_tags_and_no_tags_creates_nothing(tmp_path):
 @pytest.mark.slow
 def test_train_with_a_bad_cpu_threads_creates_nothing(tmp_path):
     run_dir = tmp_path / "run"
-    result = run_script("train.py", "cpu_threads=many", f"hydra.run.dir={run_dir}", "logger=csv",
-                        f"paths.log_dir={tmp_path / 'logs'}")
+    result = run_script(
+        "train.py", "cpu_threads=many", f"hydra.run.dir={run_dir}", "logger=csv", f"paths.log_dir={tmp_path / 'logs'}"
+    )
     assert_user_error(result, "train.py", "cpu_threads='many'", "auto, torch, or a positive number")
     assert not run_dir.exists()
 
@@ -63,8 +77,9 @@ def test_a_user_error_keeps_a_run_folder_that_existed_with_its_files(tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     (run_dir / "notes.log").write_text("my notes\n")
-    result = run_script("train.py", "cpu_threads=many", f"hydra.run.dir={run_dir}", "logger=csv",
-                        f"paths.log_dir={tmp_path / 'logs'}")
+    result = run_script(
+        "train.py", "cpu_threads=many", f"hydra.run.dir={run_dir}", "logger=csv", f"paths.log_dir={tmp_path / 'logs'}"
+    )
     assert_user_error(result, "train.py", "cpu_threads='many'")
     assert sorted(p.name for p in run_dir.iterdir()) == ["notes.log"]
     assert (run_dir / "notes.log").read_text() == "my notes\n"
@@ -75,8 +90,13 @@ def test_train_refuses_to_resume_a_network_only_checkpoint(tmp_path):
     exported = tmp_path / "net.ckpt"
     save_network(M4DepthU(levels=2), exported)
     run_dir = tmp_path / "run"
-    result = run_script("train.py", f"ckpt_path={exported}", f"hydra.run.dir={run_dir}", "logger=csv",
-                        f"paths.log_dir={tmp_path / 'logs'}")
+    result = run_script(
+        "train.py",
+        f"ckpt_path={exported}",
+        f"hydra.run.dir={run_dir}",
+        "logger=csv",
+        f"paths.log_dir={tmp_path / 'logs'}",
+    )
     assert_user_error(result, "train.py", f"ckpt_path={exported}", "holds a network only")
     assert not run_dir.exists()
 
@@ -112,5 +132,7 @@ def test_help_lists_the_scripts_own_options_only(script, config, tmp_path):
         assert foreign not in result.stdout
     # Every key the help names exists in the script's configuration (the text cannot drift away).
     named = set(re.findall(r"(?<![\w.+<>])([a-z_]+)=", options))
-    keys = set(OmegaConf.to_container(compose_config(config, ["ckpt_path=x"] if config == "eval" else []), resolve=False))
+    keys = set(
+        OmegaConf.to_container(compose_config(config, ["ckpt_path=x"] if config == "eval" else []), resolve=False)
+    )
     assert named and named <= keys | {"data"}, named - keys

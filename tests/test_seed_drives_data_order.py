@@ -7,10 +7,10 @@ from __future__ import annotations
 import pytest
 import torch
 from hydra.utils import instantiate
-from tests.fake_datasets import write_fake_midair
-from tests.helpers import compose_config
 
 from m4depthu.data.midair_splits import generate_training_splits
+from tests.fake_datasets import write_fake_midair
+from tests.helpers import compose_config
 
 
 @pytest.fixture(scope="module")
@@ -32,17 +32,31 @@ def _training_data(seed: int, root):
     """The data module ``python train.py seed=<seed>`` builds, on the fake Mid-Air set: its first
     epoch's window order, each window's rows, and whether each window is flipped."""
     cfg = compose_config("train", [f"seed={seed}"])
-    common = dict(root=str(root), train_split=str(root / "splits/train_data"), val_split=None, val_trajectories=None,
-                  test_split=None, synthetic=None, image_size=[16, 16], batch_size=2, num_workers=0, frame_cache_mb=0)
-    flipped = instantiate(cfg.data, **common, augment=True, augmentations={"horizontal_flip": True, "color": False})  # merged into data/synthetic.yaml's
+    common = dict(
+        root=str(root),
+        train_split=str(root / "splits/train_data"),
+        val_split=None,
+        val_trajectories=None,
+        test_split=None,
+        synthetic=None,
+        image_size=[16, 16],
+        batch_size=2,
+        num_workers=0,
+        frame_cache_mb=0,
+    )
+    flipped = instantiate(
+        cfg.data, **common, augment=True, augmentations={"horizontal_flip": True, "color": False}
+    )  # merged into data/synthetic.yaml's
     plain = instantiate(cfg.data, **common, augment=False)
     for dm in (flipped, plain):
         dm.setup("fit")
     assert flipped.seed == seed
     order = [index for _, index in flipped.train_dataloader().sampler]
     rows = [flipped.train_dataset.window_rows(i) for i in range(len(flipped.train_dataset))]
-    flips = [torch.equal(flipped.train_dataset[i]["image"], plain.train_dataset[i]["image"].flip(-1))
-             for i in range(len(flipped.train_dataset))]
+    flips = [
+        torch.equal(flipped.train_dataset[i]["image"], plain.train_dataset[i]["image"].flip(-1))
+        for i in range(len(flipped.train_dataset))
+    ]
     first_batch = next(iter(flipped.train_dataloader()))["image"]
     return order, rows, flips, first_batch
 
@@ -55,7 +69,7 @@ def test_three_seeds_give_three_data_orders_and_one_seed_the_same(fake_midair):
         order_a, rows_a, flips_a, batch_a = runs[a]
         order_b, rows_b, flips_b, batch_b = runs[b]
         assert order_a != order_b, (a, b)  # the shuffle
-        assert rows_a != rows_b, (a, b)    # the window offsets
+        assert rows_a != rows_b, (a, b)  # the window offsets
         assert flips_a != flips_b, (a, b)  # the augmentation draws
         assert not torch.equal(batch_a, batch_b), (a, b)
     order, rows, flips, batch = _training_data(2, fake_midair)

@@ -10,9 +10,9 @@ from pathlib import Path
 from hydra.core.utils import JobReturn, JobStatus
 from hydra.types import RunMode
 from omegaconf import OmegaConf
-from tests.helpers import compose_config
 
 from m4depthu.training.sweep_summary import ROW_FILE, SUMMARY_CSV, SUMMARY_MD, SweepSummary
+from tests.helpers import compose_config
 
 
 def job_config(sweep: Path, num: int, beta: float, mode: RunMode = RunMode.MULTIRUN):
@@ -20,11 +20,17 @@ def job_config(sweep: Path, num: int, beta: float, mode: RunMode = RunMode.MULTI
     run_dir = sweep / f"{num}_loss.beta={beta}"
     run_dir.mkdir(parents=True)
     (run_dir / "test_metrics.json").write_text(json.dumps({"AbsRel": 0.1 * (num + 1), "NLL": 2.0}))
-    return OmegaConf.create({
-        "callbacks": {"model_checkpoint": {"monitor": "val/AuSE_AbsRel"}},
-        "hydra": {"mode": mode, "sweep": {"dir": str(sweep)}, "runtime": {"output_dir": str(run_dir)},
-                  "job": {"num": num, "config": {"override_dirname": {"exclude_keys": ["paths.log_dir"]}}}},
-    })
+    return OmegaConf.create(
+        {
+            "callbacks": {"model_checkpoint": {"monitor": "val/AuSE_AbsRel"}},
+            "hydra": {
+                "mode": mode,
+                "sweep": {"dir": str(sweep)},
+                "runtime": {"output_dir": str(run_dir)},
+                "job": {"num": num, "config": {"override_dirname": {"exclude_keys": ["paths.log_dir"]}}},
+            },
+        }
+    )
 
 
 def job_return(beta: float, value, status: JobStatus = JobStatus.COMPLETED) -> JobReturn:
@@ -55,7 +61,10 @@ def test_each_job_adds_its_row_and_the_table_is_rebuilt_from_the_row_files(tmp_p
     assert rows[0]["run_dir"] == "0_loss.beta=0.02" and "test/NLL" in rows[0]
     markdown = (sweep / SUMMARY_MD).read_text()
     assert "Every job: `logger=csv`" in markdown
-    assert "| 0 | `loss.beta=0.02` | val/AuSE_AbsRel = 0.5 | 0.1 |" in markdown and "| 2 | `loss.beta=0.1` | failed |" in markdown
+    assert (
+        "| 0 | `loss.beta=0.02` | val/AuSE_AbsRel = 0.5 | 0.1 |" in markdown
+        and "| 2 | `loss.beta=0.1` | failed |" in markdown
+    )
 
     # A job's row file left by a concurrent job is picked up by the next rebuild, and at the end.
     row = json.loads((sweep / "0_loss.beta=0.02" / ROW_FILE).read_text())

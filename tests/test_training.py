@@ -6,10 +6,10 @@ import lightning as L
 import pytest
 import torch
 from lightning.pytorch.callbacks import Callback
-from tests.helpers import compose_train
 
 from m4depthu.model.checkpoint import load_network
 from m4depthu.training.run import build_module, resolve_ckpt_path, train
+from tests.helpers import compose_train
 
 
 @pytest.mark.slow
@@ -26,7 +26,8 @@ def test_fast_dev_run_with_both_losses(tmp_path):
 
 
 def test_loss_and_network_modes_must_agree(tmp_path):
-    cfg = compose_train(tmp_path, "loss=uz", "model.net.uncertainty_mode=relative")
+    # model.net has no uncertainty_mode key (the loss chooses the mode): only an added one can disagree
+    cfg = compose_train(tmp_path, "loss=uz", "+model.net.uncertainty_mode=relative")
     with pytest.raises(Exception, match="probabilistic"):
         build_module(cfg)
 
@@ -47,9 +48,18 @@ def _fit(cfg, max_steps, ckpt_path=None, callbacks=(), limit_val_batches=12):
     module = build_module(cfg)
     checkpoint = hydra.utils.instantiate(cfg.callbacks.model_checkpoint)
     trainer = L.Trainer(
-        accelerator="cpu", max_steps=max_steps, limit_train_batches=2, limit_val_batches=limit_val_batches, val_check_interval=1.0,
-        check_val_every_n_epoch=1, logger=False, enable_progress_bar=False, enable_model_summary=False,
-        callbacks=[checkpoint, *callbacks], default_root_dir=cfg.paths.output_dir, num_sanity_val_steps=0,
+        accelerator="cpu",
+        max_steps=max_steps,
+        limit_train_batches=2,
+        limit_val_batches=limit_val_batches,
+        val_check_interval=1.0,
+        check_val_every_n_epoch=1,
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[checkpoint, *callbacks],
+        default_root_dir=cfg.paths.output_dir,
+        num_sanity_val_steps=0,
     )
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
     return trainer, module
@@ -78,7 +88,9 @@ def test_seeded_runs_are_reproducible_and_resume_continues_exactly(tmp_path):
     assert len(scores) == 2 and all(torch.isfinite(torch.tensor(list(scores.values()))))
     assert selection.best_model_path == min(scores, key=scores.get)
     logged = trainer_a.callback_metrics
-    assert float(logged["val/AbsRel_plus_AuSE"]) == pytest.approx(float(logged["val/AbsRel"]) + float(logged["val/AuSE_AbsRel"]))
+    assert float(logged["val/AbsRel_plus_AuSE"]) == pytest.approx(
+        float(logged["val/AbsRel"]) + float(logged["val/AuSE_AbsRel"])
+    )
     _, module_b = _fit(compose_train(tmp_path / "b"), 4, callbacks=[record_b])
     assert len(record_a.losses) == 4
     assert record_a.losses == record_b.losses  # same seed -> same loss curve on CPU
@@ -114,8 +126,15 @@ def _training_checkpoint(path, mode="relative", levels=6, loss_target="m4depthu.
     path.parent.mkdir(parents=True, exist_ok=True)
     network = M4DepthUConfig(levels=levels, uncertainty_mode=mode).to_dict()
     loss = {"_target_": loss_target, "uncertainty_mode": mode, "beta": 0.05}
-    torch.save({"pytorch-lightning_version": "2.6.6", "optimizer_states": [], "state_dict": {},
-                "m4depthu": {"format_version": 1, "network_config": network, "run_config": {"loss": loss}}}, path)
+    torch.save(
+        {
+            "pytorch-lightning_version": "2.6.6",
+            "optimizer_states": [],
+            "state_dict": {},
+            "m4depthu": {"format_version": 1, "network_config": network, "run_config": {"loss": loss}},
+        },
+        path,
+    )
     return network, loss
 
 
@@ -128,8 +147,11 @@ def test_ckpt_path_auto_picks_the_newest_matching_last_checkpoint(tmp_path):
     runs = tmp_path / "train" / "runs"
     network, loss = _training_checkpoint(runs / "1" / "checkpoints" / "last.ckpt")
     _training_checkpoint(runs / "2" / "checkpoints" / "last.ckpt")
-    _training_checkpoint(runs / "3" / "checkpoints" / "last.ckpt", mode="probabilistic",
-                         loss_target="m4depthu.losses.ProbabilisticDepthLoss")  # a U_z run, newest
+    _training_checkpoint(
+        runs / "3" / "checkpoints" / "last.ckpt",
+        mode="probabilistic",
+        loss_target="m4depthu.losses.ProbabilisticDepthLoss",
+    )  # a U_z run, newest
     _training_checkpoint(runs / "4" / "checkpoints" / "last.ckpt", levels=5)  # another network
     (runs / "5" / "checkpoints").mkdir(parents=True)
     (runs / "5" / "checkpoints" / "last.ckpt").write_bytes(b"x")  # a file cut short
@@ -143,15 +165,18 @@ def test_ckpt_path_auto_picks_the_newest_matching_last_checkpoint(tmp_path):
 
 
 def test_ckpt_path_refuses_what_it_cannot_resume(tmp_path):
-    from m4depthu.model.network import M4DepthU, M4DepthUConfig
     from m4depthu.model.checkpoint import save_network
+    from m4depthu.model.network import M4DepthU, M4DepthUConfig
     from m4depthu.training.resume import ResumeError
 
     urho = tmp_path / "urho" / "last.ckpt"
     network, loss = _training_checkpoint(urho)
     assert resolve_ckpt_path(str(urho), tmp_path, "train", network, loss) == str(urho)
     uz = M4DepthUConfig(uncertainty_mode="probabilistic").to_dict()
-    with pytest.raises(ResumeError, match=r"network configuration differs \(uncertainty_mode: checkpoint 'relative' vs run 'probabilistic'\)"):
+    with pytest.raises(
+        ResumeError,
+        match=r"network configuration differs \(uncertainty_mode: checkpoint 'relative' vs run 'probabilistic'\)",
+    ):
         resolve_ckpt_path(str(urho), tmp_path, "train", uz, None)
     with pytest.raises(ResumeError, match=r"loss differs \(beta: checkpoint 0.05 vs run 0.02\)"):
         resolve_ckpt_path(str(urho), tmp_path, "train", network, dict(loss, beta=0.02))

@@ -11,12 +11,12 @@ import pandas as pd
 import pytest
 import torch
 from lightning.pytorch.callbacks import Callback
-from tests.helpers import compose_train, tiny_net
 
 from m4depthu.losses import RelativeParallaxLoss
 from m4depthu.training.module import M4DepthULitModule
 from m4depthu.training.run import train
 from m4depthu.training.trainer_options import TrainerOptionError, check_trainer_options, lightning_trainer_config
+from tests.helpers import compose_train, tiny_net
 
 SMALL_NET = ("model.net.levels=4", "+model.net.encoder_channels=[8,8,8,16]")
 
@@ -44,7 +44,7 @@ def two_windows():
 
 
 def split(batch, index):
-    return {k: v[index:index + 1].clone() if torch.is_tensor(v) else v for k, v in batch.items()}
+    return {k: v[index : index + 1].clone() if torch.is_tensor(v) else v for k, v in batch.items()}
 
 
 class Record(Callback):
@@ -68,13 +68,28 @@ class Record(Callback):
 def fit(batches, max_steps, optimizer=None, precision_plugin=None, precision="32-true", **module_kwargs):
     """Train a seeded tiny network on ``batches`` (in this order); returns the record, module, trainer."""
     net = tiny_net(levels=3, seed=0).train()
-    module = M4DepthULitModule(net, RelativeParallaxLoss(), optimizer or partial(torch.optim.SGD, lr=1.0),
-                               picture_every_n_steps=0, **module_kwargs)
+    module = M4DepthULitModule(
+        net,
+        RelativeParallaxLoss(),
+        optimizer or partial(torch.optim.SGD, lr=1.0),
+        picture_every_n_steps=0,
+        **module_kwargs,
+    )
     record = Record()
-    trainer = L.Trainer(accelerator="cpu", devices=1, max_steps=max_steps, logger=False, enable_checkpointing=False,
-                        enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0, num_sanity_val_steps=0,
-                        callbacks=[record], precision=None if precision_plugin else precision,
-                        plugins=[precision_plugin] if precision_plugin else None)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        devices=1,
+        max_steps=max_steps,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+        num_sanity_val_steps=0,
+        callbacks=[record],
+        precision=None if precision_plugin else precision,
+        plugins=[precision_plugin] if precision_plugin else None,
+    )
     loader = torch.utils.data.DataLoader(copy.deepcopy(batches), batch_size=None, shuffle=False)
     trainer.fit(module, train_dataloaders=loader)
     return record, module, trainer
@@ -123,8 +138,9 @@ def test_two_accumulated_batches_of_one_give_the_update_of_one_batch_of_two(two_
     # In float64: in float32 the batched and the single-sample kernels round differently, and the
     # random network amplifies it to ~1e-4 of the gradient's norm.
     one_batch, _, one_trainer = fit([two_windows], 1, precision="64-true")
-    accumulated, module, trainer = fit([split(two_windows, 0), split(two_windows, 1)], 1, precision="64-true",
-                                       accumulate_grad_batches=2)
+    accumulated, module, trainer = fit(
+        [split(two_windows, 0), split(two_windows, 1)], 1, precision="64-true", accumulate_grad_batches=2
+    )
     assert accumulated.batches == 2 and trainer.global_step == 1 and one_trainer.global_step == 1
     scale = max(float(g.abs().max()) for g in one_batch.applied)
     for got, want in zip(accumulated.applied, one_batch.applied):
@@ -154,11 +170,20 @@ def test_an_accumulated_step_with_a_non_finite_batch_is_skipped_and_counted(two_
 
     batches = [split(two_windows, i % 2) for i in range(4)]
     net = tiny_net(levels=3, seed=0).train()
-    module = M4DepthULitModule(net, RelativeParallaxLoss(), partial(KerasAdam, lr=1e-3), picture_every_n_steps=0,
-                               accumulate_grad_batches=2)
+    module = M4DepthULitModule(
+        net, RelativeParallaxLoss(), partial(KerasAdam, lr=1e-3), picture_every_n_steps=0, accumulate_grad_batches=2
+    )
     record = Record()
-    trainer = L.Trainer(accelerator="cpu", max_steps=2, logger=False, enable_checkpointing=False, enable_progress_bar=False,
-                        enable_model_summary=False, limit_val_batches=0, callbacks=[record, NaNInBatch(0)])
+    trainer = L.Trainer(
+        accelerator="cpu",
+        max_steps=2,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+        callbacks=[record, NaNInBatch(0)],
+    )
     trainer.fit(module, train_dataloaders=torch.utils.data.DataLoader(copy.deepcopy(batches), batch_size=None))
     assert trainer.global_step == 2 and record.batches == 4 and int(module.skipped_steps) == 1
     for before, after in zip(record.weights[0], record.weights[2]):  # the first step (batches 0 and 1) is skipped
@@ -183,11 +208,21 @@ def test_a_skipped_step_under_a_grad_scaler_changes_nothing_and_lowers_the_scale
     scaler = torch.amp.GradScaler("cpu", init_scale=2.0**10)
     plugin = ScalerOnly("16-mixed", "cpu", scaler=scaler)
     net = tiny_net(levels=3, seed=0).train()
-    module = M4DepthULitModule(net, RelativeParallaxLoss(), partial(torch.optim.SGD, lr=1e-3), picture_every_n_steps=0,
-                               gradient_clip_val=1.0)
+    module = M4DepthULitModule(
+        net, RelativeParallaxLoss(), partial(torch.optim.SGD, lr=1e-3), picture_every_n_steps=0, gradient_clip_val=1.0
+    )
     record = Record()
-    trainer = L.Trainer(accelerator="cpu", max_steps=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
-                        enable_model_summary=False, limit_val_batches=0, callbacks=[record, NaNInBatch(0)], plugins=[plugin])
+    trainer = L.Trainer(
+        accelerator="cpu",
+        max_steps=1,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+        callbacks=[record, NaNInBatch(0)],
+        plugins=[plugin],
+    )
     trainer.fit(module, train_dataloaders=torch.utils.data.DataLoader([copy.deepcopy(two_windows)], batch_size=None))
     assert trainer.global_step == 1 and int(module.skipped_steps) == 1
     assert scaler.get_scale() < 2.0**10  # backed off, as for an overflow
@@ -205,10 +240,19 @@ class CountValidations(Callback):
 
 @pytest.mark.slow
 def test_train_py_accumulates_clips_and_counts_optimizer_steps(tmp_path):
-    cfg = compose_train(tmp_path, *SMALL_NET, "data.batch_size=1", "trainer.accumulate_grad_batches=2",
-                        "trainer.gradient_clip_val=0.5", "trainer.max_steps=2", "trainer.val_check_interval=1",
-                        "trainer.limit_val_batches=4", "test=false", "callbacks.model_checkpoint.monitor=null",
-                        "callbacks.model_checkpoint.save_top_k=1")
+    cfg = compose_train(
+        tmp_path,
+        *SMALL_NET,
+        "data.batch_size=1",
+        "trainer.accumulate_grad_batches=2",
+        "trainer.gradient_clip_val=0.5",
+        "trainer.max_steps=2",
+        "trainer.val_check_interval=1",
+        "trainer.limit_val_batches=4",
+        "test=false",
+        "callbacks.model_checkpoint.monitor=null",
+        "callbacks.model_checkpoint.save_top_k=1",
+    )
     train(cfg)
     last = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=True)
     assert last["global_step"] == 2
@@ -219,22 +263,34 @@ def test_train_py_accumulates_clips_and_counts_optimizer_steps(tmp_path):
 
 
 def test_trainer_config_keeps_counting_optimizer_steps(tmp_path):
-    cfg = compose_train(tmp_path, "trainer.accumulate_grad_batches=4", "trainer.gradient_clip_val=1.0",
-                        "trainer.val_check_interval=25", "trainer.log_every_n_steps=5")
+    cfg = compose_train(
+        tmp_path,
+        "trainer.accumulate_grad_batches=4",
+        "trainer.gradient_clip_val=1.0",
+        "trainer.val_check_interval=25",
+        "trainer.log_every_n_steps=5",
+    )
     trainer_cfg = lightning_trainer_config(cfg.trainer)
     assert "accumulate_grad_batches" not in trainer_cfg and "gradient_clip_val" not in trainer_cfg
-    assert trainer_cfg.val_check_interval == 100 and trainer_cfg.log_every_n_steps == 20 and trainer_cfg.max_steps == cfg.trainer.max_steps
+    assert (
+        trainer_cfg.val_check_interval == 100
+        and trainer_cfg.log_every_n_steps == 20
+        and trainer_cfg.max_steps == cfg.trainer.max_steps
+    )
     fraction = compose_train(tmp_path, "trainer.accumulate_grad_batches=4", "trainer.val_check_interval=0.5")
     assert lightning_trainer_config(fraction.trainer).val_check_interval == 0.5  # a fraction of an epoch stays
 
 
-@pytest.mark.parametrize("override, message", [
-    ("+trainer.barebones=true", r"^trainer\.barebones=true cannot work here: the module logs"),
-    ("+trainer.gradient_clip_vall=1.0", r"^trainer\.gradient_clip_vall is not an argument of lightning\.Trainer$"),
-    ("trainer.gradient_clip_algorithm=l2", r"^trainer\.gradient_clip_algorithm='l2': expected norm or value$"),
-    ("trainer.accumulate_grad_batches=0", r"^trainer\.accumulate_grad_batches=0: expected an integer >= 1"),
-    ("trainer.gradient_clip_val=-1", r"^trainer\.gradient_clip_val=-1: expected a number >= 0"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("+trainer.barebones=true", r"^trainer\.barebones=true cannot work here: the module logs"),
+        ("+trainer.gradient_clip_vall=1.0", r"^trainer\.gradient_clip_vall is not an argument of lightning\.Trainer$"),
+        ("trainer.gradient_clip_algorithm=l2", r"^trainer\.gradient_clip_algorithm='l2': expected norm or value$"),
+        ("trainer.accumulate_grad_batches=0", r"^trainer\.accumulate_grad_batches=0: expected an integer >= 1"),
+        ("trainer.gradient_clip_val=-1", r"^trainer\.gradient_clip_val=-1: expected a number >= 0"),
+    ],
+)
 def test_trainer_options_that_cannot_work_are_refused_before_anything_is_created(tmp_path, override, message):
     cfg = compose_train(tmp_path / "run", override)
     with pytest.raises(TrainerOptionError, match=message):
@@ -247,5 +303,7 @@ def test_trainer_options_that_cannot_work_are_refused_before_anything_is_created
 def test_the_distributed_sampler_is_refused_beyond_one_process(tmp_path):
     cfg = compose_train(tmp_path, "trainer.use_distributed_sampler=true")
     check_trainer_options(cfg.trainer, world_size=1)  # one process: Lightning replaces no sampler
-    with pytest.raises(TrainerOptionError, match=r"^trainer\.use_distributed_sampler=true with 2 processes would shard"):
+    with pytest.raises(
+        TrainerOptionError, match=r"^trainer\.use_distributed_sampler=true with 2 processes would shard"
+    ):
         check_trainer_options(cfg.trainer, world_size=2)

@@ -12,11 +12,11 @@ import warnings
 import pytest
 import torch
 from omegaconf import OmegaConf
-from tests.helpers import REPO, TINY, compose_config, compose_train
 
 from m4depthu.errors import UserError
 from m4depthu.training.extras import apply_extras
 from m4depthu.training.run import fit_and_test
+from tests.helpers import REPO, TINY, compose_config, compose_train
 
 # The runs below: a 4-level network of few channels (64x64 frames, TINY), seconds a step on 2 shared cores.
 SMALL_NET = ("model.net.levels=4", "+model.net.encoder_channels=[8,8,8,16]")
@@ -36,7 +36,9 @@ def test_debug_configs_compose(name):
     cfg = compose_config("train", [f"debug={name}"], return_hydra_config=True)
     assert cfg.task_name == "debug" and cfg.tags == ["debug"]  # its own folder: outputs/debug/runs/<time>
     # trainer=cpu, chosen through debug's defaults (trainer=... on the command line wins): Lightning's auto strategy
-    assert cfg.trainer.accelerator == "cpu" and cfg.trainer.devices == 1 and cfg.trainer.get("strategy", "auto") == "auto"
+    assert (
+        cfg.trainer.accelerator == "cpu" and cfg.trainer.devices == 1 and cfg.trainer.get("strategy", "auto") == "auto"
+    )
     assert cfg.hydra.runtime.choices.trainer == "cpu"
     assert cfg.data.num_workers == 0 and not cfg.data.persistent_workers
     assert dict(cfg.logger) == {} and not cfg.test_baselines  # no logger run, no untrained-network test
@@ -55,7 +57,9 @@ def test_debug_fdr_trains_validates_and_tests(tmp_path):
     cfg = compose_train(tmp_path, "debug=fdr", *SMALL_NET)
     assert cfg.trainer.fast_dev_run == 5 and cfg.trainer.detect_anomaly
     result = fit_and_test(cfg)
-    assert math.isfinite(result.test_metrics["AbsRel"]) and result.test_metrics["num_images"] == 4  # 5 frames, the first unscored
+    assert (
+        math.isfinite(result.test_metrics["AbsRel"]) and result.test_metrics["num_images"] == 4
+    )  # 5 frames, the first unscored
     assert result.best_checkpoint is None and result.best_score is None  # fast_dev_run: no best checkpoint
 
 
@@ -64,8 +68,15 @@ def test_debug_overfit_limit_and_profiler_run(tmp_path, capsys, caplog):
     """Lightning accepts what they set with this data module (overfit_batches replaces the samplers)."""
     for name in ("overfit", "limit", "profiler"):
         frames = () if name == "limit" else ("trainer.limit_val_batches=6",)  # limit: its own 16, the AuSE scored
-        cfg = compose_train(tmp_path / name, f"debug={name}", *SMALL_NET, "trainer.max_steps=2", "trainer.val_check_interval=2",
-                            *frames, "test=false")
+        cfg = compose_train(
+            tmp_path / name,
+            f"debug={name}",
+            *SMALL_NET,
+            "trainer.max_steps=2",
+            "trainer.val_check_interval=2",
+            *frames,
+            "test=false",
+        )
         with caplog.at_level(logging.INFO):
             result = fit_and_test(cfg)
         assert result.best_score is not None, name
@@ -126,10 +137,20 @@ def test_beta_optuna_sweep_of_two_tiny_trials_in_a_subprocess(tmp_path):
 
     overrides = [o for o in TINY if not o.startswith("~")] + ["~callbacks.progress_bar"]
     command = [
-        sys.executable, "train.py", "hparams_search=beta_optuna", "hydra.sweeper.n_trials=2",
-        "hydra.sweeper.sampler.n_startup_trials=2", "trainer.max_steps=2", "trainer.val_check_interval=2",
-        "trainer.limit_val_batches=6", "test=false", "test_baselines=false",
-        f"paths.log_dir={tmp_path}", f"paths.cache_dir={REPO / 'data_cache'}", *overrides, *SMALL_NET,
+        sys.executable,
+        "train.py",
+        "hparams_search=beta_optuna",
+        "hydra.sweeper.n_trials=2",
+        "hydra.sweeper.sampler.n_startup_trials=2",
+        "trainer.max_steps=2",
+        "trainer.val_check_interval=2",
+        "trainer.limit_val_batches=6",
+        "test=false",
+        "test_baselines=false",
+        f"paths.log_dir={tmp_path}",
+        f"paths.cache_dir={REPO / 'data_cache'}",
+        *overrides,
+        *SMALL_NET,
     ]
     done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -10,17 +10,22 @@ import lightning as L
 import pandas as pd
 import pytest
 from omegaconf import OmegaConf
-from tests.helpers import REPO, TINY, compose_train
 
 from m4depthu.model.checkpoint import load_network
 from m4depthu.training.run import build_module, train
+from tests.helpers import REPO, TINY, compose_train
 
 
 @pytest.mark.slow
 def test_ddp_two_cpu_processes_train_and_reduce_validation_metrics(tmp_path):
     cfg = compose_train(
-        tmp_path, "trainer=ddp_cpu", "trainer.max_steps=2", "trainer.val_check_interval=2", "test=false",
-        "callbacks.model_checkpoint.monitor=null", "callbacks.model_checkpoint.save_top_k=1",
+        tmp_path,
+        "trainer=ddp_cpu",
+        "trainer.max_steps=2",
+        "trainer.val_check_interval=2",
+        "test=false",
+        "callbacks.model_checkpoint.monitor=null",
+        "callbacks.model_checkpoint.save_top_k=1",
     )
     train(cfg)
     metrics = pd.read_csv(next((tmp_path / "csv").glob("**/metrics.csv")))
@@ -34,7 +39,9 @@ def test_ddp_two_cpu_processes_train_and_reduce_validation_metrics(tmp_path):
     L.seed_everything(0)
     module = build_module(single)
     module.net.load_state_dict(load_network(last).state_dict())
-    trainer = L.Trainer(accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, enable_model_summary=False)
+    trainer = L.Trainer(
+        accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, enable_model_summary=False
+    )
     result = trainer.validate(module, datamodule=hydra.utils.instantiate(single.data), verbose=False)[0]
     assert result["val/num_images"] == ddp_val["val/num_images"] > 0
     for name in ("AbsRel", "RMSE_log", "Delta1", "AuSE_AbsRel"):
@@ -45,8 +52,15 @@ def test_ddp_two_cpu_processes_train_and_reduce_validation_metrics(tmp_path):
 def test_multirun_sweep_of_beta_in_a_subprocess(tmp_path):
     overrides = [o for o in TINY if not o.startswith("~")] + ["~callbacks.progress_bar"]
     command = [
-        sys.executable, "train.py", "-m", "loss.beta=0.01,0.02", "trainer.fast_dev_run=1", "test=false",
-        f"paths.log_dir={tmp_path}", f"paths.cache_dir={REPO / 'data_cache'}", *overrides,
+        sys.executable,
+        "train.py",
+        "-m",
+        "loss.beta=0.01,0.02",
+        "trainer.fast_dev_run=1",
+        "test=false",
+        f"paths.log_dir={tmp_path}",
+        f"paths.cache_dir={REPO / 'data_cache'}",
+        *overrides,
     ]
     done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]

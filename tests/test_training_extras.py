@@ -3,23 +3,22 @@ multirun job; the SLURM launcher config composes; the test table's baselines."""
 
 from __future__ import annotations
 
-import pytest
 import json
-
 import logging
 
 import cv2
 import numpy as np
+import pytest
 import torch
 from hydra.core.hydra_config import HydraConfig
 from lightning.pytorch.loggers import CSVLogger
-from reference.inputs import golden_inputs
-from tests.helpers import compose_config, compose_train
 
-from m4depthu.model import M4DepthU
 from m4depthu.loggers import log_pictures
+from m4depthu.model import M4DepthU
 from m4depthu.training.pictures import training_pictures
 from m4depthu.training.run import fit_and_test
+from reference.inputs import golden_inputs
+from tests.helpers import compose_config, compose_train
 
 
 def test_training_pictures_are_written_for_a_csv_logger(tmp_path):
@@ -27,7 +26,12 @@ def test_training_pictures_are_written_for_a_csv_logger(tmp_path):
     torch.manual_seed(0)
     with torch.no_grad():
         outputs = M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16))(
-            batch["image"], batch["rotation"], batch["translation"], batch["focal"], batch["principal"], batch["new_traj"]
+            batch["image"],
+            batch["rotation"],
+            batch["translation"],
+            batch["focal"],
+            batch["principal"],
+            batch["new_traj"],
         )
     pictures = training_pictures(batch, outputs)
     assert pictures["rgb_gt_estimate_uncertainty"].shape == (128, 4 * 128 + 3 * 2, 3)  # 4 panels, 3 gaps
@@ -49,8 +53,14 @@ def test_slurm_launcher_config_composes():
 def test_the_test_table_shows_the_untrained_network_and_random_orderings(tmp_path):
     """train() with test_baselines: the kept checkpoint, the seed's untrained network, and under each
     the AuSE of a random ordering of its own predictions (test_baselines.json, test_metrics.md)."""
-    cfg = compose_train(tmp_path, "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=12",
-                        "trainer.limit_test_batches=16", "test_baselines=true")
+    cfg = compose_train(
+        tmp_path,
+        "trainer.max_steps=2",
+        "trainer.val_check_interval=2",
+        "trainer.limit_val_batches=12",
+        "trainer.limit_test_batches=16",
+        "test_baselines=true",
+    )
     result = fit_and_test(cfg)
     metrics = result.test_metrics
     # The value train.py hands to a sweeper: the best monitored validation score, that of the kept checkpoint.
@@ -77,8 +87,13 @@ def test_training_output_has_no_advertisement_and_no_zero_flops(tmp_path, capsys
 
     from m4depthu.training.run import train
 
-    cfg = compose_train(tmp_path, "trainer.fast_dev_run=1", "test=false", "trainer.enable_model_summary=true",
-                        "+callbacks.model_summary._target_=m4depthu.training.model_summary.ModelSummary")
+    cfg = compose_train(
+        tmp_path,
+        "trainer.fast_dev_run=1",
+        "test=false",
+        "trainer.enable_model_summary=true",
+        "+callbacks.model_summary._target_=m4depthu.training.model_summary.ModelSummary",
+    )
     with caplog.at_level(logging.INFO):
         train(cfg)
     out = capsys.readouterr()
@@ -109,9 +124,16 @@ def test_wandb_run_name_is_the_task_for_a_single_run_and_the_job_for_a_multirun(
     assert single.logger.wandb.name == "train" and single.logger.wandb.group is None
     names, groups = [], []
     for num, beta in enumerate((0.01, 0.02)):
-        job = compose_config("train", [f"loss.beta={beta}", "hydra.mode=MULTIRUN", f"hydra.job.num={num}",
-                                       "hydra.sweep.dir=outputs/train/multiruns/2026-12-15_10-00-00"],
-                             return_hydra_config=True)
+        job = compose_config(
+            "train",
+            [
+                f"loss.beta={beta}",
+                "hydra.mode=MULTIRUN",
+                f"hydra.job.num={num}",
+                "hydra.sweep.dir=outputs/train/multiruns/2026-12-15_10-00-00",
+            ],
+            return_hydra_config=True,
+        )
         hydra_job(job)
         names.append(job.logger.wandb.name)
         groups.append(job.logger.wandb.group)
@@ -134,11 +156,20 @@ def default_network_pictures(size: int = 64, levels: int = 6):
     """Training pictures of a 6-level network as the default's (outputs as the network gives them:
     per frame, per level, finest first): 4 panels and 6 levels, two sizes."""
     generator = torch.Generator().manual_seed(0)
-    batch = {"image": torch.rand(2, 3, 3, size, size, generator=generator),
-             "depth": 1 + 10 * torch.rand(2, 3, 1, size, size, generator=generator)}
-    outputs = [[{"depth": 1 + 10 * torch.rand(2, 1, size >> level, size >> level, generator=generator),
-                 "rel_uncertainty_para": torch.rand(2, 1, size >> level, size >> level, generator=generator)}
-                for level in range(levels)] for _ in range(3)]
+    batch = {
+        "image": torch.rand(2, 3, 3, size, size, generator=generator),
+        "depth": 1 + 10 * torch.rand(2, 3, 1, size, size, generator=generator),
+    }
+    outputs = [
+        [
+            {
+                "depth": 1 + 10 * torch.rand(2, 1, size >> level, size >> level, generator=generator),
+                "rel_uncertainty_para": torch.rand(2, 1, size >> level, size >> level, generator=generator),
+            }
+            for level in range(levels)
+        ]
+        for _ in range(3)
+    ]
     pictures = training_pictures(batch, outputs)
     assert len({p.shape for p in pictures.values()}) == 2  # what made wandb warn
     return pictures

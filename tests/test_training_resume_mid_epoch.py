@@ -12,12 +12,12 @@ import lightning as L
 import pytest
 import torch
 from lightning.pytorch.callbacks import Callback, ModelCheckpoint
-from tests.helpers import compose_train
 
 from m4depthu.data.resumable_loader import ResumableDataLoader
 from m4depthu.errors import DiskFullError
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.run import build_module, build_trainer
+from tests.helpers import compose_train
 
 
 class RecordLosses(Callback):
@@ -33,10 +33,19 @@ def _fit(cfg, max_steps, folder, ckpt_path=None):
     datamodule = hydra.utils.instantiate(cfg.data)
     module = build_module(cfg)
     record = RecordLosses()
-    every_3 = ModelCheckpoint(dirpath=folder, filename="step{step}", every_n_train_steps=3, save_top_k=-1, save_last=True)
+    every_3 = ModelCheckpoint(
+        dirpath=folder, filename="step{step}", every_n_train_steps=3, save_top_k=-1, save_last=True
+    )
     trainer = L.Trainer(
-        accelerator="cpu", max_steps=max_steps, limit_val_batches=0, logger=False, enable_progress_bar=False,
-        enable_model_summary=False, callbacks=[every_3, record], num_sanity_val_steps=0, plugins=[AtomicCheckpointIO()],
+        accelerator="cpu",
+        max_steps=max_steps,
+        limit_val_batches=0,
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[every_3, record],
+        num_sanity_val_steps=0,
+        plugins=[AtomicCheckpointIO()],
     )
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
     return trainer, module, record.losses

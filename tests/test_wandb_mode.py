@@ -7,9 +7,9 @@ import os
 
 import hydra
 import pytest
-from tests.helpers import compose_config
 
 from m4depthu.training.run import offline_by_default
+from tests.helpers import compose_config
 
 
 @pytest.fixture
@@ -41,14 +41,17 @@ def started_mode(overrides: list[str], calls, output_dir) -> str | None:
 
 
 # "dryrun": what Lightning's WandbLogger(offline=True) sets, wandb's name for offline.
-@pytest.mark.parametrize(("env", "overrides", "expected"), [
-    (None, [], "dryrun"),                                      # the default: offline, nothing leaves the machine
-    (None, ["logger.wandb.offline=false"], None),              # online (wandb's own default)
-    ("offline", ["logger.wandb.offline=false"], "online"),     # the command line wins over WANDB_MODE
-    ("online", [], "online"),                                  # the user's WANDB_MODE
-    ("disabled", [], "disabled"),                              # likewise
-    ("online", ["logger.wandb.offline=true"], "dryrun"),       # the command line wins
-])
+@pytest.mark.parametrize(
+    ("env", "overrides", "expected"),
+    [
+        (None, [], "dryrun"),  # the default: offline, nothing leaves the machine
+        (None, ["logger.wandb.offline=false"], None),  # online (wandb's own default)
+        ("offline", ["logger.wandb.offline=false"], "online"),  # the command line wins over WANDB_MODE
+        ("online", [], "online"),  # the user's WANDB_MODE
+        ("disabled", [], "disabled"),  # likewise
+        ("online", ["logger.wandb.offline=true"], "dryrun"),  # the command line wins
+    ],
+)
 def test_wandb_starts_in_the_mode_asked_for(monkeypatch, tmp_path, wandb_init, env, overrides, expected):
     if env is None:
         monkeypatch.delenv("WANDB_MODE", raising=False)

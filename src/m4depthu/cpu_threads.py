@@ -2,7 +2,7 @@
 
 Why: torch's intra-op parallel regions (OpenMP) end at a barrier. When other processes keep the
 cores busy, one of our threads is often descheduled and the others wait for it at every barrier,
-hundreds of times per frame; a frame beside two busy processes on 2 cores then takes 10-40x its
+hundreds of times per frame; a frame beside two busy processes on 2 cores then takes many times its
 quiet time, where one thread only loses its fair share (docs/performance.md, "Beside other
 processes"). The best count therefore depends on the load, which changes while a robot runs.
 
@@ -25,6 +25,10 @@ from collections.abc import Callable
 import torch
 
 from m4depthu.errors import UserError
+
+#: The ``cpu_threads`` of train.py, eval.py, predict.py, the Predictor and the ROS node where none
+#: is given (conf/*.yaml state the same value: tests/test_option_defaults.py).
+DEFAULT_CPU_THREADS: str = "auto"
 
 
 def candidate_counts(cpus: int) -> tuple[int, ...]:
@@ -64,9 +68,18 @@ class ThreadGovernor:
         set_threads: how to apply a count (default ``torch.set_num_threads``; tests pass a recorder).
     """
 
-    def __init__(self, counts: tuple[int, ...] | None = None, *, warmup: int = 2, window: int = 3,
-                 probe_every: int = 150, slowdown: float = 1.6, abort_ratio: float = 2.0,
-                 switch_margin: float = 0.1, set_threads: Callable[[int], None] = torch.set_num_threads) -> None:
+    def __init__(
+        self,
+        counts: tuple[int, ...] | None = None,
+        *,
+        warmup: int = 2,
+        window: int = 3,
+        probe_every: int = 150,
+        slowdown: float = 1.6,
+        abort_ratio: float = 2.0,
+        switch_margin: float = 0.1,
+        set_threads: Callable[[int], None] = torch.set_num_threads,
+    ) -> None:
         self.counts = tuple(int(c) for c in counts) if counts else candidate_counts(torch.get_num_threads())
         if not self.counts or any(c < 1 for c in self.counts):
             raise ValueError(f"thread counts must be positive integers, got {counts!r}")
@@ -141,7 +154,11 @@ class ThreadGovernor:
         self._recent[self.current].append(seconds)
         if self.probing:
             home_median = self._median(self._home)
-            if home_median is not None and len(self._recent[self.current]) == 1 and seconds > self.abort_ratio * home_median:
+            if (
+                home_median is not None
+                and len(self._recent[self.current]) == 1
+                and seconds > self.abort_ratio * home_median
+            ):
                 self._recent[self.current].clear()  # clearly worse: not worth a full window
                 self._next_probe("probe")
             elif self._median(self.current) is not None:

@@ -130,10 +130,12 @@ def atomic_output(path: str | Path, durable: bool = True) -> Iterator[Path]:
 
 
 def write_bytes(path: str | Path, data: bytes, durable: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_write`); returns ``path``."""
     return atomic_write(path, lambda tmp: tmp.write_bytes(data), durable)
 
 
 def write_text(path: str | Path, text: str, durable: bool = True) -> Path:
+    """Write ``text`` as UTF-8 to ``path`` atomically (:func:`atomic_write`); returns ``path``."""
     return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), durable)
 
 

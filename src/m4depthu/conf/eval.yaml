@@ -31,7 +31,9 @@ cpu_threads: auto
 # (Mid-Air test: ~3.9 GB), so metrics_device=cpu spares GPU memory on a small card.
 metrics_device: null
 
-# Protocol rules: null = data.kind (KITTI's 4th-frame rule iff the name contains "kitti").
+# Protocol rules: null = those data.kind's frame source declares (depth_is_sparse: KITTI's
+# 4th-frame rule; docs/data.md "Adding a dataset"). Set, an override: the rules of the registered
+# kind it names, or of the reference's name rule for any other name (KITTI's iff it contains "kitti").
 dataset_name: null
 protocol: {}              # extra EvaluationProtocol keyword arguments, e.g. {robustmvd_ause: true}
 

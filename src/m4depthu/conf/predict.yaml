@@ -22,7 +22,7 @@ ckpt_path: ???        # m4depthu checkpoint (training checkpoint or save_network
 input_size: null      # [H, W] fed to the network (multiples of 2^levels); null = checkpoint's, else 384x384
 device: auto          # auto (cuda if available, else cpu) | cpu | cuda | cuda:1 ... (as eval.py)
 cpu_threads: auto     # auto (adapted to the load, frame by frame) | N (fixed) | torch (torch's default); docs/performance.md
-precision: float32    # float32 (exact) | bf16 (refiners in bfloat16: ~2x faster on AMX CPUs) | int8 (CPU; the first 8 frames run in float32 and calibrate) | fp16 (CUDA) | auto (bf16 where the CPU has bf16 units, else int8 on x86 with AVX2, else float32; recorded); docs/performance.md
+precision: float32    # float32 (exact) | bf16 (refiners in bfloat16: faster on CPUs with AMX or AVX512-BF16) | int8 (CPU; the first 8 frames run in float32 and calibrate) | fp16 (CUDA) | auto (bf16 where the CPU has bf16 units, else int8 on x86 with AVX2, else float32; recorded); docs/performance.md
 output_interpolation: nearest  # network size -> image size: nearest | bilinear
 output_dir: null      # null: outputs/predict/<date>/<time>; Hydra's .hydra/ and predict.log go there too (hydra.run.dir)
 overwrite: false      # true: replace the files predict.py wrote there (listed in its predict_manifest.json), once the new ones are done; else a non-empty output_dir is refused

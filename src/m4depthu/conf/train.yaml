@@ -1,5 +1,6 @@
 # python train.py [group=option ...] [key=value ...]
-# Default: the embedded synthetic Mid-Air-format set, on CPU, a few minutes, then a test table.
+# Default: the embedded synthetic Mid-Air-format set, on CPU, a short run, then a test table
+# (its wall time per CPU kind: README.md, "Default run").
 defaults:
   - _self_
   - data: synthetic
@@ -12,7 +13,7 @@ defaults:
   - hydra: default
   # Each training dataset brings its default schedule (learning-rate scheduler, steps, validation
   # cadence): schedule/<data>.yaml, schedule/default.yaml for a set without one (data=midair: the
-  # paper's 250k steps at a constant rate; data=synthetic: minutes on a CPU with warmup_cosine).
+  # paper's 250k steps at a constant rate; data=synthetic: a short CPU run with warmup_cosine).
   # A schedule chooses model/scheduler in its defaults; model/scheduler=... and trainer.* win.
   - schedule: ${m4depthu_option_or:schedule,${data},default}
   - extras: default
@@ -27,8 +28,9 @@ seed: 42
 # Resume: a checkpoint path, "auto" (the newest last.ckpt under this task's outputs), or null.
 ckpt_path: null
 # Linux/glibc: keep freed host memory in the process instead of returning it to the kernel after
-# every step (CPU training steps ~15 % faster with 2 threads, ~100 MB more RSS; docs/performance.md).
-# Applied only when training on the CPU (not measured on GPU runs, where host memory is not the cost).
+# every step, so that a CPU step does not fault its working set back in: faster steps for a larger
+# peak RSS (docs/performance.md, "Host memory kept in the process"). Applied only when training on
+# the CPU: GPU runs leave the allocator alone, since host memory is not their cost.
 keep_freed_memory: true
 # CPU threads of CPU training: auto (each step timed, fewer threads while other processes load the
 # CPUs; docs/performance.md "Beside other processes") | N (fixed) | torch (torch's own default).

@@ -19,33 +19,43 @@ from omegaconf import DictConfig
 
 from m4depthu.calibration.fit import fit_calibration
 from m4depthu.evaluation.models import EvaluatedModel, EvaluationError, build_datamodule, protocol_options
-from m4depthu.evaluation.protocol import EvaluationProtocol
+from m4depthu.evaluation.protocol import EvaluationProtocol, EvaluationRules
 from m4depthu.metrics.tables import plain_metrics
 from m4depthu.model.checkpoint import CheckpointError, write_calibrated_checkpoint
 from m4depthu.model.stream import DepthStream
 
 
 def validation_loader(data_cfg: DictConfig) -> tuple[Any, str]:
-    """The data module's validation stream and the name deciding its protocol rules."""
+    """The data module's validation stream and its dataset kind, whose frame source gives its protocol rules."""
     if data_cfg.get("val_split") in (None, ""):
-        raise EvaluationError(f"calibrate=true needs a validation split: data.val_split is not set for {data_cfg.get('kind')}")
+        raise EvaluationError(
+            f"calibrate=true needs a validation split: data.val_split is not set for {data_cfg.get('kind')}"
+        )
     datamodule = build_datamodule(data_cfg, "validate")
-    return datamodule.val_dataloader(), str(data_cfg.get("val_kind") or data_cfg.get("kind"))
+    return datamodule.val_dataloader(), datamodule.val_kind
 
 
 @torch.inference_mode()
-def validation_pixels(net: torch.nn.Module, loader: Any, dataset_name: str, device: torch.device,
-                      max_frames: int | None = None) -> tuple[torch.Tensor, torch.Tensor, dict[str, float]]:
+def validation_pixels(
+    net: torch.nn.Module, loader: Any, rules: EvaluationRules | str, device: torch.device, max_frames: int | None = None
+) -> tuple[torch.Tensor, torch.Tensor, dict[str, float]]:
     """Stream the validation split through ``net`` (raw, uncalibrated): the pooled pixels'
-    evaluated uncertainty and |L|, plus the split's uncalibrated metrics."""
-    protocol = EvaluationProtocol.from_dataset_name(dataset_name, uncertainty_mode=net.uncertainty_mode,
-                                                    keep_calibration_pixels=True).to(device)
+    evaluated uncertainty and |L|, plus the split's uncalibrated metrics. ``rules``: the
+    validation set's dataset kind (:func:`validation_loader`) or its evaluation rules."""
+    protocol = EvaluationProtocol.for_source(
+        rules, uncertainty_mode=net.uncertainty_mode, keep_calibration_pixels=True
+    ).to(device)
     stream = DepthStream(net)
     frames = 0
     for batch in loader:
         for t, outputs, new_traj in stream.frames(batch, device):
-            protocol.update(outputs["depth"], stream.evaluated_uncertainty(outputs), batch["depth"][:, t].to(device),
-                            new_traj, outputs=outputs)
+            protocol.update(
+                outputs["depth"],
+                stream.evaluated_uncertainty(outputs),
+                batch["depth"][:, t].to(device),
+                new_traj,
+                outputs=outputs,
+            )
             frames += 1
         if max_frames is not None and frames >= max_frames:
             break
@@ -61,7 +71,11 @@ def calibrated_names(sources: list[Path]) -> list[str]:
     for depth in range(max(len(source.parts) for source in sources)):
         names = []
         for source in sources:
-            parents = [part for part in source.parent.parts[len(source.parent.parts) - depth:] if part != source.anchor] if depth else []
+            parents = (
+                [part for part in source.parent.parts[len(source.parent.parts) - depth :] if part != source.anchor]
+                if depth
+                else []
+            )
             names.append("_".join([*parents, source.stem]) + ".calibrated.ckpt")
         if len(set(names)) == len(names):
             return names
@@ -76,17 +90,26 @@ def check_validation_size(models: list[EvaluatedModel], loader: Any) -> None:
         return
     height, width = size
     for model in models:
-        multiple = 2 ** model.net.config.levels
+        multiple = 2**model.net.config.levels
         if height % multiple or width % multiple:
-            raise EvaluationError(f"the validation frames are {height}x{width} (data.val_image_size / data.image_size), "
-                                  f"not a multiple of 2^levels = {multiple} required by the network of {model.ckpt_path}")
+            raise EvaluationError(
+                f"the validation frames are {height}x{width} (data.val_image_size / data.image_size), "
+                f"not a multiple of 2^levels = {multiple} required by the network of {model.ckpt_path}"
+            )
 
 
-def calibrate_models(models: list[EvaluatedModel], cfg: DictConfig, device: torch.device, test_dataset_name: str,
-                     output_dir: Path, metrics_device: torch.device | None = None) -> list[EvaluatedModel]:
+def calibrate_models(
+    models: list[EvaluatedModel],
+    cfg: DictConfig,
+    device: torch.device,
+    test_rules: EvaluationRules | str,
+    output_dir: Path,
+    metrics_device: torch.device | None = None,
+) -> list[EvaluatedModel]:
     """For every model: fit on validation, write ``<output_dir>/<ckpt stem>.calibrated.ckpt`` (two
     models of one stem: :func:`calibrated_names`); returns the models without calibration (before)
-    followed by the calibrated ones (after)."""
+    followed by the calibrated ones (after), whose test protocols follow ``test_rules`` (the test
+    set's evaluation rules or dataset kind)."""
     options = cfg.get("calibration") or {}
     method, bins = str(options.get("method", "monotone")), int(options.get("bins", 10))
     loader, val_name = validation_loader(cfg.data)
@@ -98,9 +121,15 @@ def calibrate_models(models: list[EvaluatedModel], cfg: DictConfig, device: torc
         raw.set_uncertainty_calibration(None)
         print(f"calibrating {model.label} ({method}) on the validation split {cfg.data.get('val_split')} ...")
         uncertainty, abs_error, val_metrics = validation_pixels(raw, loader, val_name, device, cfg.get("max_frames"))
-        info = {"fitted_on": str(cfg.data.get("val_split")), "val_trajectories": list(cfg.data.get("val_trajectories") or []),
-                "source_checkpoint": str(model.ckpt_path), "bins": bins,
-                "validation_before": {k: val_metrics[k] for k in ("Coverage50", "Coverage90", "MiscalibrationArea", "NLL") if k in val_metrics}}
+        info = {
+            "fitted_on": str(cfg.data.get("val_split")),
+            "val_trajectories": list(cfg.data.get("val_trajectories") or []),
+            "source_checkpoint": str(model.ckpt_path),
+            "bins": bins,
+            "validation_before": {
+                k: val_metrics[k] for k in ("Coverage50", "Coverage90", "MiscalibrationArea", "NLL") if k in val_metrics
+            },
+        }
         try:
             calibration = fit_calibration(uncertainty, abs_error, raw.uncertainty_mode, method, bins, info)
         except ValueError as error:
@@ -110,13 +139,21 @@ def calibrate_models(models: list[EvaluatedModel], cfg: DictConfig, device: torc
             write_calibrated_checkpoint(model.ckpt_path, target, calibration)
         except CheckpointError as error:
             raise EvaluationError(str(error)) from error
-        print(f"  {calibration.info['num_pixels']} validation pixels; factor {float(calibration.factor(uncertainty).median()):.4g} "
-              f"(median) -> {target}")
+        print(
+            f"  {calibration.info['num_pixels']} validation pixels; "
+            f"factor {float(calibration.factor(uncertainty).median()):.4g} "
+            f"(median) -> {target}"
+        )
         calibrated = copy.deepcopy(raw)
         calibrated.set_uncertainty_calibration(calibration)
-        for net, label, path, into in ((raw, model.label, model.ckpt_path, before), (calibrated, f"{model.label} calibrated", target, after)):
-            protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, uncertainty_mode=net.uncertainty_mode,
-                                                            **protocol_options(cfg)).to(metrics_device or device)
-            into.append(EvaluatedModel(label, path, net, protocol, model.run_config, model.precision, model.trained_size))
+        for net, label, path, into in (
+            (raw, model.label, model.ckpt_path, before),
+            (calibrated, f"{model.label} calibrated", target, after),
+        ):
+            protocol = EvaluationProtocol.for_source(
+                test_rules, uncertainty_mode=net.uncertainty_mode, **protocol_options(cfg)
+            ).to(metrics_device or device)
+            into.append(
+                EvaluatedModel(label, path, net, protocol, model.run_config, model.precision, model.trained_size)
+            )
     return before + after
-

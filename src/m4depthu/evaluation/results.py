@@ -13,13 +13,13 @@ from typing import Any
 import pandas as pd
 
 from m4depthu.evaluation.calibration_plots import plot_coverage_by_depth, plot_reliability_diagram
-from m4depthu.evaluation.plots import CURVE_METRICS, plot_curves, plot_sample
-from m4depthu.metrics.depth import EIGEN_METRIC_NAMES
-from m4depthu.result_files import write_json, write_text as write_text_atomic
-from m4depthu.metrics.tables import calibration_markdown_table, markdown_table, plain_metrics
-
 from m4depthu.evaluation.models import CapturedSample, EvaluatedModel, _training_split
+from m4depthu.evaluation.plots import CURVE_METRICS, plot_curves, plot_sample
 from m4depthu.inference.precision import int8_scheme_name
+from m4depthu.metrics.depth import EIGEN_METRIC_NAMES
+from m4depthu.metrics.tables import calibration_markdown_table, markdown_table, plain_metrics
+from m4depthu.result_files import write_json
+from m4depthu.result_files import write_text as write_text_atomic
 
 
 def _csv_text(rows: list[dict[str, Any]], columns: list[str]) -> str:
@@ -37,8 +37,9 @@ def per_trajectory_rows(models: list[EvaluatedModel]) -> list[dict[str, Any]]:
     return rows
 
 
-def write_metrics_json(output_dir: Path, models: list[EvaluatedModel], results: Mapping[str, Mapping[str, float]],
-                       meta: dict[str, Any]) -> Path:
+def write_metrics_json(
+    output_dir: Path, models: list[EvaluatedModel], results: Mapping[str, Mapping[str, float]], meta: dict[str, Any]
+) -> Path:
     """metrics.json: the run's facts (``meta``) and, per method, checkpoint, mode, precision,
     training split and metrics."""
     summary = dict(meta)
@@ -68,11 +69,13 @@ def write_metrics_md(output_dir: Path, results: Mapping[str, Mapping[str, float]
     return write_text_atomic(output_dir / "metrics.md", text)
 
 
-def write_calibration_plots(output_dir: Path, models: list[EvaluatedModel], results: Mapping[str, Mapping[str, float]],
-                            title: str) -> list[Path]:
+def write_calibration_plots(
+    output_dir: Path, models: list[EvaluatedModel], results: Mapping[str, Mapping[str, float]], title: str
+) -> list[Path]:
     """reliability_diagram.png and coverage_by_depth.png of the models with calibration metrics."""
-    with_pixels = [m for m in models if m.protocol.calibration is not None
-                   and results[m.label].get("CalibrationNumPixels", 0) > 0]
+    with_pixels = [
+        m for m in models if m.protocol.calibration is not None and results[m.label].get("CalibrationNumPixels", 0) > 0
+    ]
     if not with_pixels:
         return []
     curves = {m.label: m.protocol.calibration_curve() for m in with_pixels}
@@ -85,11 +88,13 @@ def write_calibration_plots(output_dir: Path, models: list[EvaluatedModel], resu
 
 
 def write_per_trajectory_csv(output_dir: Path, models: list[EvaluatedModel]) -> Path:
+    """Write ``per_trajectory.csv`` (one row per method and trajectory: :func:`per_trajectory_rows`); returns it."""
     columns = ["method", "trajectory", *EIGEN_METRIC_NAMES, "num_images"]
     return write_text_atomic(output_dir / "per_trajectory.csv", _csv_text(per_trajectory_rows(models), columns))
 
 
 def write_per_frame_csv(output_dir: Path, models: list[EvaluatedModel]) -> Path:
+    """Write ``per_frame.csv`` (one row per method and evaluated frame: Eigen metrics and AuSE); returns its path."""
     rows = [{"method": m.label, **r} for m in models for r in m.frame_rows]
     columns = ["method", "frame", "sample_id", "trajectory", *EIGEN_METRIC_NAMES, "ause"]
     return write_text_atomic(output_dir / "per_frame.csv", _csv_text(rows, columns))
@@ -101,6 +106,8 @@ def sparsification_curves(models: list[EvaluatedModel]) -> dict[str, dict[str, d
 
 
 def write_sparsification_csv(output_dir: Path, curves: Mapping[str, Mapping[str, Mapping]]) -> Path:
+    """Write ``sparsification_curves.csv`` from :func:`sparsification_curves` (one row per method, metric and
+    fraction removed, with ``error`` = uncertainty - oracle); returns its path."""
     rows = []
     for label, per_metric in curves.items():
         for metric, c in per_metric.items():
@@ -113,12 +120,18 @@ def write_sparsification_csv(output_dir: Path, curves: Mapping[str, Mapping[str,
     return write_text_atomic(output_dir / "sparsification_curves.csv", _csv_text(rows, columns))
 
 
-def write_sparsification_plots(output_dir: Path, curves: Mapping[str, Mapping[str, Mapping]],
-                               results: Mapping[str, Mapping[str, float]], title: str) -> list[Path]:
+def write_sparsification_plots(
+    output_dir: Path,
+    curves: Mapping[str, Mapping[str, Mapping]],
+    results: Mapping[str, Mapping[str, float]],
+    title: str,
+) -> list[Path]:
     """sparsification_<metric>.png for each metric with an AuSE (>= 999 pixels)."""
     written = []
     for metric, (_, _, ause_key) in CURVE_METRICS.items():
-        usable = {label: c[metric] for label, c in curves.items() if not math.isnan(results[label].get(ause_key, math.nan))}
+        usable = {
+            label: c[metric] for label, c in curves.items() if not math.isnan(results[label].get(ause_key, math.nan))
+        }
         if not usable:
             print(f"note: no sparsification plot for {metric} (fewer than 999 AuSE pixels)")
             continue
@@ -133,7 +146,13 @@ def write_samples(output_dir: Path, samples: list[CapturedSample], title: str) -
     written = []
     for k, sample in enumerate(samples):
         path = output_dir / "samples" / f"sample_{k:02d}_frame{sample.frame_index:06d}.png"
-        plot_sample(sample.image, sample.depth_gt, sample.estimates, path, f"{title} — frame {sample.frame_index}: {sample.sample_id}")
+        plot_sample(
+            sample.image,
+            sample.depth_gt,
+            sample.estimates,
+            path,
+            f"{title} — frame {sample.frame_index}: {sample.sample_id}",
+        )
         written.append(path)
     return written
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from m4depthu.cpu_threads import threads_for_device
-from m4depthu.result_files import write_text as write_text_atomic
-from m4depthu.metrics.tables import plain_metrics, print_table
+from m4depthu.cpu_threads import DEFAULT_CPU_THREADS, threads_for_device
+from m4depthu.evaluation.calibrate import calibrate_models
+from m4depthu.evaluation.loggers import log_evaluation
 from m4depthu.evaluation.models import (  # noqa: F401 - the public names of eval.py's pipeline
     METHOD_LABELS,
     CapturedSample,
@@ -25,18 +25,19 @@ from m4depthu.evaluation.models import (  # noqa: F401 - the public names of eva
     EvaluationError,
     _hydra_choice,
     build_test_dataset,
+    evaluation_rules,
     load_models,
     method_labels,
     resolve_device,
     trajectory_key,
 )
-from m4depthu.evaluation.calibrate import calibrate_models
-from m4depthu.evaluation.loggers import log_evaluation
 from m4depthu.evaluation.results import per_trajectory_rows, write_results  # noqa: F401
 from m4depthu.evaluation.size_warning import size_warning
-from m4depthu.training.config_checks import ConfigError, check_data_options
 from m4depthu.evaluation.streaming import sample_targets, stream  # noqa: F401
 from m4depthu.evaluation.table_ii import append_table_ii, device_name, ms_per_frame, table_ii_markdown
+from m4depthu.metrics.tables import plain_metrics, print_table
+from m4depthu.result_files import write_text as write_text_atomic
+from m4depthu.training.config_checks import ConfigError, check_data_options
 
 
 def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
@@ -53,35 +54,37 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
         raise EvaluationError(f"max_frames must be a positive integer or null, got {max_frames!r}")
     device = resolve_device(str(cfg.get("device", "auto")))
     try:
-        governor = threads_for_device(cfg.get("cpu_threads", "auto"), device)
+        governor = threads_for_device(cfg.get("cpu_threads", DEFAULT_CPU_THREADS), device)
     except ValueError as error:
         raise EvaluationError(str(error)) from error
     metrics_device = resolve_device(str(cfg.metrics_device)) if cfg.get("metrics_device") else None
     if metrics_device == device:
         metrics_device = None
-    dataset_name = str(cfg.get("dataset_name") or cfg.data.get("kind") or _hydra_choice("data") or "")
-    if not dataset_name:
-        raise EvaluationError("cannot tell the protocol rules: set dataset_name (e.g. midair, kitti, tartanair)")
+    # The rules of data.kind's frame source (dataset_name, when set, overrides them).
+    rules = evaluation_rules(cfg)
+    dataset_name = str(cfg.get("dataset_name") or cfg.data.get("kind"))
     try:
         check_data_options(cfg.data)
     except ConfigError as error:
         raise EvaluationError(str(error)) from error
-    models = load_models(cfg, device, dataset_name, metrics_device)
+    models = load_models(cfg, device, rules, metrics_device)
     output_dir = Path(cfg.paths.output_dir)
     # The test size is checked before a calibration (which takes minutes and writes checkpoints).
     datamodule = build_test_dataset(cfg.data)
     dataset = datamodule.test_dataset
     height, width = dataset.source.size
     for model in models:
-        multiple = 2 ** model.net.config.levels
+        multiple = 2**model.net.config.levels
         if height % multiple or width % multiple:
             raise EvaluationError(
                 f"data.image_size={[height, width]} is not a multiple of 2^levels = {multiple} "
                 f"required by the network of {model.ckpt_path}"
             )
     if cfg.get("calibrate"):
-        models = calibrate_models(models, cfg, device, dataset_name, output_dir, metrics_device)
-    benchmark = getattr(dataset.source, "configure_protocol", None)  # a benchmark's frames and metrics (data=kitti_rmvd)
+        models = calibrate_models(models, cfg, device, rules, output_dir, metrics_device)
+    benchmark = getattr(
+        dataset.source, "configure_protocol", None
+    )  # a benchmark's frames and metrics (data=kitti_rmvd)
     if benchmark is not None:
         for model in models:
             benchmark(model.protocol)
@@ -90,17 +93,29 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     models[0].stream.governor = governor
     for model in models:
         # the training size and the test set's protocol size (the loader's default) are both intended
-        warning = size_warning(model.ckpt_path, model.trained_size, (height, width), dataset.source.default_size, dataset.source.kind)
+        warning = size_warning(
+            model.ckpt_path, model.trained_size, (height, width), dataset.source.default_size, dataset.source.kind
+        )
         if warning is not None:
             print(warning)
     loader = datamodule.test_dataloader()
     num_frames = len(dataset) if max_frames is None else min(len(dataset), max_frames)
     set_name = _hydra_choice("data") or dataset_name
     title = f"{set_name} — {cfg.data.get('test_split')}"
-    print(f"evaluating {', '.join(f'{m.label} ({m.ckpt_path})' for m in models)} on {title}: "
-          f"{num_frames} of {len(dataset)} frames, {height}x{width}, device {device}")
+    print(
+        f"evaluating {', '.join(f'{m.label} ({m.ckpt_path})' for m in models)} on {title}: "
+        f"{num_frames} of {len(dataset)} frames, {height}x{width}, device {device}"
+    )
 
-    streamed, samples = stream(models, loader, num_frames, device, int(cfg.get("num_samples") or 0), bool(cfg.get("progress", True)), metrics_device)
+    streamed, samples = stream(
+        models,
+        loader,
+        num_frames,
+        device,
+        int(cfg.get("num_samples") or 0),
+        bool(cfg.get("progress", True)),
+        metrics_device,
+    )
     results = {m.label: plain_metrics(m.protocol.compute()) for m in models}
     meta = {
         "data": set_name,
@@ -117,10 +132,30 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
         meta["timing_device"] = device_name(device)
     print_table(results, title=f"Evaluation on {title}")
     write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
-    written = write_results(output_dir, models, results, meta, samples, bool(cfg.get("per_frame_metrics", True)), bool(cfg.get("plots", True)), title)
+    written = write_results(
+        output_dir,
+        models,
+        results,
+        meta,
+        samples,
+        bool(cfg.get("per_frame_metrics", True)),
+        bool(cfg.get("plots", True)),
+        title,
+    )
     if benchmark is not None:
-        append_table_ii(output_dir / "metrics.md", table_ii_markdown(
-            results, meta["ms_per_frame"], meta["timing_device"], (height, width), dataset.source.frames_per_sequence))
+        append_table_ii(
+            output_dir / "metrics.md",
+            table_ii_markdown(
+                results,
+                meta["ms_per_frame"],
+                meta["timing_device"],
+                (height, width),
+                dataset.source.frames_per_sequence,
+            ),
+        )
     loggers = log_evaluation(cfg, results, written)
-    print(f"results: {output_dir} ({len(written) + 1} files)" + (f"; also logged to {', '.join(type(x).__name__ for x in loggers)}" if loggers else ""))
+    print(
+        f"results: {output_dir} ({len(written) + 1} files)"
+        + (f"; also logged to {', '.join(type(x).__name__ for x in loggers)}" if loggers else "")
+    )
     return results

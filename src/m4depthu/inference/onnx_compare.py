@@ -7,26 +7,32 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from m4depthu.uncertainty_mode import UncertaintyMode
-from m4depthu.model.network import M4DepthU
-
 from m4depthu.inference.onnx_interface import MOTION_INPUT_NAMES, OUTPUT_NAMES, initial_state, state_names
 from m4depthu.inference.onnx_streamer import OnnxStreamer
+from m4depthu.model.network import M4DepthU
+from m4depthu.uncertainty_mode import UncertaintyMode
 
 
 def _test_frame(t: int, height: int, width: int) -> torch.Tensor:
     """A smooth, moving, colourful synthetic frame (1, 3, H, W) in [0.15, 0.85]."""
-    y, x = torch.meshgrid(torch.arange(height, dtype=torch.float32), torch.arange(width, dtype=torch.float32), indexing="ij")
-    channels = [0.5 + 0.35 * torch.sin(0.11 * (x + 3 * t) * (1 + 0.2 * c) + 0.07 * y) * torch.cos(0.05 * y - 0.3 * c) for c in range(3)]
+    y, x = torch.meshgrid(
+        torch.arange(height, dtype=torch.float32), torch.arange(width, dtype=torch.float32), indexing="ij"
+    )
+    channels = [
+        0.5 + 0.35 * torch.sin(0.11 * (x + 3 * t) * (1 + 0.2 * c) + 0.07 * y) * torch.cos(0.05 * y - 0.3 * c)
+        for c in range(3)
+    ]
     return torch.stack(channels).unsqueeze(0)
 
 
 def relative_difference(value: np.ndarray, reference: np.ndarray, floor: float) -> float:
-    """max |value - reference| / max(|reference|, floor) over all entries."""
+    """Max |value - reference| / max(|reference|, floor) over all entries."""
     return float(np.max(np.abs(value - reference) / np.maximum(np.abs(reference), floor)))
 
 
-def compare_with_pytorch(net: M4DepthU, onnx_path: str | Path, frames: int = 5, depth_floor: float = 0.1) -> dict[str, float]:
+def compare_with_pytorch(
+    net: M4DepthU, onnx_path: str | Path, frames: int = 5, depth_floor: float = 0.1
+) -> dict[str, float]:
     """Run PyTorch ``net.step`` and onnxruntime side by side on ``frames`` synthetic frames (camera
     moving 0.5 m forward a frame with a slight rotation).
 

@@ -34,11 +34,6 @@ import torch
 from torch import nn
 
 from m4depthu.errors import USER_ERROR_STATUS, UserError
-from m4depthu.key_value_args import KeyValueArgumentParser
-from m4depthu.optional_extras import require_extra
-from m4depthu.result_files import atomic_write
-from m4depthu.model.checkpoint import load_network
-from m4depthu.model.network import LevelState, M4DepthU
 from m4depthu.inference.onnx_compare import compare_with_pytorch, relative_difference  # noqa: F401 - public names
 from m4depthu.inference.onnx_interface import (  # noqa: F401 - public names of the export
     MOTION_INPUT_NAMES,
@@ -50,6 +45,11 @@ from m4depthu.inference.onnx_interface import (  # noqa: F401 - public names of 
     state_shapes,
 )
 from m4depthu.inference.onnx_streamer import OnnxStreamer  # noqa: F401 - public name
+from m4depthu.key_value_args import KeyValueArgumentParser
+from m4depthu.model.checkpoint import load_network
+from m4depthu.model.network import LevelState, M4DepthU
+from m4depthu.optional_extras import require_extra
+from m4depthu.result_files import atomic_write
 
 
 class StreamingStep(nn.Module):
@@ -79,12 +79,24 @@ def _nearest_exact_symbolic(g, input, output_size, scales):  # noqa: A002 - expo
 
     size = symbolic_helper._maybe_get_const(output_size, "is")
     batch_channels = g.op(
-        "Slice", g.op("Shape", input), g.op("Constant", value_t=torch.tensor([0])), g.op("Constant", value_t=torch.tensor([2]))
+        "Slice",
+        g.op("Shape", input),
+        g.op("Constant", value_t=torch.tensor([0])),
+        g.op("Constant", value_t=torch.tensor([2])),
     )
-    sizes = g.op("Concat", batch_channels, g.op("Constant", value_t=torch.tensor(list(size), dtype=torch.int64)), axis_i=0)
+    sizes = g.op(
+        "Concat", batch_channels, g.op("Constant", value_t=torch.tensor(list(size), dtype=torch.int64)), axis_i=0
+    )
     empty = g.op("Constant", value_t=torch.tensor([], dtype=torch.float32))
     return g.op(
-        "Resize", input, empty, empty, sizes, coordinate_transformation_mode_s="half_pixel", mode_s="nearest", nearest_mode_s="round_prefer_ceil"
+        "Resize",
+        input,
+        empty,
+        empty,
+        sizes,
+        coordinate_transformation_mode_s="half_pixel",
+        mode_s="nearest",
+        nearest_mode_s="round_prefer_ceil",
     )
 
 
@@ -138,7 +150,9 @@ def export_onnx(net: M4DepthU, path: str | Path, height: int, width: int, opset:
             "network_config": json.dumps(net.config.to_dict()),
             "first_frame": "new_traj=True: state inputs ignored, outputs are the 1000 m prior (not an estimate)",
             # the post-hoc calibration applied to the uncertainty outputs inside the graph ("null": none)
-            "uncertainty_calibration": json.dumps(net.uncertainty_calibration.to_dict() if net.uncertainty_calibration is not None else None),
+            "uncertainty_calibration": json.dumps(
+                net.uncertainty_calibration.to_dict() if net.uncertainty_calibration is not None else None
+            ),
         }
         for key, value in meta.items():
             entry = model.metadata_props.add()
@@ -155,16 +169,30 @@ def main(argv: list[str] | None = None) -> int:
     parser = KeyValueArgumentParser(
         prog="m4depthu-export-onnx",
         usage=f"%(prog)s ckpt_path=<ckpt> out=<file.onnx> [height=384] [width=384] [opset={OPSET}] [check=FRAMES]\n"
-              f"       %(prog)s --ckpt <ckpt> --out <file.onnx> [--height 384] [--width 384] [--opset {OPSET}] [--check FRAMES]",
+        "       %(prog)s --ckpt <ckpt> --out <file.onnx> [--height 384] [--width 384] "
+        f"[--opset {OPSET}] [--check FRAMES]",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--ckpt", key="ckpt_path", required=True, type=Path, help="m4depthu checkpoint (training or save_network)")
+    parser.add_argument(
+        "--ckpt", key="ckpt_path", required=True, type=Path, help="m4depthu checkpoint (training or save_network)"
+    )
     parser.add_argument("--out", key="out", required=True, type=Path, help="output .onnx file")
-    parser.add_argument("--height", key="height", type=int, default=384, help="network input height (multiple of 2^levels)")
-    parser.add_argument("--width", key="width", type=int, default=384, help="network input width (multiple of 2^levels)")
+    parser.add_argument(
+        "--height", key="height", type=int, default=384, help="network input height (multiple of 2^levels)"
+    )
+    parser.add_argument(
+        "--width", key="width", type=int, default=384, help="network input width (multiple of 2^levels)"
+    )
     parser.add_argument("--opset", key="opset", type=int, default=OPSET)
-    parser.add_argument("--check", key="check", type=int, default=0, metavar="FRAMES", help="compare with PyTorch on this many random frames")
+    parser.add_argument(
+        "--check",
+        key="check",
+        type=int,
+        default=0,
+        metavar="FRAMES",
+        help="compare with PyTorch on this many random frames",
+    )
     args = parser.parse_args(argv)
     try:
         require_extra("onnx", "onnx", "the ONNX export")  # before loading the checkpoint

@@ -4,8 +4,9 @@
 the convolutions of every decoder level's refiner (96 % of the network's FLOPs) to bfloat16 /
 float16, except the last convolution of each head: those write the log-parallax, the level
 memory and the log-uncertainty, and rounding a log-parallax to 8 mantissa bits is an error of up
-to 0.8 % in parallax (half an ulp for |log| in [2, 4)): a trained network's AbsRel changed by 4 %
-on the synthetic test set, by 0.5 % with those two convolutions in float32 (negligible FLOPs). Each conv casts its input to its
+to 0.8 % in parallax (half an ulp for |log| in [2, 4)), which moves a trained network's AbsRel
+far more than the rest of the rounding does; those convolutions cost negligible FLOPs, so they stay
+float32. Each conv casts its input to its
 own dtype and the refiner returns float32, so the encoder, the feature normalisation, both cost
 volumes, the geometry and the recurrent state stay in float32 too: the parts to which the
 estimate is most sensitive (the cost volumes, see docs/fidelity.md) are exact while the bulk of
@@ -23,8 +24,8 @@ tensor cores. Measured speed and accuracy cost: docs/performance.md ("Deploy pat
   (99 % of the trunk's FLOPs): the first ``DEFAULT_CALIBRATION_CALLS`` frames of the stream run
   exactly in float32 and calibrate the input ranges, later frames run in int8 (per-channel
   weights, per-tensor uint8 activations). The first trunk convolution's input concatenates
-  quantities of unlike ranges (cost volumes, features, priors): quantised per tensor it moved a
-  trained network's AuSE(AbsRel) by +6 %, so its input channels are first evened out against its
+  quantities of unlike ranges (cost volumes, features, priors), which one per-tensor scale serves
+  badly, so its input channels are first evened out against its
   weights (channel equalisation, :data:`INT8_FIRST_CONV_EQUALIZATION`, chosen on validation
   flights). The last (32 -> 16 channels) costs ~1 % of the FLOPs and feeds the heads directly.
   Everything else stays float32.
@@ -44,7 +45,15 @@ from pathlib import Path
 import torch
 
 from m4depthu.cpu_flags import cpu_flags, cpu_has_flag  # noqa: F401 - cpu_has_flag: public here too
-from m4depthu.inference.int8 import NO_EXACT_INT8, Int8Conv2d, Int8Scheme, native_int8_scheme, onednn_int8_available
+from m4depthu.inference.int8 import (
+    FIRST_CONV_EQUALIZATION,
+    INT8_SETTINGS,
+    NO_EXACT_INT8,
+    Int8Conv2d,
+    Int8Scheme,
+    native_int8_scheme,
+    onednn_int8_available,
+)
 from m4depthu.model.network import M4DepthU
 
 PRECISIONS = ("float32", "bf16", "fp16", "int8", "auto")
@@ -95,12 +104,13 @@ def cpu_has_native_bf16(cpuinfo: str | Path = "/proc/cpuinfo") -> bool | None:
     return None if flags is None else ("amx_bf16" in flags or "avx512_bf16" in flags)
 
 
-#: Channel equalisation strength of the first trunk convolution in int8 (``Int8Conv2d``): its input
-#: concatenates cost volumes, features and priors of unlike ranges, which one per-tensor scale
-#: cannot serve (AuSE(AbsRel) +6 % without equalisation). 0.25 was chosen on the synthetic
-#: *validation* flights among 0.25 / 0.5 / 0.75 / 1 (docs/performance.md, "precision=int8").
-#: None keeps that convolution in float32 (the benches' ``--int8-first-conv-float32``).
-INT8_FIRST_CONV_EQUALIZATION: float | None = 0.25
+#: Channel equalisation strength of the first trunk convolution in int8 (``Int8Conv2d``), by default:
+#: its input concatenates cost volumes, features and priors of unlike ranges, which one per-tensor
+#: scale cannot serve; chosen on the synthetic *validation*
+#: flights (``int8.FIRST_CONV_EQUALIZATION``; docs/performance.md, "precision=int8"). ``set_refiner_precision`` reads
+#: ``int8.INT8_SETTINGS.first_conv_equalization``, which ``int8.int8_settings(first_conv_equalization=...)``
+#: changes for a block (None keeps that convolution in float32: the benches' ``--int8-first-conv-float32``).
+INT8_FIRST_CONV_EQUALIZATION: float | None = FIRST_CONV_EQUALIZATION
 
 
 def set_refiner_precision(net: M4DepthU, precision: str, int8_scheme: Int8Scheme | None = None) -> M4DepthU:
@@ -117,8 +127,10 @@ def set_refiner_precision(net: M4DepthU, precision: str, int8_scheme: Int8Scheme
     if precision == "fp16" and device.type == "cpu":
         raise ValueError("precision='fp16' is for CUDA devices; on a CPU use 'bf16' (AMX / AVX512-BF16) or 'float32'")
     if precision == "bf16" and device.type == "cpu" and not onednn_has_bf16_convolution():
-        raise ValueError("precision='bf16' needs a CPU with bfloat16 convolutions (AVX-512 or AVX-NE-CONVERT); "
-                         "this one has neither (AVX2 only?): use precision=float32")
+        raise ValueError(
+            "precision='bf16' needs a CPU with bfloat16 convolutions (AVX-512 or AVX-NE-CONVERT); "
+            "this one has neither (AVX2 only?): use precision=float32"
+        )
     if precision == "bf16" and device.type == "cpu" and cpu_has_native_bf16() is False:
         warnings.warn(
             "precision='bf16' on a CPU without AMX or AVX512-BF16: bfloat16 convolutions are emulated "
@@ -130,10 +142,13 @@ def set_refiner_precision(net: M4DepthU, precision: str, int8_scheme: Int8Scheme
         if device.type != "cpu":
             raise ValueError("precision='int8' is for CPUs (oneDNN int8 convolutions); on a GPU use 'fp16' or 'bf16'")
         if not onednn_int8_available():
-            raise ValueError("precision='int8' needs a torch built with oneDNN int8 convolutions "
-                             "(torch.ops.onednn.qconv2d_pointwise); use precision=float32")
+            raise ValueError(
+                "precision='int8' needs a torch built with oneDNN int8 convolutions "
+                "(torch.ops.onednn.qconv2d_pointwise); use precision=float32"
+            )
         if int8_scheme is None and native_int8_scheme() is None:
             raise ValueError(NO_EXACT_INT8)
+    first_conv_equalization = INT8_SETTINGS.first_conv_equalization
     for level in net.levels:
         refiner = level.refiner
         for layers in (refiner.trunk, refiner.parallax_head, refiner.uncertainty_head):
@@ -146,9 +161,10 @@ def set_refiner_precision(net: M4DepthU, precision: str, int8_scheme: Int8Scheme
                 if precision == "int8" and layers is refiner.trunk and index < len(layers) - 1:
                     if index > 0:
                         layers[index] = Int8Conv2d(conv, scheme=int8_scheme)
-                    elif INT8_FIRST_CONV_EQUALIZATION is not None:
-                        layers[index] = Int8Conv2d(conv, channel_equalization=INT8_FIRST_CONV_EQUALIZATION,
-                                                   scheme=int8_scheme)
+                    elif first_conv_equalization is not None:
+                        layers[index] = Int8Conv2d(
+                            conv, channel_equalization=first_conv_equalization, scheme=int8_scheme
+                        )
     return net
 
 

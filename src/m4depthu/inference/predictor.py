@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from m4depthu.calibration.error_model import DepthErrorModel
-from m4depthu.cpu_threads import threads_for_device
+from m4depthu.cpu_threads import DEFAULT_CPU_THREADS, threads_for_device
 from m4depthu.devices import resolve_device
 from m4depthu.geometry.resize import resize_bilinear, resize_nearest
 from m4depthu.inference.poses import (
@@ -42,6 +42,8 @@ DEFAULT_INPUT_SIZE: tuple[int, int] = (384, 384)
 OUTPUT_INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear")
 #: Nominal coverage of ``Prediction.depth_lower`` / ``depth_upper``.
 DEFAULT_INTERVAL_COVERAGE: float = 0.9
+#: Refiner precision where none is given: the exact network (m4depthu.inference.precision).
+DEFAULT_PRECISION: str = "float32"
 #: The outputs the depth interval is computed from (m4depthu.calibration.error_model).
 INTERVAL_INPUT_KEYS: tuple[str, ...] = ("depth", "uncertainty_depth", "rel_uncertainty_depth", "rel_uncertainty_para")
 
@@ -135,8 +137,8 @@ class Predictor:
         device: where the network runs: "auto" (cuda if available, else cpu), "cpu", "cuda", "cuda:N".
         output_interpolation: "nearest" (default) or "bilinear", from the network size back to the
             image size.
-        precision: "float32" (exact, default), "bf16" (refiners in bfloat16: ~2x faster on CPUs
-            with AMX, see docs/performance.md for its accuracy cost), "int8" (CPU: most refiner convs
+        precision: "float32" (exact, default), "bf16" (refiners in bfloat16: faster on CPUs
+            with AMX or AVX512-BF16; speed and accuracy cost in docs/performance.md), "int8" (CPU: most refiner convs
             in int8 after the first 8 frames, which run in float32 and calibrate) or "fp16" (CUDA);
             ``m4depthu.inference.precision``.
         min_translation: metres; a frame whose camera centre moved less than this since the last
@@ -165,10 +167,10 @@ class Predictor:
         input_size: Sequence[int] | None = None,
         device: str | torch.device = "cpu",
         output_interpolation: str = "nearest",
-        precision: str = "float32",
+        precision: str = DEFAULT_PRECISION,
         min_translation: float = DEFAULT_MIN_TRANSLATION,
         interval_coverage: float = DEFAULT_INTERVAL_COVERAGE,
-        cpu_threads: str | int | None = "auto",
+        cpu_threads: str | int | None = DEFAULT_CPU_THREADS,
     ) -> None:
         if not 0.0 < interval_coverage < 1.0:
             raise ValueError(f"interval_coverage={interval_coverage} must be in (0, 1)")
@@ -197,10 +199,10 @@ class Predictor:
         device: str | torch.device = "cpu",
         input_size: Sequence[int] | None = None,
         output_interpolation: str = "nearest",
-        precision: str = "float32",
+        precision: str = DEFAULT_PRECISION,
         min_translation: float = DEFAULT_MIN_TRANSLATION,
         interval_coverage: float = DEFAULT_INTERVAL_COVERAGE,
-        cpu_threads: str | int | None = "auto",
+        cpu_threads: str | int | None = DEFAULT_CPU_THREADS,
     ) -> Predictor:
         """Load a checkpoint written by training or ``save_network`` (see ``Predictor``).
 
@@ -211,8 +213,16 @@ class Predictor:
         if input_size is None:
             input_size = read_checkpoint(path)["m4depthu"].get("input_size")
         device = resolve_device(device)  # "auto" names no torch device: load onto what it resolves to
-        return cls(load_network(path, map_location=device), input_size, device, output_interpolation, precision,
-                   min_translation, interval_coverage, cpu_threads)
+        return cls(
+            load_network(path, map_location=device),
+            input_size,
+            device,
+            output_interpolation,
+            precision,
+            min_translation,
+            interval_coverage,
+            cpu_threads,
+        )
 
     @property
     def calibrated(self) -> bool:
@@ -230,7 +240,9 @@ class Predictor:
         self._carried: np.ndarray | None = None  # motion (4, 4) of skipped frames, relative inputs
         self._frame_index = 0
 
-    def prepare(self, image: np.ndarray | torch.Tensor, intrinsics: Intrinsics) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def prepare(
+        self, image: np.ndarray | torch.Tensor, intrinsics: Intrinsics
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Resize an image to the network size and scale its intrinsics.
 
         Returns:
@@ -273,7 +285,11 @@ class Predictor:
             raise ValueError("frames after the first need the motion: pose=..., or rotation=... and translation=...")
         rotation = np.asarray(rotation, dtype=np.float64).reshape(-1)
         translation = np.asarray(translation, dtype=np.float64).reshape(-1)
-        if rotation.shape != (4,) or not np.isfinite(rotation).all() or abs(np.linalg.norm(rotation) - 1.0) > QUATERNION_NORM_TOLERANCE:
+        if (
+            rotation.shape != (4,)
+            or not np.isfinite(rotation).all()
+            or abs(np.linalg.norm(rotation) - 1.0) > QUATERNION_NORM_TOLERANCE
+        ):
             raise ValueError(f"rotation must be a finite unit quaternion (w, x, y, z), got {rotation.tolist()}")
         if translation.shape != (3,) or not np.isfinite(translation).all():
             raise ValueError(f"translation must be 3 finite numbers (metres), got {translation.tolist()}")
@@ -324,29 +340,57 @@ class Predictor:
             if self._pending_step is not None:
                 self._carried = self._pending_step
             empty = np.zeros(size, dtype=np.float32)
-            return Prediction(empty, empty.copy(), empty.copy(), valid=False, frame_index=index, outputs={},
-                              status="no_translation", depth_lower=empty.copy(), depth_upper=empty.copy(),
-                              interval_coverage=self.interval_coverage)
-        frame = {"image": tensor, "rotation": rotation_t, "translation": translation_t, "focal": focal,
-                 "principal": principal, "new_traj": first}
+            return Prediction(
+                empty,
+                empty.copy(),
+                empty.copy(),
+                valid=False,
+                frame_index=index,
+                outputs={},
+                status="no_translation",
+                depth_lower=empty.copy(),
+                depth_upper=empty.copy(),
+                interval_coverage=self.interval_coverage,
+            )
+        frame = {
+            "image": tensor,
+            "rotation": rotation_t,
+            "translation": translation_t,
+            "focal": focal,
+            "principal": principal,
+            "new_traj": first,
+        }
         outputs, _, state = self._stream.try_step(frame)  # kept below only if its outputs are finite
         maps = [self._to_image_size(outputs[k], size) for k in ("depth", "uncertainty_depth", "rel_uncertainty_depth")]
         # the interval of the resized model parameters (resizing the bounds would blend inf into NaN)
         model_maps = {k: self._resized(outputs[k].double(), size) for k in INTERVAL_INPUT_KEYS}
-        lower, upper = DepthErrorModel.from_outputs(model_maps, self.net.uncertainty_mode).interval(self.interval_coverage)
-        interval = {"depth_lower": lower[0, 0].float().cpu().numpy(), "depth_upper": upper[0, 0].float().cpu().numpy(),
-                    "interval_coverage": self.interval_coverage}
+        lower, upper = DepthErrorModel.from_outputs(model_maps, self.net.uncertainty_mode).interval(
+            self.interval_coverage
+        )
+        interval = {
+            "depth_lower": lower[0, 0].float().cpu().numpy(),
+            "depth_upper": upper[0, 0].float().cpu().numpy(),
+            "interval_coverage": self.interval_coverage,
+        }
         if not all(np.isfinite(m).all() for m in maps):
             if first:
                 self.reset()  # nothing to keep: the next frame starts the trajectory again
             elif self._pending_step is not None:
                 self._carried = self._pending_step  # the next frame is estimated against the last good one
-            return Prediction(*maps, valid=False, frame_index=index, outputs=outputs, status="non_finite_output", **interval)
+            return Prediction(
+                *maps, valid=False, frame_index=index, outputs=outputs, status="non_finite_output", **interval
+            )
         self._stream.commit(state)
         self._carried = None
         self._previous_pose = self._pending_pose  # None after relative motions
-        return Prediction(*maps, valid=not first, frame_index=index, outputs=outputs,
-                          status="first_frame" if first else "ok", **interval)
+        return Prediction(
+            *maps,
+            valid=not first,
+            frame_index=index,
+            outputs=outputs,
+            status="first_frame" if first else "ok",
+            **interval,
+        )
 
     def _resized(self, x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
         if tuple(x.shape[-2:]) != size:

@@ -37,6 +37,9 @@ RIGID_TOLERANCE: float = 1e-5
 #: A message's quaternion whose norm is farther than this from 1 is refused, not normalised.
 QUATERNION_NORM_TOLERANCE: float = 1e-3
 
+#: Seconds: the two poses a frame is interpolated from must both lie this close to its stamp
+#: (predict.py's and the ROS node's ``max_pose_delay`` where none is given).
+DEFAULT_MAX_POSE_DELAY: float = 0.05
 STREAM_STATUSES: tuple[str, ...] = ("exact", "interpolated", "wait", "no_pose")
 BATCH_STATUSES: tuple[str, ...] = ("exact", "interpolated", "outside_span", "no_pose_near")
 
@@ -88,15 +91,19 @@ def pose_from_position_quaternion(position_xyz, quaternion_xyzw, source: str) ->
     quaternion = np.asarray(quaternion_xyzw, dtype=np.float64).reshape(-1)
     if position.shape != (3,) or quaternion.shape != (4,):
         raise PoseAssociationError(
-            f"{source}: expected a position of 3 and a quaternion of 4 numbers, got {position.size} and {quaternion.size}")
+            f"{source}: expected a position of 3 and a quaternion of 4 numbers, got {position.size} and "
+            f"{quaternion.size}"
+        )
     if not (np.isfinite(position).all() and np.isfinite(quaternion).all()):
         raise PoseAssociationError(
-            f"{source}: NaN/inf in position {position.tolist()} or quaternion (x, y, z, w) {quaternion.tolist()}")
+            f"{source}: NaN/inf in position {position.tolist()} or quaternion (x, y, z, w) {quaternion.tolist()}"
+        )
     norm = float(np.linalg.norm(quaternion))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise PoseAssociationError(
             f"{source}: quaternion (x, y, z, w) = {quaternion.tolist()} is not unit (norm {norm:.6f}, "
-            f"tolerance {QUATERNION_NORM_TOLERANCE})")
+            f"tolerance {QUATERNION_NORM_TOLERANCE})"
+        )
     quaternion_wxyz = quaternion[[3, 0, 1, 2]] / norm
     return make_pose(quaternion_to_matrix(quaternion_wxyz), position)
 
@@ -121,12 +128,15 @@ def _interpolate(pose_a: np.ndarray, pose_b: np.ndarray, weight: np.ndarray) -> 
     """Poses (..., 4, 4) at ``weight`` (0: pose_a, 1: pose_b): linear position, slerp rotation."""
     weight = np.asarray(weight, dtype=np.float64)
     rotation = quaternion_to_matrix(
-        _slerp(matrix_to_quaternion(pose_a[..., :3, :3]), matrix_to_quaternion(pose_b[..., :3, :3]), weight))
+        _slerp(matrix_to_quaternion(pose_a[..., :3, :3]), matrix_to_quaternion(pose_b[..., :3, :3]), weight)
+    )
     position = (1.0 - weight)[..., None] * pose_a[..., :3, 3] + weight[..., None] * pose_b[..., :3, 3]
     return make_pose(rotation, position)
 
 
-def interpolate_pose(stamp_a: float, pose_a: np.ndarray, stamp_b: float, pose_b: np.ndarray, stamp: float) -> np.ndarray:
+def interpolate_pose(
+    stamp_a: float, pose_a: np.ndarray, stamp_b: float, pose_b: np.ndarray, stamp: float
+) -> np.ndarray:
     """World-from-camera (4, 4) at ``stamp`` between ``pose_a`` (at ``stamp_a``) and ``pose_b`` (at
     ``stamp_b``), ``stamp_a <= stamp <= stamp_b``: position linear in time, rotation by slerp
     along the shortest arc. ``stamp_a == stamp_b`` returns ``pose_a``."""
@@ -254,16 +264,20 @@ class PoseBuffer:
         if code == _EXACT:
             return PoseLookup("exact", self._poses[index].copy())
         if code == _INTERPOLATED:
-            return PoseLookup("interpolated", _interpolate(self._poses[index - 1], self._poses[index], np.asarray(weight)))
+            return PoseLookup(
+                "interpolated", _interpolate(self._poses[index - 1], self._poses[index], np.asarray(weight))
+            )
         if code == _AFTER_SPAN:
             newest = f"newest pose {stamp - stamps[-1]:.3f} s earlier" if len(stamps) else "no pose yet"
             return PoseLookup("wait", None, newest)
         if code == _BEFORE_SPAN:
             return PoseLookup("no_pose", None, f"stamp before the oldest pose kept ({stamps[0] - stamp:.3f} s later)")
         return PoseLookup(
-            "no_pose", None,
+            "no_pose",
+            None,
             f"poses around the stamp are {stamp - stamps[index - 1]:.3f} s before and {stamps[index] - stamp:.3f} s "
-            f"after it (max_pose_delay {self.max_delay} s)")
+            f"after it (max_pose_delay {self.max_delay} s)",
+        )
 
     def clear(self) -> None:
         """Forget every pose (a new trajectory)."""
@@ -278,8 +292,9 @@ class PoseBuffer:
 # --- batch (recorded files) ------------------------------------------------------------------------
 
 
-def associate_poses(frame_stamps: np.ndarray, pose_stamps: np.ndarray, poses: np.ndarray,
-                    max_delay: float) -> tuple[np.ndarray, np.ndarray]:
+def associate_poses(
+    frame_stamps: np.ndarray, pose_stamps: np.ndarray, poses: np.ndarray, max_delay: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Poses at the frames' stamps, by the rule of :class:`PoseBuffer` with every pose known.
 
     Args:
@@ -303,7 +318,8 @@ def associate_poses(frame_stamps: np.ndarray, pose_stamps: np.ndarray, poses: np
     poses = np.asarray(poses, dtype=np.float64)
     if poses.shape != (len(pose_stamps), 4, 4):
         raise PoseAssociationError(
-            f"expected poses of shape ({len(pose_stamps)}, 4, 4) for {len(pose_stamps)} pose stamps, got {poses.shape}")
+            f"expected poses of shape ({len(pose_stamps)}, 4, 4) for {len(pose_stamps)} pose stamps, got {poses.shape}"
+        )
     for name, values in (("frame", frame_stamps), ("pose", pose_stamps)):
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
@@ -313,7 +329,8 @@ def associate_poses(frame_stamps: np.ndarray, pose_stamps: np.ndarray, poses: np
         i = int(bad[0]) + 1
         raise PoseAssociationError(
             f"pose stamps must increase strictly: pose {i} at {float(pose_stamps[i])!r} s follows "
-            f"{float(pose_stamps[i - 1])!r} s")
+            f"{float(pose_stamps[i - 1])!r} s"
+        )
     deviation = _rigid_deviation(poses)
     bad = np.flatnonzero(deviation > FILE_ROTATION_TOLERANCE)
     if bad.size:

@@ -6,11 +6,12 @@ before any output is written) and records the container stamps (``CAP_PROP_POS_M
 pass decodes the frames again for the network. Memory stays one frame whatever the video's length.
 
 Frame stamps (integer nanoseconds, as :mod:`m4depthu.inference.pose_files`) come from
-(``image_timestamps``): ``container`` (a video's own stamps, from 0 at its first frame),
-``names`` (a folder whose file names are numbers: EuRoC's ``1403636579763555584.png``, TUM RGB-D's
-``1305031102.175304.png``; :func:`names_look_like_stamps`), a text file with one stamp per frame (first number of each line,
-``#`` comments skipped), or ``none``; ``auto`` is ``container`` for a video and ``names`` for a
-folder whose names look like stamps (not frame counters such as ``000123``), else ``none``.
+(``image_timestamps``): ``container`` (a video's own stamps, from 0 at its first frame), ``names``
+(a folder whose file names are numbers: EuRoC's ``1403636579763555584.png``, TUM RGB-D's
+``1305031102.175304.png``; :func:`names_look_like_stamps`), a text file with one stamp per frame
+(first number of each line, ``#`` comments skipped), or ``none``; ``auto`` is ``container`` for a
+video and ``names`` for a folder whose names look like stamps (not frame counters such as
+``000123``), else ``none``.
 """
 
 from __future__ import annotations
@@ -59,8 +60,10 @@ class VideoFrames:
         capture = cv2.VideoCapture(str(self.path))
         if not capture.isOpened():
             capture.release()
-            raise FrameInputError(f"input={self.path}: OpenCV cannot open it as a video (not a folder of images either); "
-                                  "give a folder of images or a video file OpenCV reads (mp4, avi, mkv, ...)")
+            raise FrameInputError(
+                f"input={self.path}: OpenCV cannot open it as a video (not a folder of images either); "
+                "give a folder of images or a video file OpenCV reads (mp4, avi, mkv, ...)"
+            )
         return capture
 
     def scan(self) -> None:
@@ -76,8 +79,10 @@ class VideoFrames:
                 if self.size is None:
                     self.size = size
                 elif size != self.size:
-                    raise FrameInputError(f"input={self.path}: frame {len(stamps)} is {size[1]}x{size[0]} (WxH) but the "
-                                          f"first is {self.size[1]}x{self.size[0]}: a video must keep one frame size")
+                    raise FrameInputError(
+                        f"input={self.path}: frame {len(stamps)} is {size[1]}x{size[0]} (WxH) but the "
+                        f"first is {self.size[1]}x{self.size[0]}: a video must keep one frame size"
+                    )
                 stamps.append(int(round(capture.get(cv2.CAP_PROP_POS_MSEC) * 1e6)))
         finally:
             capture.release()
@@ -102,8 +107,10 @@ class VideoFrames:
         finally:
             capture.release()
         if index != self.count:
-            raise FrameInputError(f"input={self.path}: the second decoding pass gave another frame count or size "
-                                  f"({index} frames of {self.count} read): is the file being written to?")
+            raise FrameInputError(
+                f"input={self.path}: the second decoding pass gave another frame count or size "
+                f"({index} frames of {self.count} read): is the file being written to?"
+            )
 
 
 def _parse_stamps(tokens: list[str], unit: str, what: Callable[[int], str]) -> np.ndarray:
@@ -179,13 +186,15 @@ def check_increasing(stamps_ns: np.ndarray, source: str, names: list[str]) -> No
         i = int(bad[0]) + 1
         raise FrameInputError(
             f"{source}: frame stamps must increase strictly, but frame {i} ({names[i]}) at {stamps_ns[i] * 1e-9:.9f} s "
-            f"follows frame {i - 1} ({names[i - 1]}) at {stamps_ns[i - 1] * 1e-9:.9f} s")
+            f"follows frame {i - 1} ({names[i - 1]}) at {stamps_ns[i - 1] * 1e-9:.9f} s"
+        )
 
 
 def check_container_stamps(video: VideoFrames, names: list[str]) -> None:
     """Refuse a video whose container stamps do not increase strictly (some streams carry none)."""
-    check_increasing(video.container_stamps_ns, f"input={video.path} (container stamps; give image_timestamps=<file> "
-                     "instead)", names)
+    check_increasing(
+        video.container_stamps_ns, f"input={video.path} (container stamps; give image_timestamps=<file> instead)", names
+    )
 
 
 def frame_stamps(source: str, unit: str, names: list[str], video: VideoFrames | None) -> tuple[np.ndarray | None, str]:
@@ -219,7 +228,9 @@ def frame_stamps(source: str, unit: str, names: list[str], video: VideoFrames | 
         return stamps, "names"
     stamps = read_timestamps_file(source, unit)
     if len(stamps) != len(names):
-        raise FrameInputError(f"image_timestamps={source} holds {len(stamps)} stamps but the input has {len(names)} "
-                              "frames; one stamp per frame is needed, in frame order")
+        raise FrameInputError(
+            f"image_timestamps={source} holds {len(stamps)} stamps but the input has {len(names)} "
+            "frames; one stamp per frame is needed, in frame order"
+        )
     check_increasing(stamps, f"image_timestamps={source}", names)
     return stamps, source

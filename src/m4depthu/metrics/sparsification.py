@@ -123,9 +123,7 @@ def binned_sparsification_curve(
         if post_on_first_point:
             first = post(first)
     curve = torch.cat([first.reshape(1), means])
-    fraction = torch.cat(
-        [torch.zeros(1, dtype=torch.float64, device=device), (rem + j * size) / n]
-    )
+    fraction = torch.cat([torch.zeros(1, dtype=torch.float64, device=device), (rem + j * size) / n])
     return fraction, curve
 
 
@@ -157,18 +155,13 @@ def pooled_ause(
     """
     if err.shape != uncertainty.shape or err.dim() != 1:
         raise ValueError(
-            f"err and uncertainty must be 1-D of equal length, got {tuple(err.shape)} and "
-            f"{tuple(uncertainty.shape)}"
+            f"err and uncertainty must be 1-D of equal length, got {tuple(err.shape)} and {tuple(uncertainty.shape)}"
         )
     if unc_order is None:
         unc_order = descending_stable_order(uncertainty)
     oracle_sorted = _sorted_values(err, oracle_descending)
-    frac, s_oracle = binned_sparsification_curve(
-        oracle_sorted, post, n_bins, stop_fraction, post_on_first_point
-    )
-    _, s_unc = binned_sparsification_curve(
-        err[unc_order], post, n_bins, stop_fraction, post_on_first_point
-    )
+    frac, s_oracle = binned_sparsification_curve(oracle_sorted, post, n_bins, stop_fraction, post_on_first_point)
+    _, s_unc = binned_sparsification_curve(err[unc_order], post, n_bins, stop_fraction, post_on_first_point)
     n_points = s_unc.numel() - 1
     ause = (s_unc - s_oracle).abs().mean() * (n_points / n_bins)
     return ause, {"fraction": frac, "uncertainty": s_unc, "oracle": s_oracle}
@@ -181,8 +174,8 @@ class SparsificationAuSE(Metric):
     protocol's clipped estimate e and gt g [m], the uncertainty u (any unit, larger = less
     certain) and a boolean mask of the pixels to pool. ``compute()`` returns
     ``{"AuSE_AbsRel", "AuSE_RMSE_log", "AuSE_Delta", "AuSE_num_pixels"}`` (float64 scalars; the
-    AuSE are NaN when fewer than ``n_bins`` pixels were pooled, as in the reference). :meth:`sparsification_curves` returns
-    the curves for plotting.
+    AuSE are NaN when fewer than ``n_bins`` pixels were pooled, as in the reference).
+    :meth:`sparsification_curves` returns the curves for plotting.
 
     Args:
         n_bins: 999 (reference).
@@ -224,18 +217,14 @@ class SparsificationAuSE(Metric):
         self.add_state("est", default=[], dist_reduce_fx="cat")
         self.add_state("unc", default=[], dist_reduce_fx="cat")
 
-    def update(
-        self, depth_est: Tensor, depth_gt: Tensor, uncertainty: Tensor, valid_mask: Tensor
-    ) -> None:
+    def update(self, depth_est: Tensor, depth_gt: Tensor, uncertainty: Tensor, valid_mask: Tensor) -> None:
         """Pool the pixels where ``valid_mask`` is true (all tensors (B, 1, H, W))."""
         shape = depth_est.shape
         if depth_est.dim() != 4 or shape[1] != 1:
             raise ValueError(f"depth_est must have shape (B, 1, H, W), got {tuple(shape)}")
         for name, t in (("depth_gt", depth_gt), ("uncertainty", uncertainty), ("valid_mask", valid_mask)):
             if t.shape != shape:
-                raise ValueError(
-                    f"{name} shape {tuple(t.shape)} does not match depth_est shape {tuple(shape)}"
-                )
+                raise ValueError(f"{name} shape {tuple(t.shape)} does not match depth_est shape {tuple(shape)}")
         m = valid_mask.to(torch.bool)
         self.gt.append(depth_gt[m].to(torch.float32))
         self.est.append(depth_est[m].to(torch.float32))

@@ -34,8 +34,16 @@ NODE_NAME = "m4depthu"
 OUTPUT_TOPICS: tuple[str, ...] = ("depth", "depth_uncertainty", "depth_lower", "depth_upper")
 #: Why a frame got no estimate (diagnostics ``skipped_<cause>``); the first four are bad input.
 SKIP_CAUSES: tuple[str, ...] = (
-    "unsupported_encoding", "bad_image", "camera_info_size", "bad_camera_info", "bad_pose",
-    "no_camera_info", "no_pose", "no_translation", "non_finite_output", "error",
+    "unsupported_encoding",
+    "bad_image",
+    "camera_info_size",
+    "bad_camera_info",
+    "bad_pose",
+    "no_camera_info",
+    "no_pose",
+    "no_translation",
+    "non_finite_output",
+    "error",
 )
 BAD_INPUT_CAUSES = frozenset({"unsupported_encoding", "bad_image", "camera_info_size", "bad_camera_info", "bad_pose"})
 WARNING_PERIOD_S = 10.0
@@ -54,8 +62,9 @@ class DepthNode(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         for name, default in DEFAULTS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=DESCRIPTIONS[name], dynamic_typing=True, read_only=True))
+            self.declare_parameter(
+                name, default, ParameterDescriptor(description=DESCRIPTIONS[name], dynamic_typing=True, read_only=True)
+            )
         try:
             self.parameters = parse_parameters({name: self.get_parameter(name).value for name in DEFAULTS})
             self.predictor = build_predictor(self.parameters)
@@ -77,8 +86,12 @@ class DepthNode(Node):
 
         self._outputs = {topic: self.create_publisher(Image, topic, 10) for topic in OUTPUT_TOPICS}
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        pose_qos = QoSProfile(depth=POSE_QUEUE_DEPTH, reliability=qos_profile_sensor_data.reliability,
-                              durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)
+        pose_qos = QoSProfile(
+            depth=POSE_QUEUE_DEPTH,
+            reliability=qos_profile_sensor_data.reliability,
+            durability=qos_profile_sensor_data.durability,
+            history=qos_profile_sensor_data.history,
+        )
         pose_type, pose_message = ("pose", PoseStamped) if self.parameters.pose_type == "pose" else ("odom", Odometry)
         self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos_profile_sensor_data)
         self.create_subscription(pose_message, pose_type, self._on_pose, pose_qos)
@@ -90,11 +103,14 @@ class DepthNode(Node):
         self.get_logger().info(
             f"{self.parameters.checkpoint}: {p.uncertainty_mode} network at {p.input_size[0]}x{p.input_size[1]}, "
             f"{p.precision} on {p.device}; image {self.resolve_topic_name('image')}, pose "
-            f"{self.resolve_topic_name(pose_type)} ({pose_message.__name__}), camera_info {self.resolve_topic_name('camera_info')}")
+            f"{self.resolve_topic_name(pose_type)} ({pose_message.__name__}), "
+            f"camera_info {self.resolve_topic_name('camera_info')}"
+        )
         if not p.calibrated:
             self.get_logger().warning(
                 "the checkpoint carries no uncertainty calibration: depth_lower / depth_upper are the raw model's "
-                "intervals, too wide by design after a beta < 1 loss (eval.py calibrate=true fits one)")
+                "intervals, too wide by design after a beta < 1 loss (eval.py calibrate=true fits one)"
+            )
 
     # --- callbacks (executor thread) -------------------------------------------------------------
 
@@ -167,7 +183,9 @@ class DepthNode(Node):
         if result.status in ("ok", "first_frame"):
             self._last_estimated_stamp = frame.stamp
         if result.valid:
-            for topic, values in zip(OUTPUT_TOPICS, (result.depth, result.uncertainty, result.depth_lower, result.depth_upper)):
+            for topic, values in zip(
+                OUTPUT_TOPICS, (result.depth, result.uncertainty, result.depth_lower, result.depth_upper)
+            ):
                 self._outputs[topic].publish(fill_float_image(Image(), values, frame.header))
         with self._lock:
             self._busy = False  # counted below, in the same critical section: the counters always add up
@@ -179,10 +197,16 @@ class DepthNode(Node):
             elif result.status == "first_frame":
                 self._counts["trajectory_start"] += 1
             else:
-                self._skip(result.status, frame.stamp, {
-                    "no_translation": f"the camera moved less than min_translation={self.predictor.min_translation} m "
-                                      "since the last estimated frame",
-                    "non_finite_output": "the network produced NaN/inf"}.get(result.status, result.status))
+                self._skip(
+                    result.status,
+                    frame.stamp,
+                    {
+                        "no_translation": f"the camera moved less than "
+                        f"min_translation={self.predictor.min_translation} m "
+                        "since the last estimated frame",
+                        "non_finite_output": "the network produced NaN/inf",
+                    }.get(result.status, result.status),
+                )
 
     # --- bookkeeping (under the lock) ------------------------------------------------------------
 
@@ -236,8 +260,13 @@ class DepthNode(Node):
         status = DiagnosticStatus(name=f"{self.get_name()}: depth estimation", hardware_id=str(self.predictor.device))
         if period["skipped_error"]:
             status.level, status.message = DiagnosticStatus.ERROR, "internal errors: " + _summary(bad)
-        elif any(cause in BAD_INPUT_CAUSES for cause in bad) or (period["received"] and not period["estimated"] and not held):
-            status.level, status.message = DiagnosticStatus.WARN, ("skipped: " + _summary(bad)) if bad else "no frame estimated"
+        elif any(cause in BAD_INPUT_CAUSES for cause in bad) or (
+            period["received"] and not period["estimated"] and not held
+        ):
+            status.level, status.message = (
+                DiagnosticStatus.WARN,
+                ("skipped: " + _summary(bad)) if bad else "no frame estimated",
+            )
         else:
             status.level = DiagnosticStatus.OK
             status.message = "no image received" if not period["received"] else "ok"
@@ -257,4 +286,3 @@ class DepthNode(Node):
 
 def _summary(causes: dict[str, int]) -> str:
     return ", ".join(f"{cause} {n}" for cause, n in causes.items()) or "none"
-

@@ -12,15 +12,15 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from m4depthu.cpu_threads import CpuThreadsError, parse_cpu_threads
+from m4depthu.cpu_threads import DEFAULT_CPU_THREADS, CpuThreadsError, parse_cpu_threads
 from m4depthu.devices import DeviceError, resolve_device
 from m4depthu.errors import UserError
 from m4depthu.inference.predictor import DEFAULT_INTERVAL_COVERAGE, DEFAULT_MIN_TRANSLATION, Predictor
+from m4depthu.inference.time_association import DEFAULT_MAX_POSE_DELAY
 
 #: The node's ``precision`` values -> ``Predictor``'s (``m4depthu.inference.precision``).
 PRECISIONS: dict[str, str] = {"fp32": "float32", "bf16": "bf16", "int8": "int8", "fp16": "fp16", "auto": "auto"}
 POSE_TYPES: tuple[str, ...] = ("pose", "odom")
-DEFAULT_MAX_POSE_DELAY: float = 0.05
 
 #: Every parameter with its default (None: unset; ``checkpoint`` has none and is required).
 DEFAULTS: dict[str, object] = {
@@ -31,7 +31,7 @@ DEFAULTS: dict[str, object] = {
     "min_translation": DEFAULT_MIN_TRANSLATION,
     "max_pose_delay": DEFAULT_MAX_POSE_DELAY,
     "pose_type": "pose",
-    "cpu_threads": "auto",
+    "cpu_threads": DEFAULT_CPU_THREADS,
     "device": "auto",
 }
 
@@ -96,9 +96,14 @@ def _input_size(value: object) -> tuple[int, int] | None:
         value = list(value)  # rclpy gives integer arrays as array.array
     if value is None or (isinstance(value, list | tuple) and len(value) == 0):
         return None
-    if (not isinstance(value, list) or len(value) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value)):
-        raise ParameterError(f"input_size={value!r}: expected [H, W], two positive integers (e.g. input_size:=[384,384])")
+    if (
+        not isinstance(value, list)
+        or len(value) != 2
+        or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value)
+    ):
+        raise ParameterError(
+            f"input_size={value!r}: expected [H, W], two positive integers (e.g. input_size:=[384,384])"
+        )
     return int(value[0]), int(value[1])
 
 
@@ -113,13 +118,17 @@ def parse_parameters(values: Mapping[str, object]) -> NodeParameters:
     merged = {**DEFAULTS, **{k: v for k, v in values.items() if k in DEFAULTS}}
     checkpoint = merged["checkpoint"]
     if not isinstance(checkpoint, str) or not checkpoint.strip():
-        raise ParameterError(f"checkpoint={checkpoint!r}: required, the path of an m4depthu checkpoint "
-                             "(--ros-args -p checkpoint:=best.ckpt)")
+        raise ParameterError(
+            f"checkpoint={checkpoint!r}: required, the path of an m4depthu checkpoint "
+            "(--ros-args -p checkpoint:=best.ckpt)"
+        )
     precision = _text("precision", merged["precision"], tuple(PRECISIONS))
     try:
         cpu_threads = parse_cpu_threads(merged["cpu_threads"])
     except CpuThreadsError as error:
-        raise ParameterError(f"cpu_threads={merged['cpu_threads']!r}: use auto or a positive number of threads") from error
+        raise ParameterError(
+            f"cpu_threads={merged['cpu_threads']!r}: use auto or a positive number of threads"
+        ) from error
     device = _text("device", merged["device"])
     try:
         device = str(resolve_device(device))  # "auto" resolved: from_checkpoint loads onto it
@@ -129,7 +138,9 @@ def parse_parameters(values: Mapping[str, object]) -> NodeParameters:
         checkpoint=checkpoint,
         input_size=_input_size(merged["input_size"]),
         precision=PRECISIONS[precision],
-        interval_coverage=_number("interval_coverage", merged["interval_coverage"], 0.0, 1.0, True, True, "a probability"),
+        interval_coverage=_number(
+            "interval_coverage", merged["interval_coverage"], 0.0, 1.0, True, True, "a probability"
+        ),
         min_translation=_number("min_translation", merged["min_translation"], 0.0, math.inf, False, True, "metres"),
         max_pose_delay=_number("max_pose_delay", merged["max_pose_delay"], 0.0, math.inf, False, True, "seconds"),
         pose_type=_text("pose_type", merged["pose_type"], POSE_TYPES),

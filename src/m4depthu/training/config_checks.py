@@ -38,8 +38,10 @@ def check_image_size(key: str, value: Any, multiple: int | None = None, why: str
         raise ConfigError(f"{key}={_shown(value)}: expected [height, width], two positive integers")
     if multiple and (size[0] % multiple or size[1] % multiple):
         fit = [max(multiple, round(v / multiple) * multiple) for v in size]
-        raise ConfigError(f"{key}={size} is not a multiple of 2^levels = {multiple} in both dimensions{why}: "
-                          f"e.g. {key}=[{fit[0]},{fit[1]}]")
+        raise ConfigError(
+            f"{key}={size} is not a multiple of 2^levels = {multiple} in both dimensions{why}: "
+            f"e.g. {key}=[{fit[0]},{fit[1]}]"
+        )
 
 
 def _shown(value: Any) -> str:
@@ -58,8 +60,28 @@ def check_data_options(data_cfg: DictConfig | dict, multiple: int | None = None,
         raise ConfigError(f"data.num_workers={workers!r}: expected an integer >= 0 (0 = load in the main process)")
 
 
+def check_dataset_kinds(data_cfg: DictConfig | dict) -> None:
+    """``data.kind`` and ``data.val_kind`` name registered frame sources, once ``data.source_module``
+    (a user's module that registers its own source) is imported."""
+    from m4depthu.data.registry import SourceModuleError, UnknownDatasetKind, get_source, import_source_module
+
+    try:
+        import_source_module(data_cfg.get("source_module"))
+    except SourceModuleError as error:
+        raise ConfigError(str(error)) from None
+    for key in ("kind", "val_kind"):
+        kind = data_cfg.get(key)
+        if kind is None:
+            continue
+        try:
+            get_source(str(kind))
+        except UnknownDatasetKind as error:
+            raise ConfigError(f"data.{key}={kind!r}: {error}") from None
+
+
 def check_training_config(cfg: DictConfig) -> None:
     """Refuse a train.py configuration that cannot work (module docstring), in one line naming the key."""
+    check_dataset_kinds(cfg.data)
     levels = cfg.model.net.get("levels", 6)
     multiple = 2 ** int(levels) if _is_int(levels) and levels > 0 else None
     check_data_options(cfg.data, multiple, f" (model.net.levels={levels})")
@@ -69,15 +91,21 @@ def check_training_config(cfg: DictConfig) -> None:
         raise ConfigError(f"data.batch_size={batch!r}: expected an integer >= 1")
     seq_len, db_seq_len = data.get("seq_len"), data.get("db_seq_len")
     if not _is_int(seq_len) or seq_len < 2:
-        raise ConfigError(f"data.seq_len={seq_len!r}: expected an integer >= 2 (the loss skips frame 0 of every "
-                          f"window, which only initialises the recurrence)")
+        raise ConfigError(
+            f"data.seq_len={seq_len!r}: expected an integer >= 2 (the loss skips frame 0 of every "
+            f"window, which only initialises the recurrence)"
+        )
     if _is_int(db_seq_len) and seq_len > db_seq_len:
-        raise ConfigError(f"data.seq_len={seq_len} is longer than data.db_seq_len={db_seq_len}, the chunk a window is drawn from")
+        raise ConfigError(
+            f"data.seq_len={seq_len} is longer than data.db_seq_len={db_seq_len}, the chunk a window is drawn from"
+        )
     for key in ("beta", "uncertainty_weight"):
         value = cfg.loss.get(key)
         if value is not None and (not _is_number(value) or value < 0):
             raise ConfigError(f"loss.{key}={value!r}: expected a number >= 0")
     max_steps = cfg.trainer.get("max_steps", -1)
     if max_steps is not None and (not _is_int(max_steps) or (max_steps != -1 and max_steps < 1)):
-        raise ConfigError(f"trainer.max_steps={max_steps!r}: expected an integer >= 1, or -1 (no step limit: "
-                          f"trainer.max_epochs ends the run)")
+        raise ConfigError(
+            f"trainer.max_steps={max_steps!r}: expected an integer >= 1, or -1 (no step limit: "
+            f"trainer.max_epochs ends the run)"
+        )

@@ -23,7 +23,7 @@ LR_SCALINGS = {"none": lambda ratio: 1.0, "linear": lambda ratio: ratio, "sqrt":
 
 
 class GlobalBatchError(UserError, ValueError):
-    """``data.global_batch_size``, ``data.batch_size``, ``trainer.devices`` or ``model.lr_scaling`` do not fit together."""
+    """``data.global_batch_size``, ``data.batch_size``, ``trainer.devices`` or ``model.lr_scaling`` disagree."""
 
 
 def _count_devices(devices: Any, accelerator: str) -> int:
@@ -37,7 +37,9 @@ def _count_devices(devices: Any, accelerator: str) -> int:
         if text.lstrip("-").isdigit():
             devices = int(text)
         else:
-            raise GlobalBatchError(f"trainer.devices={devices!r}: expected an integer, a list of device ids, -1 or auto")
+            raise GlobalBatchError(
+                f"trainer.devices={devices!r}: expected an integer, a list of device ids, -1 or auto"
+            )
     if isinstance(devices, bool):
         raise GlobalBatchError(f"trainer.devices={devices!r}: expected an integer, a list of device ids, -1 or auto")
     if isinstance(devices, int):
@@ -49,7 +51,9 @@ def _count_devices(devices: Any, accelerator: str) -> int:
     try:
         return len(list(devices))
     except TypeError:
-        raise GlobalBatchError(f"trainer.devices={devices!r}: expected an integer, a list of device ids, -1 or auto") from None
+        raise GlobalBatchError(
+            f"trainer.devices={devices!r}: expected an integer, a list of device ids, -1 or auto"
+        ) from None
 
 
 def _visible_devices(accelerator: str, all_of_them: bool) -> int:
@@ -66,10 +70,15 @@ def _visible_devices(accelerator: str, all_of_them: bool) -> int:
         return 1  # Lightning's CPU "auto"
     counter = {"cuda": CUDAAccelerator, "mps": MPSAccelerator}.get(accelerator)
     if counter is None:
-        raise GlobalBatchError(f"trainer.devices=-1/auto with trainer.accelerator={accelerator}: give the number of devices (trainer.devices=N)")
+        raise GlobalBatchError(
+            f"trainer.devices=-1/auto with trainer.accelerator={accelerator}: give the number of devices "
+            "(trainer.devices=N)"
+        )
     count = counter.auto_device_count() if counter.is_available() else 0
     if count < 1:
-        raise GlobalBatchError(f"trainer.devices=-1/auto with trainer.accelerator={accelerator}: no {accelerator} device is visible")
+        raise GlobalBatchError(
+            f"trainer.devices=-1/auto with trainer.accelerator={accelerator}: no {accelerator} device is visible"
+        )
     return count
 
 
@@ -138,7 +147,10 @@ def resolve_global_batch(cfg: DictConfig, command_line_batch_size: int | None = 
         per_device = int(cfg.data.batch_size)
     else:
         if isinstance(requested, bool) or not isinstance(requested, int) or requested < 1:
-            raise GlobalBatchError(f"data.global_batch_size={requested!r}: expected a positive integer, or null (= data.batch_size per device)")
+            raise GlobalBatchError(
+                f"data.global_batch_size={requested!r}: expected a positive integer, or null (= data.batch_size per "
+                "device)"
+            )
         share = devices * accumulate
         split = f"{_count(devices, 'device')} x {_count(accumulate, 'accumulated batch')}"
         if requested % share:
@@ -195,7 +207,9 @@ def startup_lines(batch: GlobalBatch, cfg: DictConfig) -> list[str]:
     scaling = str(model.get("lr_scaling", "none"))
     if scaling != "none":
         base = float(model.optimizer.lr)
-        lines.append(f"learning rate: {base:g} x {batch.lr_factor:g} = {base * batch.lr_factor:g} "
-                     f"(model.lr_scaling={scaling}, global batch {batch.size} / model.lr_reference_batch_size="
-                     f"{model.get('lr_reference_batch_size', 3)})")
+        lines.append(
+            f"learning rate: {base:g} x {batch.lr_factor:g} = {base * batch.lr_factor:g} "
+            f"(model.lr_scaling={scaling}, global batch {batch.size} / model.lr_reference_batch_size="
+            f"{model.get('lr_reference_batch_size', 3)})"
+        )
     return lines

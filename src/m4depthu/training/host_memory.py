@@ -2,10 +2,10 @@
 
 glibc serves large blocks (autograd's activations and gradients, tens of MB each at 384x384) by
 mmap and returns them to the kernel on free, so every training step faults the same memory back
-in page by page, and with 2 threads each munmap also costs a cross-CPU TLB shootdown. Measured on
-a 2-core VM (docs/performance.md, "Training step"): 1.7-2.0 s of system time per 3 steps and
-2.8-3.1 s per step at 384x384, batch 1; with large blocks kept in the heap, 0 s and 2.4-2.5 s,
-for ~100 MB more peak RSS. Inference frames allocate far less: no measurable change there.
+in page by page, and with 2 threads each munmap also costs a cross-CPU TLB shootdown. Keeping
+large blocks in the heap removes that system time for a larger peak RSS (figures, command and
+machine: docs/performance.md, "Host memory kept in the process"). Inference frames allocate far
+less and do not change measurably, so only CPU training applies it.
 """
 
 from __future__ import annotations
@@ -16,7 +16,9 @@ import sys
 
 _M_TRIM_THRESHOLD = -1  # glibc mallopt parameters (malloc.h)
 _M_MMAP_MAX = -4
-_TRIM_THRESHOLD_BYTES = 2**31 - 1  # the largest value mallopt's int accepts: free heap tops beyond 2 GB are still returned
+_TRIM_THRESHOLD_BYTES = (
+    2**31 - 1
+)  # the largest value mallopt's int accepts: free heap tops beyond 2 GB are still returned
 
 
 def keep_freed_memory() -> bool:

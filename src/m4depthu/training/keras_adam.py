@@ -1,4 +1,4 @@
-"""Adam as Keras applies it: the reference's optimiser (spec training.md §1).
+"""Adam as Keras applies it: the reference's optimiser (docs/training.md).
 
 Keras puts epsilon *outside* the bias correction::
 
@@ -33,8 +33,9 @@ class KerasAdam(torch.optim.Optimizer):
     ``exp_avg`` and ``exp_avg_sq``; it is saved and restored with the optimiser's state dict.
     """
 
-    def __init__(self, params: Iterable[Any], lr: float = 1e-4, betas: tuple[float, float] = (0.9, 0.999),
-                 eps: float = 1e-7) -> None:
+    def __init__(
+        self, params: Iterable[Any], lr: float = 1e-4, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-7
+    ) -> None:
         if not lr > 0.0:
             raise ValueError(f"KerasAdam: lr must be > 0, got {lr}")
         if not (0.0 <= betas[0] < 1.0 and 0.0 <= betas[1] < 1.0):

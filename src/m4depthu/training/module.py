@@ -14,11 +14,11 @@ import lightning as L
 import torch
 
 from m4depthu.evaluation.protocol import EvaluationProtocol
+from m4depthu.loggers import log_pictures
 from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.model.checkpoint import checkpoint_metadata
 from m4depthu.model.network import M4DepthU
 from m4depthu.model.stream import DepthStream
-from m4depthu.loggers import log_pictures
 from m4depthu.training.global_batch import lr_factor
 from m4depthu.training.pictures import training_pictures
 from m4depthu.uncertainty_mode import check_pairing
@@ -32,9 +32,10 @@ class M4DepthULitModule(L.LightningModule):
     """Trains and evaluates an ``M4DepthU``.
 
     Args:
-        net: the network.
+        net: the network, or a partial ``M4DepthU`` without ``uncertainty_mode`` (conf/model's),
+            which is built here in the loss's mode.
         loss: the training strategy (``RelativeParallaxLoss`` = U_rho or ``ProbabilisticDepthLoss``
-            = U_z); its ``uncertainty_mode`` must be the network's.
+            = U_z); its ``uncertainty_mode`` must be the network's (``check_pairing``).
         optimizer: a partial optimizer taking the parameters (``torch.optim.Adam`` with the
             reference's Keras Adam, lr 1e-4, eps 1e-7 in conf/model/optimizer/keras_adam.yaml).
         scheduler: a partial learning-rate scheduler taking the optimizer, stepped after every
@@ -43,8 +44,10 @@ class M4DepthULitModule(L.LightningModule):
             consecutive non-finite steps (loss or gradients); 0 = never stop. A skipped step
             leaves the weights and the optimizer state untouched but counts toward
             ``trainer.max_steps``, so a diverged run still ends and keeps writing checkpoints.
-        val_dataset_name, test_dataset_name: pick the evaluation rules (KITTI's 4th-frame rule if
-            the name contains "kitti", dense rules otherwise); validation defaults to the test's.
+        val_dataset_name, test_dataset_name: the dataset kinds (``data.val_kind``, ``data.kind``)
+            whose registered frame sources give the evaluation rules
+            (:meth:`EvaluationProtocol.for_source`: KITTI's 4th-frame rule for sparse sources,
+            dense rules otherwise); validation defaults to the test's.
         picture_every_n_steps: log gt/estimate pictures every N optimizer steps (0 = never).
         val_ause_stride: validation feeds the AuSE every N-th frame: 4 as the test when validation
             streams whole trajectories; 1 for 4-frame validation windows (``data.val_seq_len=4``),
@@ -67,7 +70,7 @@ class M4DepthULitModule(L.LightningModule):
 
     def __init__(
         self,
-        net: M4DepthU,
+        net: M4DepthU | Callable[..., M4DepthU],
         loss: MultiLevelLoss,
         optimizer: Callable[..., torch.optim.Optimizer],
         scheduler: Callable[[torch.optim.Optimizer], torch.optim.lr_scheduler.LRScheduler] | None = None,
@@ -99,11 +102,15 @@ class M4DepthULitModule(L.LightningModule):
         self.gradient_clip_val = gradient_clip_val or None
         self.gradient_clip_algorithm = (gradient_clip_algorithm or "norm").lower()
         self.accumulate_grad_batches = int(accumulate_grad_batches)
-        self.lr_factor = lr_factor(lr_scaling, global_batch_size, lr_reference_batch_size) if lr_scaling != "none" else 1.0
+        self.lr_factor = (
+            lr_factor(lr_scaling, global_batch_size, lr_reference_batch_size) if lr_scaling != "none" else 1.0
+        )
         self.global_batch_size = global_batch_size
         self._accumulated = 0  # batches whose gradients are summed since the last optimizer step
         self._accumulated_loss_finite = True
         self._stepping = False  # an optimizer.step() of finite gradients is in progress (clip them)
+        if not isinstance(net, torch.nn.Module):  # a partial network: built in its loss's mode, unless told another
+            net = net(**{"uncertainty_mode": loss.uncertainty_mode, **getattr(net, "keywords", {})})
         check_pairing(loss.uncertainty_mode, net.uncertainty_mode, f"loss {type(loss).__name__}")
         self.net = net
         self.loss = loss
@@ -113,8 +120,12 @@ class M4DepthULitModule(L.LightningModule):
         self.run_config = run_config
         self.run_record: dict[str, Any] | None = None  # what ran (training.run_record), set at fit start
         mode = net.uncertainty_mode
-        self.val_protocol = EvaluationProtocol.from_dataset_name(val_dataset_name or test_dataset_name, ause_stride=val_ause_stride, uncertainty_mode=mode)
-        self.test_protocol = EvaluationProtocol.from_dataset_name(test_dataset_name, random_ause=test_random_ause, uncertainty_mode=mode)
+        self.val_protocol = EvaluationProtocol.for_source(
+            val_dataset_name or test_dataset_name, ause_stride=val_ause_stride, uncertainty_mode=mode
+        )
+        self.test_protocol = EvaluationProtocol.for_source(
+            test_dataset_name, random_ause=test_random_ause, uncertainty_mode=mode
+        )
         self.automatic_optimization = False  # manual steps: a non-finite step is skipped on every rank
         self.max_consecutive_skipped_steps = int(max_consecutive_skipped_steps)
         self.register_buffer("skipped_steps", torch.zeros((), dtype=torch.long))
@@ -123,7 +134,14 @@ class M4DepthULitModule(L.LightningModule):
 
     # ----------------------------------------------------------------------------------- training
     def forward(self, batch: dict[str, torch.Tensor]) -> list[list[dict[str, torch.Tensor]]]:
-        return self.net(batch["image"], batch["rotation"], batch["translation"], batch["focal"], batch["principal"], batch["new_traj"])
+        return self.net(
+            batch["image"],
+            batch["rotation"],
+            batch["translation"],
+            batch["focal"],
+            batch["principal"],
+            batch["new_traj"],
+        )
 
     def _gradients_finite(self) -> bool:
         grads = [p.grad for p in self.net.parameters() if p.grad is not None]
@@ -151,8 +169,11 @@ class M4DepthULitModule(L.LightningModule):
     def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:
         # Gradients are unscaled here under mixed precision; skipped steps are not clipped.
         if self._stepping and self.gradient_clip_val:
-            self.clip_gradients(optimizer, gradient_clip_val=self.gradient_clip_val,
-                                gradient_clip_algorithm=self.gradient_clip_algorithm)
+            self.clip_gradients(
+                optimizer,
+                gradient_clip_val=self.gradient_clip_val,
+                gradient_clip_algorithm=self.gradient_clip_algorithm,
+            )
 
     def on_validation_model_zero_grad(self) -> None:
         # A validation between two accumulated batches must not drop the gradients summed so far.
@@ -199,7 +220,9 @@ class M4DepthULitModule(L.LightningModule):
                 self.lr_schedulers().step()
         batch_size = batch["image"].shape[0]
         # Samples per optimizer step over every rank, as they reach this step (data.global_batch_size).
-        self.log("train/global_batch_size", float(batch_size * self.trainer.world_size * accumulate), batch_size=batch_size)
+        self.log(
+            "train/global_batch_size", float(batch_size * self.trainer.world_size * accumulate), batch_size=batch_size
+        )
         self.log_dict({f"train/{k}": v.detach() for k, v in losses.items()}, prog_bar=False, batch_size=batch_size)
         self.log("train/skipped_steps", self.skipped_steps.float(), batch_size=batch_size)
         self.log("train/lr", float(optimizer.optimizer.param_groups[0]["lr"]), batch_size=batch_size)
@@ -207,12 +230,19 @@ class M4DepthULitModule(L.LightningModule):
         limit = self.max_consecutive_skipped_steps
         if limit and int(self.consecutive_skipped_steps) >= limit:
             raise TrainingDiverged(
-                f"training diverged: {limit} consecutive steps had a non-finite loss or gradient (step {self.global_step}, "
+                f"training diverged: {limit} consecutive steps had a "
+                f"non-finite loss or gradient (step {self.global_step}, "
                 f"{int(self.skipped_steps)} skipped in all): lower model.optimizer.lr or raise "
                 f"model.max_consecutive_skipped_steps (0 = never stop)"
             )
         step = self.global_step
-        if completes_step and finite and self.picture_every_n_steps and step % self.picture_every_n_steps == 0 and self.global_rank == 0:
+        if (
+            completes_step
+            and finite
+            and self.picture_every_n_steps
+            and step % self.picture_every_n_steps == 0
+            and self.global_rank == 0
+        ):
             log_pictures(self.logger, "train/pictures", training_pictures(batch, outputs), step)
         return losses["loss"].detach()
 
@@ -223,7 +253,10 @@ class M4DepthULitModule(L.LightningModule):
                 group["lr"] *= self.lr_factor
         if self.scheduler_factory is None:
             return optimizer
-        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer), "interval": "step"}}
+        return {
+            "optimizer": optimizer,
+            "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer), "interval": "step"},
+        }
 
     # ------------------------------------------------------------------------ validation and test
     def _stream(self, batch: dict[str, torch.Tensor], protocol: EvaluationProtocol) -> None:
@@ -235,7 +268,13 @@ class M4DepthULitModule(L.LightningModule):
         if batch["image"].shape[0] != 1:
             raise ValueError("evaluation streams one sequence at a time (batch size 1)")
         for t, outputs, new_traj in self._depth_stream.frames(batch):
-            protocol.update(outputs["depth"], self._depth_stream.evaluated_uncertainty(outputs), batch["depth"][:, t], new_traj, outputs=outputs)
+            protocol.update(
+                outputs["depth"],
+                self._depth_stream.evaluated_uncertainty(outputs),
+                batch["depth"][:, t],
+                new_traj,
+                outputs=outputs,
+            )
 
     @staticmethod
     def _first_frame(dataloaders: Any) -> int:

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -13,21 +13,27 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
+from m4depthu.cpu_threads import DEFAULT_CPU_THREADS, configure_cpu_threads, parse_cpu_threads, threads_for_device
 from m4depthu.loggers import configure_wandb_mode, finish_loggers, hparam_metric_names, hparam_metrics, instantiate_list
-from m4depthu.cpu_threads import configure_cpu_threads, parse_cpu_threads, threads_for_device
-from m4depthu.training.cpu_threads_callback import ThreadGovernorCallback
+from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
+from m4depthu.result_files import write_json
+from m4depthu.result_files import write_text as write_text_atomic
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
+from m4depthu.training.config_checks import check_training_config
+from m4depthu.training.cpu_threads_callback import ThreadGovernorCallback
 from m4depthu.training.extras import apply_extras
-from m4depthu.training.global_batch import apply_global_batch, startup_lines
+from m4depthu.training.global_batch import GlobalBatch, apply_global_batch, startup_lines
 from m4depthu.training.host_memory import keep_freed_memory
+from m4depthu.training.module import TrainingDiverged
 from m4depthu.training.quiet import quiet_lightning
 from m4depthu.training.resume import resolve_ckpt_path
-from m4depthu.training.module import TrainingDiverged
-from m4depthu.training.trainer_options import check_trainer_options, honour_display_switches, lightning_trainer_config, module_options
-from m4depthu.training.config_checks import check_training_config
 from m4depthu.training.run_record_callback import RunRecordCallback
-from m4depthu.result_files import write_json, write_text as write_text_atomic
-from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
+from m4depthu.training.trainer_options import (
+    check_trainer_options,
+    honour_display_switches,
+    lightning_trainer_config,
+    module_options,
+)
 
 
 def offline_by_default(cfg: DictConfig | None = None) -> None:
@@ -40,8 +46,9 @@ def build_module(cfg: DictConfig, run_config: dict | None = None):
     """The LightningModule of ``cfg`` (network, loss, partial optimizer), with the ``trainer.*``
     options it applies itself (gradient clipping, accumulation: training/trainer_options.py)."""
     loss = hydra.utils.instantiate(cfg.loss)
-    module = hydra.utils.instantiate(cfg.model, loss=loss, **module_options(cfg.trainer),
-                                     global_batch_size=cfg.data.get("global_batch_size"))
+    module = hydra.utils.instantiate(
+        cfg.model, loss=loss, **module_options(cfg.trainer), global_batch_size=cfg.data.get("global_batch_size")
+    )
     module.run_config = run_config  # not through instantiate: it would build the _target_s inside
     return module
 
@@ -58,7 +65,7 @@ def _trains_on_cpu(cfg: DictConfig) -> bool:
 
 def cpu_threads_callbacks(cfg: DictConfig) -> list[Any]:
     """``cpu_threads``: auto → a ThreadGovernorCallback for CPU training; N → fixed now; torch → nothing."""
-    option = cfg.get("cpu_threads", "auto")
+    option = cfg.get("cpu_threads", DEFAULT_CPU_THREADS)
     if not _trains_on_cpu(cfg):
         threads_for_device(option, "cuda")  # a fixed count still applies to the host threads
         return []
@@ -73,7 +80,9 @@ def build_trainer(cfg: DictConfig, callbacks: list[Any], loggers: list[Any]) -> 
     (less the options the module applies: training/trainer_options.py)."""
     plugins = None if cfg.trainer.get("plugins") else [AtomicCheckpointIO()]
     extra = {"plugins": plugins} if plugins else {}
-    return hydra.utils.instantiate(lightning_trainer_config(cfg.trainer), callbacks=callbacks, logger=loggers or False, **extra)
+    return hydra.utils.instantiate(
+        lightning_trainer_config(cfg.trainer), callbacks=callbacks, logger=loggers or False, **extra
+    )
 
 
 def checkpoints_written(folder: Path) -> str:
@@ -106,28 +115,96 @@ def train(cfg: DictConfig) -> dict[str, float]:
     return fit_and_test(cfg).test_metrics
 
 
+@dataclass
+class TrainingRun:
+    """Everything one run builds before fitting (:func:`build_run`), shared by the later steps."""
+
+    cfg: DictConfig
+    output_dir: Path
+    datamodule: Any
+    module: Any
+    trainer: L.Trainer
+    ckpt_path: str | None  # the checkpoint to resume from (None: a fresh run)
+    record_callback: RunRecordCallback
+    monitor: str | None  # callbacks.model_checkpoint.monitor
+    initial_weights: dict | None  # the seed's initial weights (test_baselines), else None
+
+    @property
+    def is_main(self) -> bool:
+        """Whether this process writes the run's files and prints (global rank 0)."""
+        return self.trainer.global_rank == 0
+
+    @property
+    def best_checkpoint(self) -> str:
+        """Path of the best checkpoint by the monitored metric ("" when none was saved)."""
+        return self.trainer.checkpoint_callback.best_model_path if self.trainer.checkpoint_callback else ""
+
+
+@dataclass(frozen=True)
+class CheckpointTestResults:
+    """The test step's output: the tested checkpoint's metrics and the table printed and written
+    (its row, then the untrained baseline's with ``test_baselines``), both keyed ``test/...``."""
+
+    metrics: dict[str, float]
+    table: dict[str, dict[str, float]]
+
+
 def fit_and_test(cfg: DictConfig) -> TrainingResult:
     """What ``python train.py`` does (see :func:`train`); the result carries the monitored
-    validation metric, which train.py returns to Hydra so that a sweeper can optimise it."""
+    validation metric, which train.py returns to Hydra so that a sweeper can optimise it.
+
+    Steps: check the config, prepare the process, build the run (data, module, callbacks,
+    loggers, Trainer), fit, test (best checkpoint and baselines), write and report the results."""
+    batch = check_config(cfg)
+    prepare_process(cfg)
+    run = build_run(cfg, batch)
+    if run.is_main:
+        record_start(run, batch)
+    fit(run)
+    results = evaluate_test_split(run) if cfg.get("test") else CheckpointTestResults({}, {})
+    if run.is_main and cfg.get("test"):
+        write_test_results(run, results)
+    return finish(run, results.metrics)
+
+
+def check_config(cfg: DictConfig) -> GlobalBatch:
+    """Refuse what would fail later, before anything is created; returns the global batch split.
+
+    Writes the per-device batch of ``data.global_batch_size`` into ``cfg`` before the run's
+    config is taken (training/global_batch.py)."""
     apply_extras(cfg)  # extras.enforce_tags may refuse the run: before anything is created
-    parse_cpu_threads(cfg.get("cpu_threads", "auto"))  # likewise a bad cpu_threads
-    # The per-device batch of data.global_batch_size, written into cfg before the run's config is
-    # taken (training/global_batch.py); Trainer options that cannot work are refused.
+    parse_cpu_threads(cfg.get("cpu_threads", DEFAULT_CPU_THREADS))  # likewise a bad cpu_threads
     batch = apply_global_batch(cfg)
-    check_trainer_options(cfg.trainer, batch.devices)
+    check_trainer_options(cfg.trainer, batch.devices)  # Trainer options that cannot work
     check_training_config(cfg)  # values that would fail later (inside a step, a loader) or train nothing
+    return batch
+
+
+def prepare_process(cfg: DictConfig) -> None:
+    """Process-wide settings of a run: offline wandb, quiet Lightning, host memory, the seed."""
     offline_by_default(cfg)
     quiet_lightning()
     if cfg.get("keep_freed_memory", True) and _trains_on_cpu(cfg):
         keep_freed_memory()  # measured to help CPU training only (docs/performance.md)
     L.seed_everything(cfg.seed, workers=True)
+
+
+def build_run(cfg: DictConfig, batch: GlobalBatch) -> TrainingRun:
+    """The data module, the LightningModule, the callbacks, loggers and Trainer of ``cfg``.
+    Everything the user gave (resume checkpoint, data) is checked before the loggers and run files
+    are created."""
     output_dir = Path(cfg.paths.output_dir)
     run_config = OmegaConf.to_container(cfg, resolve=True)
     datamodule = hydra.utils.instantiate(cfg.data)
     module = build_module(cfg, run_config)
-    # Everything the user gave is checked before anything is created (loggers, run files).
-    ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg.paths.log_dir, cfg.task_name,
-                                  module.net.config.to_dict(), run_config.get("loss"), run_config)
+    ckpt_path = resolve_ckpt_path(
+        cfg.get("ckpt_path"),
+        cfg.paths.log_dir,
+        cfg.task_name,
+        module.net.config.to_dict(),
+        run_config.get("loss"),
+        run_config,
+    )
     datamodule.check(test=bool(cfg.get("test")))
     callbacks = honour_display_switches(cfg.trainer, instantiate_list(cfg.get("callbacks")))
     callbacks += cpu_threads_callbacks(cfg)
@@ -141,43 +218,71 @@ def fit_and_test(cfg: DictConfig) -> TrainingResult:
         raise RuntimeError(f"the Trainer runs {trainer.world_size} processes, the global batch assumed {batch.devices}")
     # The seed's initial weights, for the untrained row of the test table (test_baselines).
     initial_weights = copy.deepcopy(module.net.state_dict()) if cfg.get("test_baselines") else None
-    if trainer.global_rank == 0:
-        print("\n".join(startup_lines(batch, cfg)))
-        write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    return TrainingRun(
+        cfg, output_dir, datamodule, module, trainer, ckpt_path, record_callback, monitor, initial_weights
+    )
+
+
+def record_start(run: TrainingRun, batch: GlobalBatch) -> None:
+    """Print how the batch is split and what trains; write the resolved config.yaml into the run folder."""
+    print("\n".join(startup_lines(batch, run.cfg)))
+    write_text_atomic(run.output_dir / "config.yaml", OmegaConf.to_yaml(run.cfg, resolve=True))
+
+
+def fit(run: TrainingRun) -> None:
+    """``trainer.fit`` (resuming from ``run.ckpt_path``); a diverged run's error names the
+    checkpoints it wrote before diverging."""
     try:
-        trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+        run.trainer.fit(run.module, datamodule=run.datamodule, ckpt_path=run.ckpt_path)
     except TrainingDiverged as error:
-        saver = trainer.checkpoint_callback
-        folder = Path(saver.dirpath) if saver is not None and getattr(saver, "dirpath", None) else output_dir / "checkpoints"
+        saver = run.trainer.checkpoint_callback
+        folder = (
+            Path(saver.dirpath)
+            if saver is not None and getattr(saver, "dirpath", None)
+            else run.output_dir / "checkpoints"
+        )
         raise TrainingDiverged(f"{error}; {checkpoints_written(folder)}") from error
 
-    metrics: dict[str, float] = {}
-    if cfg.get("test"):
-        best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
-        results = trainer.test(module, datamodule=datamodule, ckpt_path=best or None, verbose=False)
-        metrics = plain_metrics(results[0] if results else {}, prefix="test/")
-        label = f"{cfg.task_name} ({cfg.loss.uncertainty_mode})"
-        table = {f"{label}, {best_label(best)}": metrics}
-        if cfg.get("test_baselines"):
-            module.net.load_state_dict(initial_weights)
-            results = trainer.test(module, datamodule=datamodule, verbose=False)
-            table[f"untrained network (seed {cfg.seed})"] = plain_metrics(results[0] if results else {}, prefix="test/")
-        if trainer.global_rank == 0:
-            print_table(table, title=f"Test metrics on {cfg.data.get('test_split')}")
-            write_json(output_dir / "test_metrics.json", metrics)
-            if cfg.get("test_baselines"):
-                write_json(output_dir / "test_baselines.json", table)
-            write_text_atomic(output_dir / "test_metrics.md", markdown_table(table))
-    if trainer.global_rank == 0:
-        print(f"checkpoints: {output_dir / 'checkpoints'}")
-        if best_path := (trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""):
+
+def evaluate_test_split(run: TrainingRun) -> CheckpointTestResults:
+    """The data's test split through the best checkpoint (the final weights where none was
+    saved), then, with ``test_baselines``, through the seed's untrained network."""
+    cfg, trainer = run.cfg, run.trainer
+    best = run.best_checkpoint
+    results = trainer.test(run.module, datamodule=run.datamodule, ckpt_path=best or None, verbose=False)
+    metrics = plain_metrics(results[0] if results else {}, prefix="test/")
+    table = {f"{cfg.task_name} ({cfg.loss.uncertainty_mode}), {best_label(best)}": metrics}
+    if cfg.get("test_baselines"):
+        run.module.net.load_state_dict(run.initial_weights)
+        results = trainer.test(run.module, datamodule=run.datamodule, verbose=False)
+        table[f"untrained network (seed {cfg.seed})"] = plain_metrics(results[0] if results else {}, prefix="test/")
+    return CheckpointTestResults(metrics, table)
+
+
+def write_test_results(run: TrainingRun, results: CheckpointTestResults) -> None:
+    """Print the test table; write test_metrics.json, test_baselines.json (with
+    ``test_baselines``) and test_metrics.md into the run folder."""
+    cfg = run.cfg
+    print_table(results.table, title=f"Test metrics on {cfg.data.get('test_split')}")
+    write_json(run.output_dir / "test_metrics.json", results.metrics)
+    if cfg.get("test_baselines"):
+        write_json(run.output_dir / "test_baselines.json", results.table)
+    write_text_atomic(run.output_dir / "test_metrics.md", markdown_table(results.table))
+
+
+def finish(run: TrainingRun, metrics: dict[str, float]) -> TrainingResult:
+    """Say where the run's files are, give the loggers the hparam metrics, return the result."""
+    trainer = run.trainer
+    if run.is_main:
+        print(f"checkpoints: {run.output_dir / 'checkpoints'}")
+        if best_path := run.best_checkpoint:
             print(f"best checkpoint: {best_path}")
-        print(f"logs and config: {output_dir}")
+        print(f"logs and config: {run.output_dir}")
     callback = trainer.checkpoint_callback
     score = getattr(callback, "best_model_score", None) if callback else None
     best_score = float(score) if score is not None else None
     # The hparam metrics' values (TensorBoard's HPARAMS tab), where the loggers got the record: not
     # in the parent of ddp_spawn's processes, whose loggers would open new folders.
-    if trainer.global_rank == 0 and record_callback.delivered and trainer.loggers:
-        finish_loggers(trainer.loggers, hparam_metrics(metrics, best_score, monitor), trainer.global_step)
+    if run.is_main and run.record_callback.delivered and trainer.loggers:
+        finish_loggers(trainer.loggers, hparam_metrics(metrics, best_score, run.monitor), trainer.global_step)
     return TrainingResult(metrics, best_score, (callback.best_model_path or None) if callback else None)

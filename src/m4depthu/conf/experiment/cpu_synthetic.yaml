@@ -1,12 +1,10 @@
 # @package _global_
 # The longer CPU recipe on the synthetic flights (base of experiment=cpu_urho / cpu_uz; same data,
-# budget and seed for both strategies): the default run's recipe (data/synthetic.yaml and
-# schedule/synthetic.yaml: 64x64, horizontal flips + colour, straight-through depth clip, warm-up and
-# cosine decay; each deviation from the paper measured in docs/training.md) with the peak lr it was
-# measured with, 1e-3 (the 800-step default now peaks at 2e-3), for 3000 steps of batch 3,
-# validation every 300 steps.
-# Until 2026-12-15 these presets read the flights at 128x128 without augmentation for 800 steps
-# (about the same CPU time): U_rho's depth stayed at AbsRel 0.40-0.49 (docs/training.md, history).
+# budget and seed for both strategies, so that the two uncertainty strategies can be compared): the
+# default run's recipe (data/synthetic.yaml and schedule/synthetic.yaml: 64x64, horizontal flips +
+# colour, straight-through depth clip, warm-up and cosine decay; why each deviates from the paper:
+# docs/training.md, "The recipes") for 3000 steps of batch 3 at a lower peak lr, 1e-3, with
+# validation every 300 steps. What the presets reach: docs/training.md, "CPU presets".
 defaults:
   - override /data: synthetic
   - override /model/scheduler: warmup_cosine  # the recipe's warm-up and cosine decay, with any data=

@@ -1,5 +1,5 @@
 # @package _global_
-# The paper's recipe on Mid-Air (training.md §1), the base of experiment=paper_midair_urho and paper_midair_uz
+# The paper's recipe on Mid-Air (docs/training.md, "The recipes"), the base of experiment=paper_midair_urho and paper_midair_uz
 # (which add the loss). Selected alone it trains with the default loss (urho).
 defaults:
   - override /data: midair

@@ -1,5 +1,5 @@
 # @package _global_
-# The paper's M4Depth+U_z baseline run on Mid-Air (training.md §1): python train.py experiment=paper_midair_uz
+# The paper's M4Depth+U_z baseline run on Mid-Air (docs/training.md): python train.py experiment=paper_midair_uz
 defaults:
   - paper_midair
   - override /loss: uz
