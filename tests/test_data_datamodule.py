@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from hydra.utils import instantiate
+from omegaconf import OmegaConf
 
 from m4depthu.data.base import DatasetRootError
 from m4depthu.data.csv_split import SplitError
@@ -16,6 +17,7 @@ from m4depthu.data.datamodule import M4DepthDataModule
 from m4depthu.data.decode import MIDAIR_MAX_DEPTH, DecodeError
 from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair_splits import generate_training_splits
+from m4depthu.data.registry import UnknownDatasetKind, get_source, import_source_module
 from m4depthu.data.tartanair import TartanAirSource
 from tests.fake_datasets import write_fake_kitti, write_fake_midair, write_fake_tartanair
 from tests.helpers import CONF, compose_config
@@ -156,7 +158,10 @@ def _compose(name, overrides=()):
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
 EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
-SIZES = {
+# The input sizes of the paper's datasets (and the synthetic default): a regression check on their
+# configs. A config of a dataset added later is not listed here: it is checked against its own YAML
+# and its registered source's default_size, so adding a dataset does not touch this test.
+PAPER_SIZES = {
     "midair": (384, 384),
     "kitti": (256, 768),
     "synthetic": (64, 64),
@@ -165,13 +170,38 @@ SIZES = {
 }
 
 
+def expected_size_and_kind(name: str, cfg) -> tuple[tuple[int, int], str]:
+    """The (H, W) and kind a data config must give its data module."""
+    family = name if name in PAPER_SIZES else name.split("_")[0]
+    if family in PAPER_SIZES:
+        return PAPER_SIZES[family], ("midair" if family == "synthetic" else family)
+    import_source_module(cfg.get("source_module"))
+    get_source(cfg.kind)  # a registered kind
+    return (None if cfg.image_size is None else tuple(cfg.image_size)), cfg.kind
+
+
 @pytest.mark.parametrize("name", DATA_CONFIGS)
 def test_hydra_configs_instantiate(name):
-    dm = instantiate(_compose(name))
+    cfg = _compose(name)
+    dm = instantiate(cfg)
     assert isinstance(dm, M4DepthDataModule)
-    family = name if name in SIZES else name.split("_")[0]
-    assert dm.image_size == SIZES[family]
-    assert dm.kind == ("midair" if family == "synthetic" else family)
+    assert (dm.image_size, dm.kind) == expected_size_and_kind(name, cfg)
+
+
+def test_a_dataset_added_later_is_checked_without_editing_this_test(tmp_path):
+    """A config of a dataset outside PAPER_SIZES (the registered test dataset, its image_size left to
+    the base config: None, its source's default_size) is checked against its own YAML."""
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "fake_lidar.yaml").write_text(
+        "defaults:\n  - _base/dataset@_here_\n  - _self_\n\nkind: fake_lidar\nsource_module: tests.fake_lidar_dataset\n"
+        f"root: {tmp_path}\n"
+    )
+    cfg = compose_config("train", [f"hydra.searchpath=[file://{tmp_path}]", "data=fake_lidar"]).data
+    assert expected_size_and_kind("fake_lidar", cfg) == (None, "fake_lidar")
+    dm = instantiate(cfg)
+    assert (dm.image_size, dm.kind) == (None, "fake_lidar")
+    with pytest.raises(UnknownDatasetKind, match="no_such_kind"):
+        expected_size_and_kind("no_such_kind", OmegaConf.merge(cfg, {"kind": "no_such_kind"}))
 
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
