@@ -184,15 +184,18 @@ def inside(args: argparse.Namespace) -> int:
         latencies = []
         for i in range(args.latency_frames + 3):
             stamp = publish()
+            if i == 0:
+                # The trajectory's first frame gets no depth (the node publishes nothing for it):
+                # waiting for one would only run into the timeout. Let the node process it.
+                time.sleep(1.0)
+                continue
             end = time.monotonic() + 60
             while time.monotonic() < end:
                 with lock:
                     if stamp in arrived:
                         break
                 time.sleep(0.0005)
-            if i == 0:
-                time.sleep(1.0)  # the trajectory's first frame has no estimate; let it pass
-            elif i >= 3:
+            if i >= 3:
                 with lock:
                     if stamp in arrived:
                         latencies.append(arrived[stamp] - sent[stamp])
