@@ -1,7 +1,7 @@
 """Time the generation of a synthetic Mid-Air set (and one frame), e.g.
 
     python bench/bench_synthetic.py [--root /tmp/synthetic_bench] [--workers 2]
-    python bench/bench_synthetic.py --train-set --skip-frame   # the set train.py generates (128x128, 18 flights)
+    python bench/bench_synthetic.py --train-set --skip-frame   # the set train.py generates (conf/data/synthetic.yaml)
 
 ``--train-set``: the parameters of conf/data/synthetic.yaml (the default run's first minute)
 instead of the API's defaults (256x256, 8 flights); --resolution, --trajectories-per-climate and
@@ -22,13 +22,22 @@ import bench_common as bc
 
 from m4depthu.data.synthetic import CLIMATES, generate_synthetic_midair, render, trajectory_scene
 
+SYNTHETIC_CONFIG = Path(__file__).resolve().parents[1] / "src" / "m4depthu" / "conf" / "data" / "synthetic.yaml"
+
+
+def train_set_options() -> dict:
+    """The generator keywords train.py uses: the ``synthetic:`` block of conf/data/synthetic.yaml."""
+    from omegaconf import OmegaConf
+
+    return dict(OmegaConf.to_container(OmegaConf.load(SYNTHETIC_CONFIG).synthetic))
+
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--root", type=Path, default=None, help="output folder (default: a temp dir, removed)")
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument(
-        "--train-set", action="store_true", help="the set of conf/data/synthetic.yaml (128x128, 9 flights per climate)"
+        "--train-set", action="store_true", help="the set of conf/data/synthetic.yaml (its synthetic: keys)"
     )
     parser.add_argument("--skip-frame", action="store_true", help="do not time a single 256x256 frame first")
     parser.add_argument("--resolution", type=int, default=None, help="image side (default: the set's)")
@@ -53,7 +62,7 @@ def main() -> None:
         report["frame_256_seconds"] = (time.perf_counter() - t0) / 10
         print(f"one 256x256 frame (render only, 1 process): {report['frame_256_seconds']:.3f} s")
 
-    options = {"seed": 0, "resolution": 128, "trajectories_per_climate": 9} if args.train_set else {}
+    options = train_set_options() if args.train_set else {}
     for key in ("resolution", "trajectories_per_climate", "duration_s"):
         if getattr(args, key) is not None:
             options[key] = getattr(args, key)

@@ -35,6 +35,6 @@ synthetic:              # keyword arguments of generate_synthetic_midair
   seed: 0               # the synthetic set's generator seed: one fixed data set for every run (not the run's seed)
   resolution: 128
   trajectories_per_climate: 15
-# Decoded 64x64 frames kept in memory (MiB per split): the default run reads its 8 training flights
+# Decoded 64x64 frames kept in memory (MiB per split): the default run reads its 16 training flights
 # many times over, and decoding them again each time was most of the loader's time (docs/data.md).
 frame_cache_mb: 256
