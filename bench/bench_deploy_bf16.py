@@ -83,10 +83,13 @@ def validation_split(cfg, directory: Path) -> Path:
     return directory
 
 
-def accuracy(checkpoint: Path, output_dir: Path, precision: str = "bf16", split: str = "test") -> dict:
+def accuracy(
+    checkpoint: Path, output_dir: Path, precision: str = "bf16", split: str = "test", data_overrides: tuple = ()
+) -> dict:
     overrides = [
         f"paths.cache_dir={REPO / 'data_cache'}",
         "data=synthetic",
+        *data_overrides,
         f"ckpt_path={checkpoint}",
         f"compare_ckpt_path={checkpoint}",
         f"compare_precision={precision}",
@@ -194,6 +197,12 @@ def main() -> None:
         help="validation: the validation flights of data=synthetic (choose settings there, report test)",
     )
     add_int8_variant_options(parser)
+    parser.add_argument(
+        "--data-override",
+        action="append",
+        default=[],
+        help="eval.py override of the accuracy part, e.g. data.synthetic.trajectories_per_climate=9",
+    )
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-accuracy", action="store_true")
     parser.add_argument("--name", default="deploy_bf16")
@@ -205,7 +214,12 @@ def main() -> None:
 def run(args: argparse.Namespace) -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
-    report = {"machine": bc.machine_info(args.device), "speed": [], "accuracy": []}
+    report = {
+        "machine": bc.machine_info(args.device),
+        "speed": [],
+        "accuracy": [],
+        "data_overrides": args.data_override,
+    }
     report["onednn_max_cpu_isa"] = os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL")
     report.update(int8_variant_report())
     report.update(int8_report())
@@ -233,6 +247,7 @@ def run(args: argparse.Namespace) -> None:
                 REPO / "outputs" / "bench_deploy_bf16" / f"ckpt{k}",
                 args.precision,
                 args.accuracy_split,
+                tuple(args.data_override),
             )
             report["accuracy"].append(r)
             print(f"\n{checkpoint}, {args.accuracy_split} split ({r['seconds']:.0f} s, load {r['load_average']}):")
