@@ -70,7 +70,9 @@ def test_synthetic_default_has_dedicated_validation_flights():
     datamodule = instantiate(data_config("synthetic").data)
     datamodule.prepare_data()
     files = datamodule.split_files()
-    assert (len(files["train"]), len(files["val"]), len(files["test"])) == (8, 4, 6)
+    assert (len(files["train"]), len(files["val"]), len(files["test"])) == (16, 4, 10)
+    assert {p.stem for p in files["val"]} == {"traj_0001", "traj_0004"}
+    assert {p.stem for p in files["test"]} == {f"traj_{i:04d}" for i in (0, 3, 6, 9, 12)}
 
 
 @pytest.fixture(scope="module")
