@@ -39,6 +39,20 @@ LEVEL_OUTPUT_KEYS = (
 )
 
 
+def clamp_log_output(raw: torch.Tensor, straight_through: bool = False) -> torch.Tensor:
+    """``raw`` (a head's log-parallax or log-uncertainty, any shape) clamped to ±LOG_CLIP.
+
+    With ``straight_through`` the value is the same, but the gradient passes the clamp as if it
+    were the identity: a head whose output fell far outside the range (every pixel of a level
+    beyond it) still gets the loss's gradient and can come back, where the plain clamp gives it
+    none for the rest of the run.
+    """
+    clamped = torch.clamp(raw, -LOG_CLIP, LOG_CLIP)
+    if straight_through and raw.requires_grad:
+        return clamped.detach() + (raw - raw.detach())  # the clamp's value (+ exactly 0), the identity's gradient
+    return clamped
+
+
 def recurrent_depth_uncertainty(output: dict[str, torch.Tensor], mode: str) -> torch.Tensor:
     """The depth uncertainty carried to the next frame: Delta z (relative) or sigma_z (probabilistic)."""
     return output[UncertaintyMode.parse(mode).evaluated_key]
@@ -52,6 +66,8 @@ class DecoderLevel(nn.Module):
         groups: number of feature groups k_l.
         uncertainty_mode: "relative" (M4Depth+U_rho) or "probabilistic" (U_z baseline).
         use_sncv, use_time_recurrence, use_level_memory: ablation switches of the reference.
+        straight_through_log_clip: training only: the gradient passes the heads' ±LOG_CLIP clamp
+            (:func:`clamp_log_output`); outputs are unchanged.
     """
 
     def __init__(
@@ -63,8 +79,10 @@ class DecoderLevel(nn.Module):
         use_sncv: bool = True,
         use_time_recurrence: bool = True,
         use_level_memory: bool = True,
+        straight_through_log_clip: bool = False,
     ) -> None:
         super().__init__()
+        self.straight_through_log_clip = straight_through_log_clip
         self.level = level
         self.groups = groups
         self.mode = UncertaintyMode.parse(uncertainty_mode)
@@ -179,6 +197,6 @@ class DecoderLevel(nn.Module):
         if FAST_PATHS.refiner_channels_last_on_cpu and refiner_input.device.type == "cpu":
             refiner_input = refiner_input.contiguous(memory_format=torch.channels_last)
         raw_para, memory, raw_uncertainty = self.refiner(refiner_input)
-        para = torch.exp(torch.clamp(raw_para, -LOG_CLIP, LOG_CLIP)) / scale
-        uncertainty_para = torch.exp(torch.clamp(raw_uncertainty, -LOG_CLIP, LOG_CLIP)) / scale
+        para = torch.exp(clamp_log_output(raw_para, self.straight_through_log_clip)) / scale
+        uncertainty_para = torch.exp(clamp_log_output(raw_uncertainty, self.straight_through_log_clip)) / scale
         return self._outputs(para, uncertainty_para, memory, camera, motion)

@@ -42,6 +42,9 @@ class M4DepthUConfig:
     normalize_features: bool = True
     subdivide_features: bool = True
     use_level_memory: bool = True
+    # Training only: the gradient passes the decoder heads' log clamp (model/level.py,
+    # clamp_log_output); the network's outputs are the same either way.
+    straight_through_log_clip: bool = False
 
     def __post_init__(self) -> None:
         # A plain str (not the enum member): checkpoints must load with weights_only=True.
@@ -90,6 +93,7 @@ class M4DepthU(nn.Module):
                 cfg.use_sncv,
                 cfg.use_time_recurrence,
                 cfg.use_level_memory,
+                cfg.straight_through_log_clip,
             )
             for level, groups in enumerate(self.groups, start=1)
         )

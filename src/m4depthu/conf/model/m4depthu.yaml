@@ -18,6 +18,7 @@ net:
   normalize_features: true
   subdivide_features: true
   use_level_memory: true
+  straight_through_log_clip: false  # training only: gradient through the heads' log clamp (outputs unchanged)
 val_dataset_name: ${data.val_kind}  # null = same rules as the test set
 test_dataset_name: ${data.kind}
 picture_every_n_steps: 500
