@@ -47,7 +47,9 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
         "data.batch_size=3",
         "model.optimizer.lr=3e-4",
         "data.augment=false",
-        "data.val_split=null",
+        # The 12 flights of train_data this test was measured on (the synthetic set had 9 flights per
+        # climate then): the 4 that the 15-flight set adds are held out, and never validated on.
+        "data.val_trajectories=[traj_0010,traj_0011,traj_0013,traj_0014]",
         "trainer.max_steps=300",
         "loss.straight_through_clip=false",
     )
