@@ -81,9 +81,17 @@ def score_run(folder: Path, split: str, threads: int | None) -> dict:
     return scores
 
 
+def ause_ratio(ause: float, random_ause: float) -> float:
+    """``ause / random_ause``; where a random ordering's AuSE is 0 (e.g. every pixel fails δ<1.25,
+    so no ordering removes an error first), 1 (no better than random) or inf if ``ause`` is not 0."""
+    if random_ause == 0:
+        return 1.0 if ause == 0 else float("inf")
+    return ause / random_ause
+
+
 def ause_ratios(metrics: dict[str, float]) -> dict[str, float]:
-    """Each AuSE over the AuSE of a random ordering of the same predictions."""
-    return {m: metrics[f"AuSE_{m}"] / metrics[f"RandomAuSE_{m}"] for m in AUSE_METRICS}
+    """Each AuSE over the AuSE of a random ordering of the same predictions (:func:`ause_ratio`)."""
+    return {m: ause_ratio(metrics[f"AuSE_{m}"], metrics[f"RandomAuSE_{m}"]) for m in AUSE_METRICS}
 
 
 def criteria(run: dict, max_ause_ratio: float) -> dict[str, bool]:
@@ -106,7 +114,7 @@ def markdown(runs: dict[int, dict], walls: dict[int, float], max_ause_ratio: flo
     def ause(m: dict, name: str) -> str:
         return (
             f"{m[f'AuSE_{name}']:.3f} ({m[f'RandomAuSE_{name}']:.3f}) "
-            f"= {m[f'AuSE_{name}'] / m[f'RandomAuSE_{name}']:.2f}x"
+            f"= {ause_ratio(m[f'AuSE_{name}'], m[f'RandomAuSE_{name}']):.2f}x"
         )
 
     head = (

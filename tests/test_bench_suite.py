@@ -381,6 +381,10 @@ def test_training_seeds_check_only_scores_finished_runs_against_the_criteria(tmp
     assert code == 0 and result["all_criteria_met"]
     code, result = scored(["7", "9"], "--allowed-failures", "1")  # a random-level AuSE fails the run, allowance or not
     assert code == 1 and result["ause_at_or_above_random"] == ["seed 9 AuSE_Delta"]
+    # A collapsed run: no pixel within δ<1.25, so its AuSE and a random ordering's are both 0: no better than random.
+    _fake_run(runs / "seed11", {**GOOD, "Delta1": 0.0, "AuSE_Delta": 0.0, "RandomAuSE_Delta": 0.0})
+    code, result = scored(["7", "11"], "--allowed-failures", "1")
+    assert code == 1 and result["ause_at_or_above_random"] == ["seed 11 AuSE_Delta"]
     code, result = scored(["10"], "--split", "test")  # the test flights' scores are kept apart from validation's
     assert (
         code == 1 and result["split"] == "test" and result["spread"]["AuSE_Delta_ratio"]["worst"] == pytest.approx(0.9)
