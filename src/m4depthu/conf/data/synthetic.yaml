@@ -4,12 +4,12 @@
 # 15 flights per climate (sunny, fall): test = traj_0000/0003/0006/0009/0012 (10 flights),
 # validation = traj_0001/0004 held out of train_data (4 flights), training = the other 16 flights.
 # 16 training flights rather than 8: a short run fits its training flights far better than it
-# predicts held-out ones, and twice the scenes gave held-out depth and an uncertainty ranking that
-# the 8-flight set reached for some seeds only (chosen on the validation flights: docs/training.md,
+# predicts held-out ones, and twice the scenes improved every validation metric of the two seeds it
+# was tried on (chosen on the validation flights; what it reaches over seeds: docs/training.md,
 # "The default run over seeds"). Each scene is seeded by its trajectory number, so the first 9
-# flights of each climate are those of the 8-flight set.
+# flights of each climate are those of a trajectories_per_climate: 9 set.
 # Read at 64x64 (generated at 128x128): a 64x64 step costs under half of a 128x128 one, and the
-# default run's uncertainty ranks errors better than a random ordering within its 800 steps, where a
+# default run's uncertainty ranks errors better than a random ordering (most seeds) within its 800 steps, where a
 # run of the same CPU time at 128x128 left it near a random ordering's (docs/training.md, "The
 # recipes"; its wall time: README.md, "Default run"). The CPU presets (experiment=cpu_*) read it at
 # 64x64 too, for 3000 steps.
