@@ -68,6 +68,8 @@ class DecoderLevel(nn.Module):
         use_sncv, use_time_recurrence, use_level_memory: ablation switches of the reference.
         straight_through_log_clip: training only: the gradient passes the heads' ±LOG_CLIP clamp
             (:func:`clamp_log_output`); outputs are unchanged.
+        zero_init_heads: the refiner's two heads start with a zero last conv
+            (:class:`~m4depthu.model.refiner.ParallaxRefiner`).
     """
 
     def __init__(
@@ -80,6 +82,7 @@ class DecoderLevel(nn.Module):
         use_time_recurrence: bool = True,
         use_level_memory: bool = True,
         straight_through_log_clip: bool = False,
+        zero_init_heads: bool = False,
     ) -> None:
         super().__init__()
         self.straight_through_log_clip = straight_through_log_clip
@@ -91,7 +94,7 @@ class DecoderLevel(nn.Module):
         self.use_level_memory = use_level_memory
         # Re-expresses level-l parallaxes in pixels of level 3 so the network sees scale-free logs.
         self.log_scale = 2.0 ** (level - 3)
-        self.refiner = ParallaxRefiner(self.input_channels, uncertainty_head_layers)
+        self.refiner = ParallaxRefiner(self.input_channels, uncertainty_head_layers, zero_init_heads)
 
     @property
     def representation(self) -> UncertaintyRepresentation:

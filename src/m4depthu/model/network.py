@@ -45,6 +45,9 @@ class M4DepthUConfig:
     # Training only: the gradient passes the decoder heads' log clamp (model/level.py,
     # clamp_log_output); the network's outputs are the same either way.
     straight_through_log_clip: bool = False
+    # Initialisation only: each decoder head's last conv starts at zero instead of the reference's
+    # He-normal (model/refiner.py), so that the untrained network's output does not depend on the seed.
+    zero_init_heads: bool = False
 
     def __post_init__(self) -> None:
         # A plain str (not the enum member): checkpoints must load with weights_only=True.
@@ -94,6 +97,7 @@ class M4DepthU(nn.Module):
                 cfg.use_time_recurrence,
                 cfg.use_level_memory,
                 cfg.straight_through_log_clip,
+                cfg.zero_init_heads,
             )
             for level, groups in enumerate(self.groups, start=1)
         )

@@ -26,9 +26,11 @@ class ParallaxRefiner(nn.Module):
     With n = uncertainty_head_layers + 1, the trunk is the first 7 - n widths of
     (128, 128, 96, 64, 32, 16, ·), the parallax head the last n of (..., 16, 5) and the uncertainty
     head the last n of (..., 16, 1). Every conv is followed by LeakyReLU(0.1) except each head's last.
+    Every conv starts as the reference's (Keras He-normal, zero bias); with ``zero_init_heads`` each
+    head's last conv starts at zero instead (a training recipe's choice, not the reference's).
     """
 
-    def __init__(self, in_channels: int, uncertainty_head_layers: int = 0) -> None:
+    def __init__(self, in_channels: int, uncertainty_head_layers: int = 0, zero_init_heads: bool = False) -> None:
         super().__init__()
         n = uncertainty_head_layers + 1
         if not 1 <= n <= len(_BASE_CHANNELS):
@@ -42,6 +44,13 @@ class ParallaxRefiner(nn.Module):
         self.uncertainty_head = _convs(trunk_out, [*widths[7 - n :], 1])
         for conv in (*self.trunk, *self.parallax_head, *self.uncertainty_head):
             he_normal_truncated_(conv)
+        if zero_init_heads:
+            # Every seed's untrained level then outputs raw 0 (a parallax of one level-3 pixel, a
+            # unit uncertainty, empty memory) instead of a seed-dependent offset; the last convs
+            # still get gradients, and the trunk does once they leave 0.
+            for conv in (self.parallax_head[-1], self.uncertainty_head[-1]):
+                nn.init.zeros_(conv.weight)
+                nn.init.zeros_(conv.bias)
 
     @staticmethod
     def _run(layers: nn.ModuleList, x: torch.Tensor, last_activation: bool) -> torch.Tensor:

@@ -19,6 +19,7 @@ net:
   subdivide_features: true
   use_level_memory: true
   straight_through_log_clip: false  # training only: gradient through the heads' log clamp (outputs unchanged)
+  zero_init_heads: false  # initialisation only: each decoder head's last conv starts at 0 (the reference: He-normal)
 val_dataset_name: ${data.val_kind}  # null = same rules as the test set
 test_dataset_name: ${data.kind}
 picture_every_n_steps: 500
