@@ -52,6 +52,7 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
         "data.val_trajectories=[traj_0010,traj_0011,traj_0013,traj_0014]",
         "trainer.max_steps=300",
         "loss.straight_through_clip=false",
+        "model.net.zero_init_heads=false",  # the reference's initialisation, as measured
     )
     L.seed_everything(0)
     datamodule = hydra.utils.instantiate(cfg.data)

@@ -54,3 +54,26 @@ def test_the_zeroed_heads_get_gradients():
     head = net.levels[0].refiner.parallax_head[-1]
     assert head.weight.grad.abs().sum() > 0
     assert head.bias.grad[0] != 0
+
+
+def test_the_default_run_starts_from_zeroed_heads_and_the_paper_and_cpu_presets_from_the_reference():
+    from tests.helpers import compose_config
+
+    def zeroed(overrides: list[str]) -> bool:
+        return compose_config("train", overrides).model.net.zero_init_heads
+
+    assert zeroed([]) is True  # schedule/synthetic.yaml
+    assert zeroed(["model.net.zero_init_heads=false"]) is False  # the command line wins
+    for reference in (["data=midair"], ["experiment=paper_midair_urho"], ["experiment=cpu_urho"], ["data=kitti"]):
+        assert zeroed(reference) is False, reference
+
+
+def test_the_config_key_reaches_the_network(tmp_path):
+    from m4depthu.training.run import build_module
+    from tests.helpers import compose_train
+
+    for value in (True, False):
+        module = build_module(compose_train(tmp_path, f"model.net.zero_init_heads={str(value).lower()}"))
+        assert module.net.config.zero_init_heads is value
+        last = module.net.levels[0].refiner.uncertainty_head[-1]
+        assert bool(torch.count_nonzero(last.weight) == 0) is value

@@ -18,4 +18,8 @@ trainer:
 model:
   optimizer:
     lr: 1.0e-3
+  net:
+    # The reference's initialisation: the presets' figures were measured with it, and the default
+    # run's zero-initialised heads (schedule/synthetic.yaml) have not been tried at 3,000 steps.
+    zero_init_heads: false
 test_baselines: true

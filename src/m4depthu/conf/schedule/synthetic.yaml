@@ -24,6 +24,11 @@ loss:
 model:
   optimizer:
     lr: 2.0e-3
+  net:
+    # Each decoder head's last conv starts at zero: every seed's untrained network then predicts the
+    # same parallax, where the reference's He-normal start left some seeds' finest levels far from
+    # the scene and pushed past the heads' clamp within 20 steps (docs/training.md, "The recipes").
+    zero_init_heads: true
   picture_every_n_steps: 500
 callbacks:
   model_checkpoint:
