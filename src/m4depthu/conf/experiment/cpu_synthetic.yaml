@@ -15,11 +15,13 @@ trainer:
   max_steps: 3000
   val_check_interval: 300
   log_every_n_steps: 10
+  gradient_clip_val: null  # no clipping, as measured (the default run's clip: schedule/synthetic.yaml)
 model:
   optimizer:
     lr: 1.0e-3
   net:
     # The reference's initialisation: the presets' figures were measured with it, and the default
-    # run's zero-initialised heads (schedule/synthetic.yaml) have not been tried at 3,000 steps.
+    # run's zero-initialised heads and gradient clip (schedule/synthetic.yaml) have not been tried
+    # at 3,000 steps.
     zero_init_heads: false
 test_baselines: true

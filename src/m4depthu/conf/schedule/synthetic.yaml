@@ -16,6 +16,10 @@ trainer:
   max_steps: 800
   val_check_interval: 400
   log_every_n_steps: 5
+  # Each step's gradient norm clipped to 10 (a typical step's is of that order): at the peak lr a
+  # spike of the loss could push a decoder level past its clamp for good (docs/training.md,
+  # "The recipes").
+  gradient_clip_val: 10.0
 loss:
   # Straight-through gradient of the depth clip: with the reference's hard clip a run that starts
   # predicting beyond 200 m almost everywhere gets no depth gradient there and never leaves
