@@ -7,9 +7,10 @@ then the data module, then the module), streams its first three training batches
 anything, and prints the training depth loss of each batch and, per decoder level, the median of the
 raw log-parallax of its head (a forward hook on the level's refiner; 0 is a parallax of one level-3
 pixel). A seed whose finest level starts far from the others' is one the first steps push hard
-(docs/training.md, "Zero-initialised decoder heads"). Compare with ``-- model.net.zero_init_heads=false``
-(the reference's initialisation) and without it (the default run's). Run with the environment of the
-runs (M4DEPTHU_CACHE_DIR where their data was generated).
+(docs/training.md, "Zero-initialised heads and a gradient clip, chosen on validation"). Compare
+with ``-- model.net.zero_init_heads=false`` (the reference's initialisation) and without it (the
+default run's). Run with the environment of the runs (M4DEPTHU_CACHE_DIR where their data was
+generated).
 """
 
 from __future__ import annotations

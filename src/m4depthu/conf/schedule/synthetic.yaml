@@ -2,8 +2,9 @@
 # The default run's recipe (data=synthetic: 64x64 on a 2-core CPU; its wall time per CPU kind:
 # README.md, "Default run"). It deviates from the paper's on purpose, so that a short CPU run learns
 # depth and an uncertainty that ranks errors (why each change: docs/training.md, "The recipes"): 800 steps
-# at a peak lr of 2e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant), and
-# horizontal flips + colour only (data/synthetic.yaml). What it reaches over seeds: docs/training.md,
+# at a peak lr of 2e-3 with a 30-step warm-up and a cosine decay (the paper: 1e-4 constant), each
+# step's gradient norm clipped to 10, zero-initialised decoder heads, and horizontal flips + colour
+# only (data/synthetic.yaml). What it reaches over seeds: docs/training.md,
 # "The default run over seeds". Validation every 400 steps: how often a run validates never changes
 # its weights, only the candidate checkpoints.
 # The warm-up and cosine decay are model/scheduler=warmup_cosine, chosen here (30 warm-up steps, decay

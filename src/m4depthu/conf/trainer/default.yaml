@@ -14,6 +14,7 @@ enable_progress_bar: true
 enable_model_summary: true
 # Applied by the LightningModule (it optimises manually, so Lightning's own would refuse them); max_steps,
 # val_check_interval and log_every_n_steps count optimizer steps of N batches each (docs/configuration.md).
+# data=synthetic's schedule (the default run) sets gradient_clip_val: 10.
 gradient_clip_val: null        # e.g. 1.0: clip each step's gradients (after the non-finite check)
 gradient_clip_algorithm: null  # norm (null = norm) or value
 accumulate_grad_batches: 1     # N batches per optimizer step (data.global_batch_size counts them)
