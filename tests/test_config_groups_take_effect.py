@@ -139,6 +139,16 @@ def test_each_training_set_brings_its_scheduler():
         assert compose_config("train", paper).model.scheduler._target_.endswith(".constant"), paper
 
 
+def test_the_default_run_clips_gradients_and_the_paper_and_cpu_presets_do_not():
+    def clip(overrides: list[str]):
+        return compose_config("train", overrides).trainer.gradient_clip_val
+
+    assert clip([]) == 10.0  # schedule/synthetic.yaml: chosen with the zero-initialised heads
+    assert clip(["trainer.gradient_clip_val=null"]) is None
+    for unclipped in (["data=midair"], ["experiment=paper_midair_urho"], ["experiment=cpu_uz"]):
+        assert clip(unclipped) is None, unclipped
+
+
 def test_debug_keeps_the_trainer_the_command_line_chooses():
     cfg = compose_config("train", ["debug=default", "trainer=ddp_cpu"])
     assert cfg.trainer.strategy == "ddp_spawn" and cfg.trainer.devices == 2 and cfg.trainer.max_steps == 10

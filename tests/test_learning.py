@@ -53,7 +53,7 @@ def test_training_fits_flights_and_learns_informative_uncertainty(tmp_path):
         "trainer.max_steps=300",
         "loss.straight_through_clip=false",
         "model.net.zero_init_heads=false",  # the reference's initialisation, as measured
-        "trainer.gradient_clip_val=null",  # (the test builds its own Trainer; the module clips by this key)
+        "trainer.gradient_clip_val=null",  # no gradient clip, as measured (the module applies this key)
     )
     L.seed_everything(0)
     datamodule = hydra.utils.instantiate(cfg.data)

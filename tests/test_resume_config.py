@@ -103,6 +103,19 @@ def test_auto_takes_the_newest_run_trained_as_this_one(tmp_path):
     assert _resolve(tmp_path) == str(seed_42)
 
 
+def test_a_checkpoint_from_before_a_network_key_existed_resumes_as_that_keys_default(tmp_path):
+    before_the_keys = ("model.net.zero_init_heads=false", "trainer.gradient_clip_val=null")
+    last = _previous_run(tmp_path, *before_the_keys)
+    checkpoint = torch.load(last, weights_only=False)
+    for predated in ("zero_init_heads", "straight_through_log_clip"):
+        del checkpoint["m4depthu"]["network_config"][predated]
+        del checkpoint["m4depthu"]["run_config"]["model"]["net"][predated]
+    torch.save(checkpoint, last)
+    assert _resolve(tmp_path, *before_the_keys, ckpt_path=str(last)) == str(last)
+    with pytest.raises(ResumeError, match="zero_init_heads: checkpoint False vs run True"):
+        _resolve(tmp_path, "trainer.gradient_clip_val=null", ckpt_path=str(last))  # today's default run: zeroed
+
+
 def test_the_selection_keys_must_match():
     stored = {"callbacks": {"model_checkpoint": {"monitor": "val/a", "dirpath": "/x"}, "progress_bar": {"leave": True}}}
     current = {

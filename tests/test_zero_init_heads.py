@@ -68,18 +68,6 @@ def test_the_default_run_starts_from_zeroed_heads_and_the_paper_and_cpu_presets_
         assert zeroed(reference) is False, reference
 
 
-def test_the_default_run_clips_gradients_and_the_paper_and_cpu_presets_do_not():
-    from tests.helpers import compose_config
-
-    def clip(overrides: list[str]):
-        return compose_config("train", overrides).trainer.gradient_clip_val
-
-    assert clip([]) == 10.0  # schedule/synthetic.yaml: chosen with the zero-initialised heads
-    assert clip(["trainer.gradient_clip_val=null"]) is None
-    for unclipped in (["data=midair"], ["experiment=paper_midair_urho"], ["experiment=cpu_uz"]):
-        assert clip(unclipped) is None, unclipped
-
-
 def test_the_config_key_reaches_the_network(tmp_path):
     from m4depthu.training.run import build_module
     from tests.helpers import compose_train

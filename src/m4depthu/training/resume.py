@@ -20,6 +20,7 @@ from typing import Any
 
 from m4depthu.errors import UserError
 from m4depthu.model.checkpoint import CheckpointError, check_finite, load_checkpoint_file
+from m4depthu.model.network import M4DepthUConfig
 from m4depthu.training.run_record import flatten_config
 
 #: Keys of the resolved run configuration (``a.b.c``, ``*`` patterns) that may differ between a run
@@ -166,12 +167,21 @@ def _loss_of(run_config: dict[str, Any] | None) -> dict[str, Any] | None:
     return None if not run_config else run_config.get("loss")
 
 
+def with_network_defaults(stored: dict[str, Any] | None) -> dict[str, Any] | None:
+    """A stored network configuration with the keys it predates filled in with their defaults: a
+    checkpoint written before a key of ``M4DepthUConfig`` existed was built as that key's default
+    builds (each new key defaults to the behaviour before it)."""
+    if stored is None:
+        return None
+    return {**M4DepthUConfig().to_dict(), **stored}
+
+
 def resume_mismatch(
     checkpoint: dict[str, Any], network_config: dict[str, Any], loss_config: dict[str, Any] | None
 ) -> str | None:
     """Why this run cannot resume ``checkpoint`` (None if it can)."""
     meta = checkpoint.get("m4depthu", {})
-    stored_net = meta.get("network_config")
+    stored_net = with_network_defaults(meta.get("network_config"))
     if stored_net != network_config:
         keys = sorted(
             k for k in set(stored_net or {}) | set(network_config) if (stored_net or {}).get(k) != network_config.get(k)
