@@ -197,7 +197,8 @@ def test_the_network_is_built_as_before_from_the_same_seed(tmp_path):
     torch.manual_seed(5)
     module = build_module(cfg)
     torch.manual_seed(5)
-    direct = M4DepthU(levels=2, encoder_channels=[8, 8], uncertainty_mode="probabilistic")
+    # zero_init_heads: the default run's recipe zeroes the heads' last convs (schedule/synthetic.yaml).
+    direct = M4DepthU(levels=2, encoder_channels=[8, 8], uncertainty_mode="probabilistic", zero_init_heads=True)
     assert module.net.config == direct.config
     for (name, a), (_, b) in zip(module.net.state_dict().items(), direct.state_dict().items()):
         assert torch.equal(a, b), name

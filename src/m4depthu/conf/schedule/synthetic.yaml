@@ -17,9 +17,8 @@ trainer:
   max_steps: 800
   val_check_interval: 400
   log_every_n_steps: 5
-  # Each step's gradient norm clipped to 10 (a typical step's is of that order): at the peak lr a
-  # spike of the loss could push a decoder level past its clamp for good (docs/training.md,
-  # "The recipes").
+  # Each step's gradient norm clipped to 10 (the one value tried): at the peak lr a spike of the
+  # loss could push a decoder level past its clamp for good (docs/training.md, "The recipes").
   gradient_clip_val: 10.0
 loss:
   # Straight-through gradient of the depth clip: with the reference's hard clip a run that starts
