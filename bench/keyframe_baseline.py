@@ -7,7 +7,7 @@ Usage: python bench/keyframe_baseline.py --ckpt <checkpoint> [--name keyframe_ba
 The synthetic set's validation flights (conf/data/synthetic.yaml: traj_0001, traj_0004 of the
 sunny and fall climates; never the test flights) are rendered at the camera's full 25 Hz (the
 training set keeps every 4th frame: about 1.5 m apart), at the set's resolution. For each
-baseline, the frames predict.py would estimate (m4depthu.inference.keyframes.select_keyframes on
+baseline, the frames predict.py would estimate (m4depthu.poses.keyframes.select_keyframes on
 the camera centres) are fed to the Predictor, and every estimated frame (all but each flight's
 first) is scored with the test protocol (valid gt in (0.001, 80) m, both clipped to it):
 pixel-pooled AbsRel and the paper's pooled AuSE of AbsRel (relative uncertainty for a relative
@@ -30,9 +30,9 @@ from m4depthu.data.synthetic.generate import trajectory_scene
 from m4depthu.data.synthetic.render import render
 from m4depthu.data.synthetic.trajectory import GT_PER_FRAME
 from m4depthu.inference import Predictor
-from m4depthu.inference.keyframes import select_keyframes
-from m4depthu.inference.poses import make_pose, quaternion_to_matrix, to_opencv_camera
 from m4depthu.metrics import SparsificationAuSE
+from m4depthu.poses.keyframes import select_keyframes
+from m4depthu.poses.rigid import make_pose, quaternion_to_matrix, to_opencv_camera
 
 MIN_DEPTH, MAX_DEPTH = 0.001, 80.0
 

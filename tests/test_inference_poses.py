@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from m4depthu.geometry import reproject
-from m4depthu.inference.poses import (
+from m4depthu.poses.rigid import (
     PoseFileError,
     integrate_motions,
     invert_pose,
@@ -190,7 +190,7 @@ def test_pose_file_errors_name_the_file_and_line(tmp_path):
 
 
 def test_euroc_csv_reads_nanosecond_stamps_exactly_and_its_wxyz_quaternion(tmp_path):
-    from m4depthu.inference.pose_files import format_poses, load_euroc
+    from m4depthu.poses.files import format_poses, load_euroc
 
     path = tmp_path / "data.csv"
     # EuRoC's state_groundtruth_estimate0/data.csv: 8 pose columns then velocities and biases (ignored)
@@ -211,7 +211,7 @@ def test_euroc_csv_reads_nanosecond_stamps_exactly_and_its_wxyz_quaternion(tmp_p
 
 
 def test_csv_with_named_columns_and_a_missing_column(tmp_path):
-    from m4depthu.inference.pose_files import csv_columns, load_csv
+    from m4depthu.poses.files import csv_columns, load_csv
 
     path = tmp_path / "vio.csv"
     path.write_text("# time_ms, qw, qx, qy, qz, px, py, pz\n1500.5, 1, 0, 0, 0, 1, 2, 3\n1510.5, 1, 0, 0, 0, 1, 2, 4\n")
@@ -230,7 +230,7 @@ def test_csv_with_named_columns_and_a_missing_column(tmp_path):
 def test_camera_from_body_convention_and_time_offset():
     """A camera 0.1 m ahead of the IMU (body x), looking along body x (z_cam = x_body): with the
     body at the world origin, the camera centre is at world (0.1, 0, 0) and its optical axis is world x."""
-    from m4depthu.inference.pose_files import TimedPoses, parse_extrinsic, to_camera
+    from m4depthu.poses.files import TimedPoses, parse_extrinsic, to_camera
 
     body_from_camera = make_pose(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), [0.1, 0.0, 0.0])  # T_BS
     camera_from_body = invert_pose(body_from_camera)

@@ -11,10 +11,10 @@ import torch
 
 from m4depthu import result_files
 from m4depthu.inference import writers
-from m4depthu.inference.poses import make_pose, quaternion_to_matrix, save_kitti, save_tum
 from m4depthu.inference.precision import onednn_has_bf16_convolution
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import save_network
+from m4depthu.poses.rigid import make_pose, quaternion_to_matrix, save_kitti, save_tum
 from tests.helpers import REPO as ROOT
 from tests.helpers import compose_config
 
@@ -122,7 +122,7 @@ def test_predict_script_end_to_end(scene, tmp_path):
 def test_same_maps_as_the_predictor_and_kitti_poses(scene, tmp_path):
     """predict.py with KITTI poses gives the Predictor's maps for the images in name order."""
     from m4depthu.inference import Predictor
-    from m4depthu.inference.poses import load_kitti
+    from m4depthu.poses.rigid import load_kitti
 
     predict = load_predict_module()
     out = predict.run(
@@ -383,7 +383,7 @@ def test_a_corrupt_jpeg_in_the_middle_is_refused_before_anything_is_written(scen
 @pytest.mark.slow
 def test_frames_of_another_size_are_refused_unless_they_share_a_camera(scene, tmp_path):
     from m4depthu.inference import Predictor
-    from m4depthu.inference.poses import load_tum
+    from m4depthu.poses.rigid import load_tum
 
     predict = load_predict_module()
     mixed = copy_images(scene, tmp_path / "mixed")

@@ -9,9 +9,9 @@ import torch
 
 from m4depthu.geometry import resize_bilinear, resize_nearest, rotation_matrix_to_quaternion
 from m4depthu.inference import Predictor
-from m4depthu.inference.poses import make_pose, quaternion_to_matrix
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import CheckpointError, save_network
+from m4depthu.poses.rigid import make_pose, quaternion_to_matrix
 from tests import helpers
 
 SIZE = (64, 64)

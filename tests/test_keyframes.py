@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from m4depthu.inference.keyframes import select_keyframes
+from m4depthu.poses.keyframes import select_keyframes
 
 
 def test_keyframes_by_baseline_on_a_known_trajectory():

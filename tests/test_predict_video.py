@@ -14,12 +14,12 @@ from scipy.spatial.transform import Rotation, Slerp
 from m4depthu.data.synthetic.climate import CLIMATES
 from m4depthu.data.synthetic.generate import trajectory_scene
 from m4depthu.data.synthetic.render import render
-from m4depthu.inference import pose_files
-from m4depthu.inference.keyframes import select_keyframes
-from m4depthu.inference.poses import CAMERA_AXES, invert_pose, make_pose, quaternion_to_matrix, save_kitti, save_tum
 from m4depthu.inference.predictor import Predictor
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import save_network
+from m4depthu.poses import files as pose_files
+from m4depthu.poses.keyframes import select_keyframes
+from m4depthu.poses.rigid import CAMERA_AXES, invert_pose, make_pose, quaternion_to_matrix, save_kitti, save_tum
 from tests.helpers import compose_config
 
 FRAMES = 6

@@ -3,8 +3,8 @@ warning throttle."""
 
 import numpy as np
 
-from m4depthu.inference.poses import make_pose
-from m4depthu.inference.time_association import PoseBuffer
+from m4depthu.poses.association import PoseBuffer
+from m4depthu.poses.rigid import make_pose
 from m4depthu.ros.frame_scheduler import Frame, FrameScheduler
 from m4depthu.ros.throttle import Throttle
 

@@ -22,9 +22,9 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
 from m4depthu.inference import Predictor
-from m4depthu.inference.poses import make_pose
-from m4depthu.inference.time_association import pose_from_position_quaternion
 from m4depthu.model.checkpoint import save_network
+from m4depthu.poses.association import pose_from_position_quaternion
+from m4depthu.poses.rigid import make_pose
 from tests import helpers
 from tests import ros_graph_driver as driver
 
@@ -97,7 +97,7 @@ def exact_pose(scenario: driver.Scenario, stamp_ns: int, kind: str = "pose") -> 
 
 def hand_interpolated_pose(scenario: driver.Scenario, stamp_ns: int) -> np.ndarray:
     """Linear position and slerp rotation between the pose messages just before and after the stamp
-    (scipy, independently of m4depthu.inference.time_association)."""
+    (scipy, independently of m4depthu.poses.association)."""
     poses = sorted((a for a in scenario.actions if a[0] == "pose"), key=lambda a: a[1])
     before = max((a for a in poses if a[1] < stamp_ns), key=lambda a: a[1])
     after = min((a for a in poses if a[1] > stamp_ns), key=lambda a: a[1])

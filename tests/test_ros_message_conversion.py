@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from m4depthu.inference.time_association import PoseAssociationError
+from m4depthu.poses.association import PoseAssociationError
 from m4depthu.ros.camera_info import CameraInfoError, intrinsics_for_image
 from m4depthu.ros.image_conversion import ImageConversionError, fill_float_image, float_image_to_array, image_to_rgb
 from m4depthu.ros.pose_messages import pose_from_message, stamp_seconds

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from m4depthu.inference.poses import make_pose, quaternion_to_matrix, save_tum
 from m4depthu.model import M4DepthU
 from m4depthu.model.checkpoint import save_network
+from m4depthu.poses.rigid import make_pose, quaternion_to_matrix, save_tum
 from tests.helpers import REPO
 
 

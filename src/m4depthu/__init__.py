@@ -30,12 +30,12 @@ _WHERE: dict[str, str] = {
     # running it on your own sequences (docs/predict.md)
     "Predictor": "m4depthu.inference",
     "Prediction": "m4depthu.inference",
-    "load_poses": "m4depthu.inference",
-    "load_tum": "m4depthu.inference",
-    "load_kitti": "m4depthu.inference",
-    "relative_motion": "m4depthu.inference",
-    "relative_motions": "m4depthu.inference",
-    "integrate_motions": "m4depthu.inference",
+    "load_poses": "m4depthu.poses.rigid",
+    "load_tum": "m4depthu.poses.rigid",
+    "load_kitti": "m4depthu.poses.rigid",
+    "relative_motion": "m4depthu.poses.rigid",
+    "relative_motions": "m4depthu.poses.rigid",
+    "integrate_motions": "m4depthu.poses.rigid",
     # the two uncertainty-training strategies (Hydra group loss)
     "ProbabilisticDepthLoss": "m4depthu.losses",
     "RelativeParallaxLoss": "m4depthu.losses",

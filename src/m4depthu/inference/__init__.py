@@ -1,7 +1,8 @@
 """Running a trained M4Depth+U on your own sequences: streaming ``Predictor``, pose-file helpers,
 output writers (predict.py) and the ONNX export (``python -m m4depthu.inference.onnx_export``)."""
 
-from m4depthu.inference.poses import (
+from m4depthu.inference.predictor import DEFAULT_INPUT_SIZE, Prediction, Predictor
+from m4depthu.poses.rigid import (
     CAMERA_AXES,
     POSE_FORMATS,
     PoseFileError,
@@ -17,7 +18,6 @@ from m4depthu.inference.poses import (
     save_tum,
     to_opencv_camera,
 )
-from m4depthu.inference.predictor import DEFAULT_INPUT_SIZE, Prediction, Predictor
 
 __all__ = [
     "CAMERA_AXES",

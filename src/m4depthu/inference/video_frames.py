@@ -5,7 +5,7 @@ OpenCV cannot read, a frame size that changes, container stamps that do not incr
 before any output is written) and records the container stamps (``CAP_PROP_POS_MSEC``); a second
 pass decodes the frames again for the network. Memory stays one frame whatever the video's length.
 
-Frame stamps (integer nanoseconds, as :mod:`m4depthu.inference.pose_files`) come from
+Frame stamps (integer nanoseconds, as :mod:`m4depthu.poses.files`) come from
 (``image_timestamps``): ``container`` (a video's own stamps, from 0 at its first frame), ``names``
 (a folder whose file names are numbers: EuRoC's ``1403636579763555584.png``, TUM RGB-D's
 ``1305031102.175304.png``; :func:`names_look_like_stamps`), a text file with one stamp per frame
@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from m4depthu.errors import UserError
-from m4depthu.inference.pose_files import TIME_UNITS
+from m4depthu.poses.files import TIME_UNITS
 
 #: ``image_timestamps_unit=auto``: integer stamps of at least this are nanoseconds (1e15 ns is
 #: 11.6 days after the epoch; 1e15 s is no date), others are seconds.

@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
-from m4depthu.inference.time_association import PoseAssociationError, PoseBuffer
+from m4depthu.poses.association import PoseAssociationError, PoseBuffer
 from m4depthu.ros.camera_info import CameraInfoError, intrinsics_for_image
 from m4depthu.ros.frame_scheduler import Frame, FrameScheduler, Outcome
 from m4depthu.ros.image_conversion import ImageConversionError, fill_float_image, image_to_rgb

@@ -1,7 +1,7 @@
 """Which frame the network estimates next: poses by stamp, newest complete frame first, never a queue.
 
 Pure Python (no rclpy); the node calls it under one lock. A frame (image + intrinsics) is
-*complete* once :class:`~m4depthu.inference.time_association.PoseBuffer` gives its pose (exact or
+*complete* once :class:`~m4depthu.poses.association.PoseBuffer` gives its pose (exact or
 interpolated). Until then it waits, at most ``max_wait`` seconds after it arrived (a pose stamped
 after it may still come). Only the newest complete frame waits for the network: an older one is
 dropped when a newer one completes, and so is any frame still waiting that is older than it (it
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from m4depthu.inference.time_association import EXACT_TOLERANCE, PoseBuffer
+from m4depthu.poses.association import EXACT_TOLERANCE, PoseBuffer
 
 
 @dataclass(eq=False)  # frames compare by identity

@@ -1,7 +1,7 @@
 """Stamps and poses of ROS messages as numpy (``geometry_msgs/PoseStamped``, ``nav_msgs/Odometry``).
 
 Both carry world-from-camera of the camera optical frame (x right, y down, z forward, metres), the
-pose ``m4depthu.inference.poses`` and ``Predictor.step`` take.
+pose ``m4depthu.poses.rigid`` and ``Predictor.step`` take.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from m4depthu.inference.time_association import pose_from_position_quaternion
+from m4depthu.poses.association import pose_from_position_quaternion
 
 
 def stamp_seconds(stamp: Any) -> float:
