@@ -6,6 +6,8 @@
 * ``upsample_legacy_bilinear``: TF1 legacy bilinear (no half-pixel offset, ``align_corners=False``),
   used between decoder levels.
 * ``downscale_sparse``: block mean of the valid (> 0) entries, for sparse LiDAR ground truth.
+* ``downscale_valid_bilinear``: TF2 bilinear of the valid entries only (normalised), for dense
+  ground truth with holes (an RGB-D camera's 0 = no measurement).
 """
 
 from __future__ import annotations
@@ -66,19 +68,51 @@ def _upsample_legacy_indexed(x: torch.Tensor, size: tuple[int, int]) -> torch.Te
     return left + (right - left) * wc
 
 
-def downscale_sparse(x: torch.Tensor, size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
-    """Downscale sparse ground truth (B, C, H, W) by non-overlapping block means of positive entries.
+def downscale_sparse(
+    x: torch.Tensor, size: tuple[int, int], valid: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Downscale sparse ground truth (B, C, H, W) by non-overlapping block means of its valid entries.
+
+    Args:
+        valid: (B, C, H, W) validity (1 = a measurement); None = the strictly positive entries of
+            ``x`` (the reference's rule, which also drops a valid log-depth <= 0, i.e. a depth <= 1 m).
 
     Returns:
-        ``(values, mask)``, each (B, C, h, w): mean of the strictly positive entries of each block
-        (0 where none) and 1 where the block has at least one positive entry.
+        ``(values, mask)``, each (B, C, h, w): mean of the valid entries of each block (0 where
+        none) and 1 where the block has at least one valid entry.
     """
     batch, channels, height, width = x.shape
     h, w = size
     if height % h or width % w:
         raise ValueError(f"sparse downscale needs integer factors, got {(height, width)} -> {size}")
     blocks = x.reshape(batch, channels, h, height // h, w, width // w)
-    valid = (blocks > 0).to(x.dtype)
+    if valid is None:
+        valid = (blocks > 0).to(x.dtype)
+    else:
+        valid = valid.to(x.dtype).reshape(blocks.shape)
+        blocks = blocks * valid
     total = (blocks * valid).sum(dim=(3, 5))
     count = valid.sum(dim=(3, 5))
     return total / (count + 1e-12), (count > 0).to(x.dtype)
+
+
+def downscale_valid_bilinear(
+    x: torch.Tensor, valid: torch.Tensor, size: tuple[int, int]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """TF2 bilinear resize of ``x`` (B, C, H, W) in which invalid entries take no part.
+
+    Each output is the bilinear weighting of its valid taps only, renormalised to their weight
+    (``bilinear(x · valid) / bilinear(valid)``), so an invalid value never blends into a valid one.
+
+    Args:
+        valid: (B, C, H, W) validity (1 = a measurement, 0 = none).
+
+    Returns:
+        ``(values, mask)`` (B, C, h, w): the renormalised values (0 where no tap is valid) and 1
+        where at least one tap is valid.
+    """
+    valid = valid.to(x.dtype)
+    weight = resize_bilinear(valid, size)
+    total = resize_bilinear(x * valid, size)
+    mask = (weight > 0).to(x.dtype)
+    return torch.where(weight > 0, total / weight.clamp(min=1e-12), torch.zeros_like(total)), mask

@@ -25,7 +25,8 @@ class MultiLevelLoss(nn.Module):
         beta: weight of the log(sigma) term (reference code 0.05; the paper says 0.02).
         uncertainty_weight: weight of the whole uncertainty term.
         min_depth, max_depth: training depth range in metres (gt clipped to it).
-        sparse_depth: ground truth is sparse LiDAR (block-mean downscaling).
+        sparse_depth: ground truth is sparse LiDAR (block-mean downscaling). Either way a pixel
+            without ground truth (depth 0) takes no part in any term (:func:`downscale_map`).
         straight_through_clip: False (reference): the predicted depth enters the log-depth term as
             ``log(clip(z, min_depth, max_depth))``, so a prediction outside the range gets no depth
             gradient at all; a network that starts by predicting beyond max_depth almost
@@ -81,11 +82,11 @@ class MultiLevelLoss(nn.Module):
 
     def frame_targets(self, batch: dict, t: int) -> dict:
         """Per-frame ground truth shared by all levels (subclasses may add entries)."""
-        gt_depth = torch.clamp(batch["depth"][:, t], 0.0, self.max_depth)
-        gt_log = self.log_depth(gt_depth)
-        if self.sparse_depth:
-            gt_log = gt_log * (batch["depth"][:, t] > 0)
-        return {"depth": gt_depth, "log_depth": gt_log}
+        depth = batch["depth"][:, t]
+        valid = depth > 0
+        gt_depth = torch.clamp(depth, 0.0, self.max_depth)
+        gt_log = self.log_depth(gt_depth) * valid
+        return {"depth": gt_depth, "log_depth": gt_log, "valid": valid}
 
     def forward(self, outputs: list[list[dict]], batch: dict) -> dict[str, torch.Tensor]:
         """Loss of a training-mode forward.
@@ -108,7 +109,7 @@ class MultiLevelLoss(nn.Module):
             for index, pred in enumerate(outputs[t]):
                 size = tuple(pred["depth"].shape[-2:])
                 weight = level_weight(index) / (frames - 1)
-                gt_log, mask = downscale_map(frame["log_depth"], size, self.sparse_depth)
+                gt_log, mask = downscale_map(frame["log_depth"], size, self.sparse_depth, frame["valid"])
                 depth_loss = depth_loss + weight * masked_mean(
                     torch.abs(gt_log - self.predicted_log_depth(pred["depth"])), mask
                 )

@@ -27,10 +27,9 @@ class ProbabilisticDepthLoss(MultiLevelLoss):
         self, pred: dict, frame: dict, size: tuple[int, int], full_size: tuple[int, int]
     ) -> torch.Tensor:
         linear = lambda d: torch.clamp(d, self.min_depth, self.linear_clip)  # noqa: E731
-        gt = linear(frame["depth"])
-        if self.sparse_depth:
-            gt = gt * (frame["depth"] > 0)
-        gt_linear, mask = downscale_map(gt, size, self.sparse_depth)
+        valid = frame.get("valid")
+        gt = linear(frame["depth"]) if valid is None else linear(frame["depth"]) * valid
+        gt_linear, mask = downscale_map(gt, size, self.sparse_depth, valid)
         error = (torch.abs(gt_linear - linear(pred["depth"])) * (size[0] / full_size[0])).detach()
         sigma = pred["uncertainty_depth"]
         near = (gt_linear < self.max_depth).to(sigma.dtype)

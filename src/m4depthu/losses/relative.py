@@ -27,15 +27,13 @@ class RelativeParallaxLoss(MultiLevelLoss):
             self.min_depth,
             self.max_depth,
         )
-        if self.sparse_depth:
-            para = para * (batch["depth"][:, t] > 0)
-        frame["parallax"] = para
+        frame["parallax"] = para * frame["valid"]
         return frame
 
     def uncertainty_term(
         self, pred: dict, frame: dict, size: tuple[int, int], full_size: tuple[int, int]
     ) -> torch.Tensor:
-        gt_para, mask = downscale_map(frame["parallax"], size, self.sparse_depth)
+        gt_para, mask = downscale_map(frame["parallax"], size, self.sparse_depth, frame.get("valid"))
         gt_para = gt_para * (size[0] / full_size[0])  # full-resolution pixels -> level pixels
         error = (gt_para - pred["para"].detach()).detach()
         sigma = pred["uncertainty_para"]
