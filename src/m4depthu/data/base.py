@@ -8,9 +8,10 @@ docs/conventions.md.
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +21,10 @@ from m4depthu.errors import UserError
 
 class DatasetRootError(UserError, FileNotFoundError):
     """A dataset root folder or a file below it is missing (the message says how to get it)."""
+
+
+class SourceOptionError(UserError, ValueError):
+    """A ``data.*`` key that the dataset kind does not take, or a value of one it takes that is wrong."""
 
 
 @dataclass(frozen=True)
@@ -54,11 +59,19 @@ class FrameSource:
             resolution.
         scored_frame_stride: sparse sets: only frames with ``(i + 1) % scored_frame_stride == 0``
             are scored (``i``: the running index of streamed frames). 1 = every frame; KITTI: 4.
+        ause_frame_stride: dense sets: every N-th streamed frame feeds the AuSE (None: the
+            protocol's 4, the paper's Mid-Air rule; a short recording: 1, every frame).
         max_eval_depth, min_eval_depth: metres; ground truth outside (min, max) is not scored,
             estimates and ground truth are clipped to [min, max] (80 m and 1e-3 m: the paper's).
         evaluation_crop: a mask applied to the depth of evaluation frames by :meth:`evaluation_depth`
             (``"garg"``: the Garg crop of KITTI; None = the whole frame).
         augmentations: augmentations allowed for training on this dataset.
+        options: the extra ``data.*`` keys this kind takes, with their defaults (e.g. a recording's
+            ``intrinsics``); the data module passes them as keyword arguments, and any other key is
+            refused (:class:`SourceOptionError`). The values are ``self.option_values``.
+        reads_split_csvs: the split is a folder of split CSVs (the datamodule checks by their file
+            names that no trajectory is in two splits); False for a source that builds its
+            trajectories itself (:meth:`read_trajectories`) and keeps them apart by construction.
         trajectories: the split's CSV files, sorted.
         size: (H, W) of the decoded frames.
     """
@@ -66,6 +79,7 @@ class FrameSource:
     kind: str = ""
     depth_is_sparse: bool = False
     scored_frame_stride: int = 1
+    ause_frame_stride: int | None = None
     max_eval_depth: float = 80.0
     min_eval_depth: float = 1e-3
     evaluation_crop: str | None = None
@@ -74,6 +88,20 @@ class FrameSource:
     augmentations: AugmentationFlags = AugmentationFlags()
     download_hint: str = ""
     default_size: tuple[int, int] = (384, 384)
+    options: Mapping[str, Any] = {}
+    reads_split_csvs: bool = True
+
+    @classmethod
+    def check_options(cls, options: Mapping[str, Any]) -> dict[str, Any]:
+        """``options`` completed with the kind's defaults; a key the kind does not take is refused."""
+        unknown = sorted(set(options) - set(cls.options))
+        if unknown:
+            takes = f"it takes {sorted(cls.options)}" if cls.options else "it takes no extra key"
+            raise SourceOptionError(
+                f"data.{unknown[0]}: not a key of data.kind={cls.kind!r} ({takes}; the keys every data option "
+                "shares: conf/data/_base/dataset.yaml)"
+            )
+        return {**dict(cls.options), **dict(options)}
 
     def __init__(
         self,
@@ -83,7 +111,9 @@ class FrameSource:
         *,
         include: Collection[str] | None = None,
         exclude: Collection[str] | None = None,
+        **options: Any,
     ) -> None:
+        self.option_values = self.check_options(options)
         self.root = Path(root).expanduser()
         self.size: tuple[int, int] = tuple(int(s) for s in (size or self.default_size))  # type: ignore[assignment]
         if not self.root.is_dir():
@@ -91,9 +121,8 @@ class FrameSource:
                 f"{self.kind} dataset root not found: {self.root} "
                 f"(set it in conf/paths or the environment variable; {self.download_hint})"
             )
-        columns = COMMON_COLUMNS + (self.depth_column,) + self.extra_columns
         self.split = split
-        self.trajectories: list[Trajectory] = read_split(split, columns, include=include, exclude=exclude)
+        self.trajectories: list[Trajectory] = self.read_trajectories(split, include, exclude)
         self._motion = [self._motion_arrays(t) for t in self.trajectories]
         first = self.trajectories[0]
         probe = self.root / first.table["camera_l"].iloc[0]
@@ -102,6 +131,17 @@ class FrameSource:
                 f"{self.kind}: the first image of split {split!s} ({first.csv_path}) is missing: {probe} "
                 f"(wrong root {self.root}, or the dataset is not downloaded/extracted; {self.download_hint})"
             )
+
+    def read_trajectories(
+        self, split: str | Path, include: Collection[str] | None, exclude: Collection[str] | None
+    ) -> list[Trajectory]:
+        """The split's trajectories: its CSV files (:func:`~m4depthu.data.csv_split.read_split`).
+
+        A source that builds its trajectories otherwise (a recording cut in time) overrides this; each
+        table needs the columns ``id camera_l qw qx qy qz tx ty tz`` and ``depth_column``.
+        """
+        columns = COMMON_COLUMNS + (self.depth_column,) + self.extra_columns
+        return read_split(split, columns, include=include, exclude=exclude)
 
     @staticmethod
     def _motion_arrays(trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:

@@ -50,15 +50,17 @@ def make_source(
     *,
     include: Collection[str] | None = None,
     exclude: Collection[str] | None = None,
+    **options: Any,
 ) -> FrameSource:
-    """Frame source of a registered dataset kind ("midair", "kitti", "tartanair", ...), optionally a
-    subset of its trajectories.
+    """Frame source of a registered dataset kind ("midair", "kitti", "tartanair", "tum_rgbd", ...),
+    optionally a subset of its trajectories; ``options``: the extra keys the kind takes
+    (:attr:`~m4depthu.data.base.FrameSource.options`).
 
     Raises:
         UnknownDatasetKind: a kind no source registered (a ``ValueError`` naming the registered kinds).
     """
     size = None if image_size is None else tuple(image_size)
-    return get_source(kind)(root, split, size, include=include, exclude=exclude)  # type: ignore[arg-type]
+    return get_source(kind)(root, split, size, include=include, exclude=exclude, **options)  # type: ignore[arg-type]
 
 
 def check_disjoint_splits(splits: Mapping[str, Sequence[Path]]) -> None:
@@ -139,6 +141,10 @@ class M4DepthDataModule(L.LightningDataModule):
             :meth:`~m4depthu.data.base.FrameSource.frame`); per process, so per loader worker too.
         source_module: dotted name of a module imported first, whose frame sources register
             themselves (a dataset defined outside m4depthu: docs/data.md, "Adding a dataset").
+        schedule: the training schedule this data option declares (``conf/schedule/<name>.yaml``,
+            read by train.yaml's defaults list); recorded here, unused by the data module.
+        **source_options: the extra keys of ``kind``'s frame source (its ``options``, e.g.
+            ``data=tum_rgbd``'s ``intrinsics``, ``split_fractions``); a key it does not take is refused.
     """
 
     def __init__(
@@ -168,6 +174,8 @@ class M4DepthDataModule(L.LightningDataModule):
         frame_cache_mb: float = 0,
         global_batch_size: int | None = None,
         source_module: str | None = None,
+        schedule: str | None = None,
+        **source_options: Any,
     ) -> None:
         super().__init__()
         if frame_cache_mb < 0:
@@ -175,7 +183,9 @@ class M4DepthDataModule(L.LightningDataModule):
         self.frame_cache_bytes = int(frame_cache_mb * 2**20)
         import_source_module(source_module)
         self.source_module = source_module
-        get_source(kind)  # an unknown kind fails here, naming the registered ones
+        # an unknown kind fails here, naming the registered ones; so does a key the kind does not take
+        self.source_options = get_source(kind).check_options(source_options)
+        self.schedule = schedule
         if val_kind is not None:
             get_source(val_kind)
         self.kind = kind
@@ -236,8 +246,9 @@ class M4DepthDataModule(L.LightningDataModule):
     def _source(
         self, kind: str, root: Path, split: str | Path, size: tuple[int, int] | None, **select: Any
     ) -> FrameSource:
+        options = self.source_options if kind == self.kind else {}
         try:
-            source = make_source(kind, root, split, size, **select)
+            source = make_source(kind, root, split, size, **select, **options)
         except SplitError as exc:
             if self.split_hint and "split folder not found" in str(exc):
                 raise SplitError(f"{exc}; {self.split_hint}") from exc
@@ -287,7 +298,7 @@ class M4DepthDataModule(L.LightningDataModule):
                 self.val_dataset = TrainingWindowDataset(
                     source, seq_len=self.val_seq_len, db_seq_len=self.val_seq_len, augment=False, evaluation=True
                 )
-        if stage in ("fit", None) and self.train_dataset is not None:
+        if stage in ("fit", None) and self.train_dataset is not None and self._splits_are_csv_folders:
             check_disjoint_splits(self.split_files())
         if stage in ("test", "predict") or (stage is None and self.test_split is not None):
             source = self._source(self.kind, data_root, self._require(self.test_split, "test"), self.image_size)
@@ -300,6 +311,11 @@ class M4DepthDataModule(L.LightningDataModule):
         self.setup("fit")
         if test and self.test_split is not None:
             self.setup("test")
+
+    @property
+    def _splits_are_csv_folders(self) -> bool:
+        """Every split is read from split CSVs (a recording cut in time keeps its parts apart itself)."""
+        return self.source_class.reads_split_csvs and (self.val_split is None or self.val_source_class.reads_split_csvs)
 
     @property
     def _held_out(self) -> list[str] | None:

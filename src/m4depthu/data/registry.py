@@ -34,6 +34,7 @@ BUILTIN_SOURCE_MODULES: tuple[str, ...] = (
     "m4depthu.data.kitti",
     "m4depthu.data.tartanair",
     "m4depthu.data.kitti_rmvd",
+    "m4depthu.data.tum_rgbd",
 )
 
 _SOURCES: dict[str, type[FrameSource]] = {}

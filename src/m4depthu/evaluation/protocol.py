@@ -56,12 +56,15 @@ class EvaluationRules:
             (``kitti_stride``): ``FrameSource.scored_frame_stride``; None = the protocol's default.
         max_depth, min_depth: the depth cap and floor in metres (``FrameSource.max_eval_depth``,
             ``min_eval_depth``); None = the protocol's defaults (80 m, 1e-3 m).
+        ause_frame_stride: dense rules: every N-th frame feeds the AuSE (``ause_stride``):
+            ``FrameSource.ause_frame_stride``; None = the protocol's default (4, the paper's).
     """
 
     sparse: bool = False
     scored_frame_stride: int | None = None
     max_depth: float | None = None
     min_depth: float | None = None
+    ause_frame_stride: int | None = None
 
     @classmethod
     def of_source(cls, source: str | type[FrameSource] | FrameSource) -> EvaluationRules:
@@ -85,11 +88,15 @@ class EvaluationRules:
             raise ValueError(f"{name}.scored_frame_stride={stride!r}: expected an integer >= 1")
         if not 0 <= bottom < top:
             raise ValueError(f"{name}: need 0 <= min_eval_depth < max_eval_depth, got {bottom!r}, {top!r}")
+        ause = source_cls.ause_frame_stride
+        if ause is not None and (isinstance(ause, bool) or not isinstance(ause, int) or ause < 1):
+            raise ValueError(f"{name}.ause_frame_stride={ause!r}: expected an integer >= 1 or None")
         return cls(
             sparse=bool(source_cls.depth_is_sparse),
             scored_frame_stride=stride if source_cls.depth_is_sparse else None,
             max_depth=float(top),
             min_depth=float(bottom),
+            ause_frame_stride=None if source_cls.depth_is_sparse else ause,
         )
 
     @classmethod
@@ -104,6 +111,7 @@ class EvaluationRules:
             ("kitti_stride", self.scored_frame_stride),
             ("max_depth", self.max_depth),
             ("min_depth", self.min_depth),
+            ("ause_stride", self.ause_frame_stride),
         ):
             if value is not None:
                 kwargs[key] = value
