@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from m4depthu.training.run import fit_and_test
 from m4depthu.training.run_record_callback import RUN_RECORD_FILE
+from tests.data.recordings import SAMPLE_OPTIONS
 from tests.helpers import CONF, compose_config, compose_train
 
 EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
@@ -47,6 +48,8 @@ def choices(overrides: list[str]) -> DictConfig:
 def on_synthetic_flights(cfg: DictConfig, data_choice: str) -> None:
     """Point a preset's data at the synthetic Mid-Air-format flights (in place); fail, naming the
     option, for a training set without a tiny stand-in."""
+    if cfg.data.kind == "tum_rgbd":  # a recording: the real sample the tests carry is its stand-in
+        return
     if cfg.data.kind != "midair":
         pytest.fail(
             f"data={data_choice} (kind {cfg.data.kind}): no synthetic stand-in for this training set; "
@@ -73,6 +76,12 @@ def fast_dev_run_config(tmp_path: Path, name: str) -> DictConfig:
     ]
     if not torch.cuda.is_available():
         overrides.append("trainer.accelerator=cpu")
+    if choices([f"experiment={name}", *SAMPLE_OPTIONS]).data == "tum_rgbd":  # the sample, a small start
+        from m4depthu.model.checkpoint import save_network
+        from m4depthu.model.network import M4DepthU
+
+        save_network(M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)), tmp_path / "start.ckpt")
+        overrides += [*SAMPLE_OPTIONS, f"model.init_weights={tmp_path / 'start.ckpt'}"]
     cfg = compose_train(tmp_path, *overrides)
     on_synthetic_flights(cfg, choices([f"experiment={name}"]).data)
     return cfg
@@ -100,7 +109,8 @@ def test_every_experiment_trains_validates_and_tests_with_fast_dev_run(name, tmp
     )
     assert (tmp_path / "test_metrics.md").is_file()
     if cfg.test_baselines:  # the cpu_* presets: the untrained network's row beside the trained one
-        assert len(json.loads((tmp_path / "test_baselines.json").read_text())) == 2
+        rows = 2 + bool(cfg.constant_baseline)  # finetune: and a constant depth
+        assert len(json.loads((tmp_path / "test_baselines.json").read_text())) == rows
 
 
 def leaf_keys(node: object, prefix: str = "") -> Iterator[str]:

@@ -19,6 +19,7 @@ from m4depthu.data.kitti import KittiSource
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.registry import UnknownDatasetKind, get_source, import_source_module
 from m4depthu.data.tartanair import TartanAirSource
+from tests.data.recordings import SAMPLE_OPTIONS
 from tests.fake_datasets import write_fake_kitti, write_fake_midair, write_fake_tartanair
 from tests.helpers import CONF, compose_config
 
@@ -151,9 +152,13 @@ def test_tartanair_source(tmp_path):
     assert TartanAirSource(root, split, size=(240, 320)).camera(0, 0)[0].tolist() == [160.0, 160.0]
 
 
+#: What a data option needs from the user (its ``???`` keys), per option: a recording's root and intrinsics.
+REQUIRED = {"tum_rgbd": SAMPLE_OPTIONS}
+
+
 def _compose(name, overrides=()):
     """conf/data/<name>.yaml as train.py composes it (paths resolved), the ``data`` node."""
-    return compose_config("train", [f"data={name}", *overrides]).data
+    return compose_config("train", [f"data={name}", *REQUIRED.get(name, ()), *overrides]).data
 
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
@@ -205,10 +210,16 @@ def test_a_dataset_added_later_is_checked_without_editing_this_test(tmp_path):
 
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
-def test_every_experiment_composes_and_builds_its_module(name):
+def test_every_experiment_composes_and_builds_its_module(name, tmp_path):
+    from m4depthu.model.checkpoint import save_network
+    from m4depthu.model.network import M4DepthU
     from m4depthu.training.run import build_module
 
-    cfg = compose_config("train", [f"experiment={name}", "model.net.levels=2"])
+    required = []
+    if name == "finetune":  # a recording and the checkpoint to start from
+        save_network(M4DepthU(levels=2), tmp_path / "start.ckpt")
+        required = [*SAMPLE_OPTIONS, f"model.init_weights={tmp_path / 'start.ckpt'}"]
+    cfg = compose_config("train", [f"experiment={name}", "model.net.levels=2", *required])
     assert isinstance(instantiate(cfg.data), M4DepthDataModule)
     module = build_module(cfg)
     assert module.net.uncertainty_mode == module.loss.uncertainty_mode == cfg.loss.uncertainty_mode

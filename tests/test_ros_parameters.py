@@ -20,7 +20,7 @@ def test_defaults_and_the_forms_ros_gives():
         p.pose_type,
         p.cpu_threads,
         p.device,
-    ) == (None, "float32", 0.9, 0.001, 0.05, "pose", "auto", "cpu")
+    ) == (None, "float32", 0.9, None, 0.05, "pose", "auto", "cpu")  # min_translation None: auto, the checkpoint's
     # cpu_threads:=1 arrives as an integer, cpu_threads:=auto as a string, input_size as array.array
     assert parse_parameters({"checkpoint": "c", "cpu_threads": 1}).cpu_threads == 1
     assert parse_parameters({"checkpoint": "c", "cpu_threads": "2"}).cpu_threads == 2

@@ -1,4 +1,4 @@
-"""Frames associated with poses by stamp (m4depthu.inference.time_association): interpolation
+"""Frames associated with poses by stamp (m4depthu.poses.association): interpolation
 against hand computations, the max_delay rule, the streaming buffer against the batch function."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from m4depthu.inference.time_association import (
+from m4depthu.poses.association import (
     PoseAssociationError,
     PoseBuffer,
     associate_poses,

@@ -31,6 +31,13 @@ def exit_if_disk_full(script: str, error: OSError) -> None:
             exit_with_user_error(script, full, hydra_run_dir())
 
 
+def missing_key_message(error: MissingMandatoryValue) -> str:
+    """One line for a required key left unset (``???``), e.g. data=tum_rgbd's data.root or data.intrinsics."""
+    key = error.full_key
+    where = "docs/data.md, 'Your own recording'" if str(key).startswith("data.") else "docs/configuration.md"
+    return f"missing required argument {key}=... ({where})"
+
+
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
 def train_main(cfg: DictConfig) -> float | None:
     """Train (conf/train.yaml). Returns the best monitored validation score to Hydra's sweepers."""
@@ -39,6 +46,8 @@ def train_main(cfg: DictConfig) -> float | None:
 
     try:
         return fit_and_test(cfg).best_score
+    except MissingMandatoryValue as error:
+        exit_with_user_error("train.py", missing_key_message(error), hydra_run_dir())
     except UserError as error:
         exit_with_user_error("train.py", error, hydra_run_dir())
     except TrainingDiverged as error:
@@ -65,6 +74,8 @@ def eval_main(cfg: DictConfig) -> None:
 
     try:
         evaluate(cfg)
+    except MissingMandatoryValue as error:
+        exit_with_user_error("eval.py", missing_key_message(error), hydra_run_dir())
     except UserError as error:
         exit_with_user_error("eval.py", error, hydra_run_dir())
     except OSError as error:

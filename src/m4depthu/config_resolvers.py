@@ -59,17 +59,33 @@ def wandb_offline() -> bool:
     return os.environ.get("WANDB_MODE", "offline").strip().lower() in WANDB_OFFLINE_MODES
 
 
-def option_or(group: str, option: str, fallback: str) -> str:
-    """``option`` if the config group ``group`` has it, else ``fallback`` (resolver
-    ``m4depthu_option_or``, used in train.yaml's defaults list: ``schedule/<data>.yaml``, or
-    ``schedule/default.yaml`` for a training set without a schedule of its own). Outside a Hydra
-    composition (no config search path to look in) it returns ``option``."""
+#: The schedule of a training set whose data option declares none (``data.schedule``): the reference's
+#: constant learning rate with trainer/default.yaml's steps (conf/schedule/default.yaml).
+DEFAULT_SCHEDULE: str = "default"
+
+
+def declared_schedule(data_option: str) -> str:
+    """The schedule a data option declares in its ``schedule`` key (resolver ``m4depthu_data_schedule``,
+    train.yaml's defaults list: ``schedule: ${m4depthu_data_schedule:${data}}``).
+
+    :data:`DEFAULT_SCHEDULE` where the option declares none, or names one that ``conf/schedule/`` does
+    not have (train.py then says which schedule it runs: training/startup.py). Outside a Hydra
+    composition it returns the default.
+    """
     from hydra.core.global_hydra import GlobalHydra
 
     hydra = GlobalHydra.instance()
     if not hydra.is_initialized():
-        return option
-    return option if option in hydra.config_loader().get_group_options(group) else fallback
+        return DEFAULT_SCHEDULE
+    loader = hydra.config_loader()
+    try:
+        loaded = loader.repository.load_config(f"data/{data_option}")  # type: ignore[attr-defined]
+    except Exception:  # noqa: BLE001 - a missing option is reported by Hydra itself, with the options
+        return DEFAULT_SCHEDULE
+    declared = None if loaded is None else loaded.config.get("schedule")
+    if declared is None or str(declared) not in loader.get_group_options("schedule"):
+        return DEFAULT_SCHEDULE
+    return str(declared)
 
 
 def value_or(value: object, fallback: str) -> object:
@@ -82,6 +98,6 @@ OmegaConf.register_new_resolver("m4depthu_dirname", folder_name, replace=True)
 OmegaConf.register_new_resolver("m4depthu_run_name", run_name, replace=True)
 OmegaConf.register_new_resolver("m4depthu_run_group", run_group, replace=True)
 OmegaConf.register_new_resolver("m4depthu_wandb_offline", wandb_offline, replace=True)
-OmegaConf.register_new_resolver("m4depthu_option_or", option_or, replace=True)
+OmegaConf.register_new_resolver("m4depthu_data_schedule", declared_schedule, replace=True)
 OmegaConf.register_new_resolver("m4depthu_or", value_or, replace=True)
 OmegaConf.register_new_resolver("m4depthu_unique_dir", unique_run_dir, replace=True)

@@ -38,6 +38,10 @@ dataset_name: null
 protocol: {}              # extra EvaluationProtocol keyword arguments, e.g. {robustmvd_ause: true}
 
 max_frames: null          # stream only the first N frames of the split (quick look); null = all
+# The metrics of a constant depth (the scored ground truth's median) on the same frames, beside the
+# model's (metrics.json "constant_depth_baseline", a table row): true | false | auto (test streams
+# of up to 5000 frames; it reads the split's depth maps twice more).
+constant_baseline: auto
 
 # Post-hoc calibration of the uncertainty (docs/metrics.md): fit it on data's *validation* split,
 # write <output_dir>/<checkpoint stem>.calibrated.ckpt (eval.py, predict.py, the Predictor and the

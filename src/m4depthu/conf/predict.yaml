@@ -26,7 +26,7 @@ precision: float32    # float32 (exact) | bf16 (refiners in bfloat16: faster on 
 output_interpolation: nearest  # network size -> image size: nearest | bilinear
 output_dir: null      # null: outputs/predict/<date>/<time>; Hydra's .hydra/ and predict.log go there too (hydra.run.dir)
 overwrite: false      # true: replace the files predict.py wrote there (listed in its predict_manifest.json), once the new ones are done; else a non-empty output_dir is refused
-min_translation: 0.001  # metres since the last estimated frame; below it a frame gets no estimate (no parallax: depth unobservable)
+min_translation: auto  # metres since the last estimated frame; below it a frame gets no estimate (no parallax: depth unobservable); auto: the spacing the checkpoint was trained with where it records one, else 0.001
 interval_coverage: 0.9  # nominal coverage of depth_lower/ depth_upper/ (the error model's central interval; docs/predict.md)
 
 image_extensions: [.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp]
@@ -64,7 +64,7 @@ hydra:
       intrinsics_scale_with_size=true  frames of several sizes from one camera (else refused)
       ckpt_path=<file>             m4depthu checkpoint (required)
       output_dir=<folder>          overwrite=true to replace the files predict.py wrote there before
-      input_size=[H,W]  device=auto|cpu|cuda  precision=float32|bf16|int8|fp16|auto  min_translation=<m>
+      input_size=[H,W]  device=auto|cpu|cuda  precision=float32|bf16|int8|fp16|auto  min_translation=auto|<m>
       cpu_threads=auto|N|torch     CPU threads (auto: adapted to the load, docs/performance.md)
       interval_coverage=0.9        coverage of the depth interval written to depth_lower/ depth_upper/
       save_npy / save_png / save_preview / video=true|false

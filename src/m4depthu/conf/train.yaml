@@ -11,11 +11,12 @@ defaults:
   - trainer: default
   - paths: default
   - hydra: default
-  # Each training dataset brings its default schedule (learning-rate scheduler, steps, validation
-  # cadence): schedule/<data>.yaml, schedule/default.yaml for a set without one (data=midair: the
-  # paper's 250k steps at a constant rate; data=synthetic: a short CPU run with warmup_cosine).
-  # A schedule chooses model/scheduler in its defaults; model/scheduler=... and trainer.* win.
-  - schedule: ${m4depthu_option_or:schedule,${data},default}
+  # Each training set declares its schedule (learning-rate scheduler, steps, validation cadence) in
+  # its data option's `schedule` key: schedule/<that>.yaml (data=midair: the paper's 250k steps at a
+  # constant rate; data=synthetic: a short CPU run with warmup_cosine; data=tum_rgbd: the fine-tuning
+  # recipe). A data option that declares none trains with schedule/default.yaml, and train.py says so.
+  # A schedule chooses model/scheduler in its defaults; schedule=..., model/scheduler=... and trainer.* win.
+  - schedule: ${m4depthu_data_schedule:${data}}
   - extras: default
   - experiment: null
   # Options of a search (lightning-hydra-template): python train.py hparams_search=beta_optuna
@@ -40,6 +41,14 @@ test: true
 # Also test the untrained network of this seed and report the AuSE of a random ordering of each
 # model's predictions (set per data set by schedule/<data>.yaml: on for the synthetic default).
 test_baselines: false
+# Also report a constant depth (the test split's median) on the same test frames (schedule/finetune.yaml: on).
+constant_baseline: false
+# After the test, fit a post-hoc calibration of the best checkpoint's uncertainty on the validation
+# split, write <best>.calibrated.ckpt beside it and test it too (experiment=finetune: on; docs/metrics.md).
+calibrate: false
+calibration:
+  method: monotone        # monotone | scale (as eval.py's)
+  bins: 10
 tags: [dev]
 
 # The job log is train.log whichever entry point runs it (train.py or m4depthu-train).

@@ -37,13 +37,20 @@ def validation_loader(data_cfg: DictConfig) -> tuple[Any, str]:
 
 @torch.inference_mode()
 def validation_pixels(
-    net: torch.nn.Module, loader: Any, rules: EvaluationRules | str, device: torch.device, max_frames: int | None = None
+    net: torch.nn.Module,
+    loader: Any,
+    rules: EvaluationRules | str,
+    device: torch.device,
+    max_frames: int | None = None,
+    ause_stride: int | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, dict[str, float]]:
     """Stream the validation split through ``net`` (raw, uncalibrated): the pooled pixels'
     evaluated uncertainty and |L|, plus the split's uncalibrated metrics. ``rules``: the
-    validation set's dataset kind (:func:`validation_loader`) or its evaluation rules."""
+    validation set's dataset kind (:func:`validation_loader`) or its evaluation rules;
+    ``ause_stride``: every N-th frame feeds the pixels (None: the protocol's, 4 on dense sets)."""
+    options = {} if ause_stride is None else {"ause_stride": int(ause_stride)}
     protocol = EvaluationProtocol.for_source(
-        rules, uncertainty_mode=net.uncertainty_mode, keep_calibration_pixels=True
+        rules, uncertainty_mode=net.uncertainty_mode, keep_calibration_pixels=True, **options
     ).to(device)
     stream = DepthStream(net)
     frames = 0

@@ -17,6 +17,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from m4depthu.cpu_threads import DEFAULT_CPU_THREADS, threads_for_device
 from m4depthu.evaluation.calibrate import calibrate_models
+from m4depthu.evaluation.constant_baseline import (
+    constant_depth_baseline,
+    constant_label,
+    stream_depths,
+    wants_constant_baseline,
+)
 from m4depthu.evaluation.loggers import log_evaluation
 from m4depthu.evaluation.models import (  # noqa: F401 - the public names of eval.py's pipeline
     METHOD_LABELS,
@@ -52,6 +58,10 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     max_frames = cfg.get("max_frames")
     if max_frames is not None and (not isinstance(max_frames, int) or max_frames < 1):
         raise EvaluationError(f"max_frames must be a positive integer or null, got {max_frames!r}")
+    try:
+        wants_constant_baseline(cfg.get("constant_baseline", "auto"), 0)
+    except ValueError as error:
+        raise EvaluationError(str(error)) from error
     device = resolve_device(str(cfg.get("device", "auto")))
     try:
         governor = threads_for_device(cfg.get("cpu_threads", DEFAULT_CPU_THREADS), device)
@@ -117,6 +127,12 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
         metrics_device,
     )
     results = {m.label: plain_metrics(m.protocol.compute()) for m in models}
+    table = dict(results)
+    constant = None
+    if wants_constant_baseline(cfg.get("constant_baseline", "auto"), num_frames):
+        constant = constant_depth_baseline(stream_depths(dataset, num_frames), rules)
+        if constant.get("AbsRel") is not None:
+            table[constant_label(constant["depth_m"])] = {k: v for k, v in constant.items() if k != "depth_m"}
     meta = {
         "data": set_name,
         "protocol_rules": "kitti" if models[0].protocol.kitti_like else "dense",
@@ -126,16 +142,17 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
         "frames_streamed": streamed,
         "frames_in_split": len(dataset),
         "device": str(device),
+        "constant_depth_baseline": constant,
     }
     if benchmark is not None:
         meta["ms_per_frame"] = {m.label: ms_per_frame(m.step_seconds) for m in models}
         meta["timing_device"] = device_name(device)
-    print_table(results, title=f"Evaluation on {title}")
+    print_table(table, title=f"Evaluation on {title}")
     write_text_atomic(output_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     written = write_results(
         output_dir,
         models,
-        results,
+        table,
         meta,
         samples,
         bool(cfg.get("per_frame_metrics", True)),

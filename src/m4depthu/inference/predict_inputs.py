@@ -2,8 +2,8 @@
 association of the two and the keyframes estimated, every file checked before any output is written.
 
 Frames come from an image folder (name order) or a video; poses are associated with them by time
-when both have stamps (:mod:`m4depthu.inference.time_association`), else one pose per frame in
-order; :mod:`m4depthu.inference.keyframes` then chooses the frames estimated. Problems raise
+when both have stamps (:mod:`m4depthu.poses.association`), else one pose per frame in
+order; :mod:`m4depthu.poses.keyframes` then chooses the frames estimated. Problems raise
 :class:`~m4depthu.inference.predict_options.PredictError`.
 """
 
@@ -19,9 +19,6 @@ import numpy as np
 from omegaconf import DictConfig
 
 from m4depthu.data.decode import DecodeError, check_complete_file, decode_image_file
-from m4depthu.inference import pose_files
-from m4depthu.inference.keyframes import select_keyframes
-from m4depthu.inference.poses import PoseFileError
 from m4depthu.inference.predict_options import (
     DEFAULT_MIN_BASELINE,
     CheckedOptions,
@@ -30,7 +27,6 @@ from m4depthu.inference.predict_options import (
     option,
     plain,
 )
-from m4depthu.inference.time_association import PoseAssociationError, associate_poses
 from m4depthu.inference.video_frames import (
     FrameInputError,
     VideoFrames,
@@ -39,6 +35,11 @@ from m4depthu.inference.video_frames import (
     frame_stamps,
     is_video_input,
 )
+from m4depthu.model.checkpoint import CheckpointError, read_checkpoint, trained_frame_spacing
+from m4depthu.poses import files as pose_files
+from m4depthu.poses.association import PoseAssociationError, associate_poses
+from m4depthu.poses.keyframes import select_keyframes
+from m4depthu.poses.rigid import PoseFileError
 
 log = logging.getLogger("predict")
 
@@ -207,6 +208,7 @@ class FramePlan:
         self.stamps, self.by_time, self.info = stamps, by_time, info
         self.pose_stamps = stamps if by_time else pose_stamps  # stamps of poses_estimated.*
         self.min_baseline = 0.0
+        self.frame_stride: int | None = None
 
 
 def associate(cfg: DictConfig, names: list[str], stamps, stamp_source: str, camera: pose_files.TimedPoses) -> FramePlan:
@@ -301,15 +303,26 @@ def name_runs(names: list[str], mask: np.ndarray, most: int = 4) -> str:
     return ", ".join(runs[:most]) + (f", ... ({len(runs) - most} more runs)" if len(runs) > most else "")
 
 
-def choose_keyframes(plan: FramePlan, options: CheckedOptions) -> np.ndarray:
+def choose_keyframes(plan: FramePlan, options: CheckedOptions, trained_spacing: dict | None = None) -> np.ndarray:
     """The (N,) mask of the frames estimated; ``plan.status`` marks the others with a pose
-    ``not_keyframe`` and ``plan.min_baseline`` records the baseline used (auto resolved)."""
-    baseline = options.min_baseline
+    ``not_keyframe`` and ``plan.min_baseline`` records the baseline used (auto resolved).
+
+    ``min_baseline=auto`` (with no ``frame_stride``): the spacing the checkpoint was trained with
+    (``trained_spacing``, :func:`~m4depthu.model.checkpoint.trained_frame_spacing`) whatever the
+    association, where it records one; else :data:`DEFAULT_MIN_BASELINE` for frames associated by
+    time and every frame for one pose per frame in order."""
+    baseline, stride = options.min_baseline, options.frame_stride
     if baseline is None:  # auto
-        baseline = DEFAULT_MIN_BASELINE if plan.by_time else 0.0
-    keep = select_keyframes(plan.poses[:, :3, 3], plan.has_pose, baseline, options.frame_stride)
+        trained = trained_spacing or {}
+        if stride is None and trained.get("frame_stride"):
+            baseline, stride = 0.0, int(trained["frame_stride"])
+        elif trained.get("min_baseline"):
+            baseline = float(trained["min_baseline"])
+        else:
+            baseline = DEFAULT_MIN_BASELINE if plan.by_time else 0.0
+    keep = select_keyframes(plan.poses[:, :3, 3], plan.has_pose, baseline, stride)
     plan.status = np.where(plan.has_pose & ~keep, "not_keyframe", plan.pose_status).astype(object)
-    plan.min_baseline = baseline
+    plan.min_baseline, plan.frame_stride = baseline, stride
     return keep
 
 
@@ -332,4 +345,13 @@ def read_inputs(cfg: DictConfig, options: CheckedOptions) -> PredictInputs:
         except FrameInputError as error:
             raise PredictError(str(error)) from error
     plan = associate(cfg, source.names, stamps, stamp_source, camera)
-    return PredictInputs(source, plan, choose_keyframes(plan, options))
+    return PredictInputs(source, plan, choose_keyframes(plan, options, checkpoint_spacing(cfg)))
+
+
+def checkpoint_spacing(cfg: DictConfig) -> dict | None:
+    """The frame spacing ``ckpt_path`` was trained with (None where it records none or cannot be
+    read: loading the network reports an unreadable checkpoint, naming ckpt_path)."""
+    try:
+        return trained_frame_spacing(read_checkpoint(cfg.ckpt_path))
+    except CheckpointError:
+        return None

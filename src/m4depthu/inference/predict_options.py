@@ -15,10 +15,10 @@ from omegaconf import DictConfig, OmegaConf
 
 from m4depthu.cpu_threads import DEFAULT_CPU_THREADS
 from m4depthu.errors import UserError
-from m4depthu.inference import pose_files
 from m4depthu.inference.precision import resolve_precision
-from m4depthu.inference.predictor import DEFAULT_INTERVAL_COVERAGE, DEFAULT_MIN_TRANSLATION, DEFAULT_PRECISION
-from m4depthu.inference.time_association import DEFAULT_MAX_POSE_DELAY
+from m4depthu.inference.predictor import DEFAULT_INTERVAL_COVERAGE, DEFAULT_PRECISION
+from m4depthu.poses import files as pose_files
+from m4depthu.poses.association import DEFAULT_MAX_POSE_DELAY
 
 #: ``min_baseline=auto`` where frames are associated with poses by time (chosen with
 #: bench/keyframe_baseline.py on validation flights: docs/predict.md, "Keyframes"); one pose per
@@ -43,7 +43,7 @@ OPTION_DEFAULTS: dict[str, Any] = {
     "precision": DEFAULT_PRECISION,
     "output_dir": None,
     "overwrite": False,
-    "min_translation": DEFAULT_MIN_TRANSLATION,
+    "min_translation": "auto",  # auto: the checkpoint's training spacing, else DEFAULT_MIN_TRANSLATION
     "interval_coverage": DEFAULT_INTERVAL_COVERAGE,
     "save_interval": True,
 }

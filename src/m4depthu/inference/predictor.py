@@ -21,7 +21,11 @@ from m4depthu.calibration.error_model import DepthErrorModel
 from m4depthu.cpu_threads import DEFAULT_CPU_THREADS, threads_for_device
 from m4depthu.devices import resolve_device
 from m4depthu.geometry.resize import resize_bilinear, resize_nearest
-from m4depthu.inference.poses import (
+from m4depthu.inference.precision import refiner_precision, set_refiner_precision
+from m4depthu.model.checkpoint import load_network, read_checkpoint, trained_frame_spacing
+from m4depthu.model.network import M4DepthU
+from m4depthu.model.stream import DepthStream
+from m4depthu.poses.rigid import (
     QUATERNION_NORM_TOLERANCE,
     check_poses,
     make_pose,
@@ -29,13 +33,18 @@ from m4depthu.inference.poses import (
     quaternion_to_matrix,
     relative_motion,
 )
-from m4depthu.inference.precision import refiner_precision, set_refiner_precision
-from m4depthu.model.checkpoint import load_network, read_checkpoint
-from m4depthu.model.network import M4DepthU
-from m4depthu.model.stream import DepthStream
 
 #: Metres the camera must move between estimated frames (below: no parallax, depth unobservable).
 DEFAULT_MIN_TRANSLATION: float = 1e-3
+
+
+def default_min_translation(checkpoint: dict) -> float:
+    """``min_translation=auto``: the ``min_baseline`` a checkpoint was trained with (when it records
+    one above 0), else :data:`DEFAULT_MIN_TRANSLATION`."""
+    spacing = trained_frame_spacing(checkpoint) or {}
+    baseline = spacing.get("min_baseline")
+    return float(baseline) if isinstance(baseline, (int, float)) and baseline > 0 else DEFAULT_MIN_TRANSLATION
+
 
 #: Network input (H, W) when neither the caller nor the checkpoint says otherwise (Mid-Air's).
 DEFAULT_INPUT_SIZE: tuple[int, int] = (384, 384)
@@ -200,7 +209,7 @@ class Predictor:
         input_size: Sequence[int] | None = None,
         output_interpolation: str = "nearest",
         precision: str = DEFAULT_PRECISION,
-        min_translation: float = DEFAULT_MIN_TRANSLATION,
+        min_translation: float | None = None,
         interval_coverage: float = DEFAULT_INTERVAL_COVERAGE,
         cpu_threads: str | int | None = DEFAULT_CPU_THREADS,
     ) -> Predictor:
@@ -208,10 +217,16 @@ class Predictor:
 
         ``input_size=None`` takes the checkpoint's ``m4depthu["input_size"]`` entry when it has one
         (training checkpoints store their training resolution; ``save_network(net, path,
-        extra={"input_size": [H, W]})``), else ``DEFAULT_INPUT_SIZE``.
+        extra={"input_size": [H, W]})``), else ``DEFAULT_INPUT_SIZE``. ``min_translation=None``
+        takes the frame spacing the checkpoint was trained with where it records one (a
+        fine-tuning on a recording: :func:`~m4depthu.model.checkpoint.trained_frame_spacing`),
+        else ``DEFAULT_MIN_TRANSLATION``.
         """
+        checkpoint = read_checkpoint(path)
         if input_size is None:
-            input_size = read_checkpoint(path)["m4depthu"].get("input_size")
+            input_size = checkpoint["m4depthu"].get("input_size")
+        if min_translation is None:
+            min_translation = default_min_translation(checkpoint)
         device = resolve_device(device)  # "auto" names no torch device: load onto what it resolves to
         return cls(
             load_network(path, map_location=device),

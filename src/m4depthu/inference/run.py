@@ -6,9 +6,9 @@
 Images are sorted by file name (or a video's frames are read in order) and form one trajectory
 (the first frame has no estimate). Poses are one per frame in order, or, when the frames and the
 pose file both have stamps, associated with the frames by time
-(:mod:`m4depthu.inference.time_association`; body poses and clocks: :mod:`m4depthu.inference.pose_files`);
+(:mod:`m4depthu.poses.association`; body poses and clocks: :mod:`m4depthu.poses.files`);
 frames without a pose, and with ``min_baseline`` / ``frame_stride`` the frames between keyframes
-(:mod:`m4depthu.inference.keyframes`), are skipped and listed in ``frames.csv``. Writes, per
+(:mod:`m4depthu.poses.keyframes`), are skipped and listed in ``frames.csv``. Writes, per
 estimated frame ``<stem>``: ``depth/<stem>.npy|.png``, ``uncertainty/<stem>.npy|.png``,
 ``rel_uncertainty/<stem>.npy|.png``, ``depth_lower/``, ``depth_upper/``, ``preview/<stem>.png``; plus
 ``frames.csv``, ``predict_info.json``, ``poses_estimated.*`` (the input's pose format),
@@ -28,6 +28,7 @@ import csv
 import io
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -36,8 +37,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from m4depthu import result_files
 from m4depthu.devices import DeviceError, resolve_device
 from m4depthu.errors import hydra_run_dir
-from m4depthu.inference import output_folder, pose_files, writers
-from m4depthu.inference.poses import RelativeMotions, relative_motions
+from m4depthu.inference import output_folder, writers
 from m4depthu.inference.precision import int8_scheme_name
 from m4depthu.inference.predict_inputs import PredictInputs, read_inputs
 from m4depthu.inference.predict_options import (  # noqa: F401 - DEFAULT_MIN_BASELINE: part of this module's API
@@ -50,8 +50,10 @@ from m4depthu.inference.predict_options import (  # noqa: F401 - DEFAULT_MIN_BAS
     parse_input_size,
     plain,
 )
-from m4depthu.inference.predictor import Prediction, Predictor
+from m4depthu.inference.predictor import Prediction, Predictor, default_min_translation
 from m4depthu.model.checkpoint import CheckpointError, load_network, read_checkpoint
+from m4depthu.poses import files as pose_files
+from m4depthu.poses.rigid import RelativeMotions, relative_motions
 
 log = logging.getLogger("predict")
 
@@ -147,7 +149,8 @@ def load_predictor(cfg: DictConfig) -> Predictor:
     except DeviceError as error:
         raise PredictError(str(error)) from error
     try:
-        stored_size = read_checkpoint(cfg.ckpt_path)["m4depthu"].get("input_size")
+        checkpoint = read_checkpoint(cfg.ckpt_path)
+        stored_size = checkpoint["m4depthu"].get("input_size")
         net = load_network(cfg.ckpt_path, map_location=device)
     except CheckpointError as error:
         raise PredictError(f"ckpt_path={cfg.ckpt_path}: {error}") from error
@@ -159,12 +162,22 @@ def load_predictor(cfg: DictConfig) -> Predictor:
             device,
             cfg.output_interpolation,
             option(cfg, "precision"),
-            float(option(cfg, "min_translation")),
+            min_translation_option(option(cfg, "min_translation"), checkpoint),
             float(option(cfg, "interval_coverage")),
             cpu_threads=option(cfg, "cpu_threads"),
         )
     except ValueError as error:  # the Predictor's messages start with the option at fault
         raise PredictError(str(error)) from error
+
+
+def min_translation_option(value: Any, checkpoint: dict) -> float:
+    """``min_translation``: metres, or ``auto`` (the checkpoint's training spacing, else the default)."""
+    if value == "auto":
+        return default_min_translation(checkpoint)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise PredictError(f"min_translation={value!r}: expected auto or metres >= 0") from None
 
 
 def png_scales(interval: bool = True) -> dict[str, float]:
@@ -246,7 +259,7 @@ def predict_info(
         "input": {"path": str(cfg.input), "kind": "images" if inputs.source.images is not None else "video"},
         "frames": {"total": len(plan.names), "estimated": int(keep.sum()), "skipped": counts},
         "association": plan.info,
-        "keyframes": {"min_baseline_m": plan.min_baseline, "frame_stride": cfg.get("frame_stride")},
+        "keyframes": {"min_baseline_m": plan.min_baseline, "frame_stride": plan.frame_stride},
         "estimated_poses": pose_files.estimated_poses_name(str(cfg.pose_format), str(cfg.poses)),
         "output_dir": str(out.parent),  # out is the staging folder inside it
         "config": OmegaConf.to_container(cfg, resolve=True),

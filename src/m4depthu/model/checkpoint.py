@@ -206,6 +206,15 @@ def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> 
     return net.to(map_location).eval()
 
 
+def trained_frame_spacing(checkpoint: dict[str, Any]) -> dict[str, Any] | None:
+    """The frame spacing a run trained with (``{"min_baseline": metres, "frame_stride": N or None}``),
+    stored by training on a recording (``data.min_baseline`` / ``data.frame_stride``), or None.
+    predict.py's ``min_baseline=auto``, the Predictor's and the ROS node's ``min_translation=auto``
+    follow it."""
+    spacing = checkpoint.get("m4depthu", {}).get("frame_spacing")
+    return dict(spacing) if isinstance(spacing, dict) else None
+
+
 def stored_calibration(checkpoint: dict[str, Any]) -> dict[str, Any] | None:
     """The post-hoc calibration stored in a checkpoint read by ``read_checkpoint`` (or None)."""
     return checkpoint["m4depthu"].get("uncertainty_calibration")

@@ -163,6 +163,7 @@ def orthonormalize_poses(poses: np.ndarray, source: str = "poses") -> np.ndarray
     poses = np.array(poses, dtype=np.float64)
     rotation = poses[:, :3, :3]
     error = np.abs(np.swapaxes(rotation, 1, 2) @ rotation - np.eye(3)).max(axis=(1, 2))
+    error = np.maximum(error, np.abs(np.linalg.det(rotation) - 1.0))  # a reflection is no rotation
     error = np.maximum(error, np.abs(poses[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1))
     bad = np.flatnonzero(~np.isfinite(error) | (error > ORTHONORMALIZE_TOLERANCE))
     if bad.size:
@@ -171,12 +172,7 @@ def orthonormalize_poses(poses: np.ndarray, source: str = "poses") -> np.ndarray
             f"(deviation {error[bad[0]]:.2e} > {ORTHONORMALIZE_TOLERANCE})"
         )
     u, _, vt = np.linalg.svd(rotation)
-    nearest = u @ vt
-    flip = np.linalg.det(nearest) < 0
-    if flip.any():
-        u[flip, :, -1] *= -1
-        nearest = u @ vt
-    poses[:, :3, :3] = nearest
+    poses[:, :3, :3] = u @ vt
     poses[:, 3] = [0.0, 0.0, 0.0, 1.0]
     return poses
 

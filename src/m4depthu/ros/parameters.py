@@ -16,7 +16,7 @@ from m4depthu.cpu_threads import DEFAULT_CPU_THREADS, CpuThreadsError, parse_cpu
 from m4depthu.devices import DeviceError, resolve_device
 from m4depthu.errors import UserError
 from m4depthu.inference.predictor import DEFAULT_INTERVAL_COVERAGE, DEFAULT_MIN_TRANSLATION, Predictor
-from m4depthu.inference.time_association import DEFAULT_MAX_POSE_DELAY
+from m4depthu.poses.association import DEFAULT_MAX_POSE_DELAY
 
 #: The node's ``precision`` values -> ``Predictor``'s (``m4depthu.inference.precision``).
 PRECISIONS: dict[str, str] = {"fp32": "float32", "bf16": "bf16", "int8": "int8", "fp16": "fp16", "auto": "auto"}
@@ -28,7 +28,7 @@ DEFAULTS: dict[str, object] = {
     "input_size": None,
     "precision": "fp32",
     "interval_coverage": DEFAULT_INTERVAL_COVERAGE,
-    "min_translation": DEFAULT_MIN_TRANSLATION,
+    "min_translation": "auto",
     "max_pose_delay": DEFAULT_MAX_POSE_DELAY,
     "pose_type": "pose",
     "cpu_threads": DEFAULT_CPU_THREADS,
@@ -40,7 +40,10 @@ DESCRIPTIONS: dict[str, str] = {
     "input_size": "network input [H, W], multiples of 2^levels; unset: the checkpoint's training size",
     "precision": "fp32 | bf16 | int8 | fp16 (CUDA) | auto",
     "interval_coverage": "nominal coverage in (0, 1) of depth_lower / depth_upper",
-    "min_translation": "metres the camera must move since the last estimated frame (else skipped)",
+    "min_translation": (
+        "metres the camera must move since the last estimated frame (else skipped); auto: the spacing "
+        f"the checkpoint was trained with, where it records one, else {DEFAULT_MIN_TRANSLATION}"
+    ),
     "max_pose_delay": "seconds: largest gap between an image stamp and the poses it is interpolated from",
     "pose_type": "pose (geometry_msgs/PoseStamped on 'pose') | odom (nav_msgs/Odometry on 'odom')",
     "cpu_threads": "auto | a positive number of torch threads",
@@ -61,7 +64,7 @@ class NodeParameters:
     input_size: tuple[int, int] | None
     precision: str
     interval_coverage: float
-    min_translation: float
+    min_translation: float | None  # None: auto (the checkpoint's training spacing)
     max_pose_delay: float
     pose_type: str
     cpu_threads: str | int
@@ -141,7 +144,9 @@ def parse_parameters(values: Mapping[str, object]) -> NodeParameters:
         interval_coverage=_number(
             "interval_coverage", merged["interval_coverage"], 0.0, 1.0, True, True, "a probability"
         ),
-        min_translation=_number("min_translation", merged["min_translation"], 0.0, math.inf, False, True, "metres"),
+        min_translation=None
+        if merged["min_translation"] == "auto"
+        else _number("min_translation", merged["min_translation"], 0.0, math.inf, False, True, "metres"),
         max_pose_delay=_number("max_pose_delay", merged["max_pose_delay"], 0.0, math.inf, False, True, "seconds"),
         pose_type=_text("pose_type", merged["pose_type"], POSE_TYPES),
         cpu_threads=cpu_threads,

@@ -17,11 +17,24 @@ from m4depthu.evaluation.protocol import EvaluationProtocol
 from m4depthu.loggers import log_pictures
 from m4depthu.losses.multilevel import MultiLevelLoss
 from m4depthu.model.checkpoint import checkpoint_metadata
+from m4depthu.model.initial_weights import load_initial_weights
 from m4depthu.model.network import M4DepthU
 from m4depthu.model.stream import DepthStream
 from m4depthu.training.global_batch import lr_factor
 from m4depthu.training.pictures import training_pictures
 from m4depthu.uncertainty_mode import check_pairing
+
+
+def frame_spacing(source_options: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The frame spacing of a training set that has one (``data.min_baseline`` / ``data.frame_stride``
+    of a recording), as stored in checkpoints (:func:`~m4depthu.model.checkpoint.trained_frame_spacing`)."""
+    if not source_options or "min_baseline" not in source_options:
+        return None
+    stride = source_options.get("frame_stride")
+    return {
+        "min_baseline": float(source_options["min_baseline"]),
+        "frame_stride": None if stride is None else int(stride),
+    }
 
 
 class TrainingDiverged(RuntimeError):
@@ -66,6 +79,9 @@ class M4DepthULitModule(L.LightningModule):
             the optimizer's learning rate by (``global_batch_size / lr_reference_batch_size``) or
             its square root; ``"none"`` (default) leaves it. ``global_batch_size`` is the samples
             per optimizer step over every device (train.py resolves it, training/global_batch.py).
+        init_weights: a checkpoint whose network weights the run starts from (fine-tuning:
+            :func:`~m4depthu.model.initial_weights.load_initial_weights`; its network must be this
+            one); the optimizer and schedule start anew. None = the network's initialisation.
     """
 
     def __init__(
@@ -87,6 +103,7 @@ class M4DepthULitModule(L.LightningModule):
         lr_scaling: str = "none",
         lr_reference_batch_size: int = 3,
         global_batch_size: int | None = None,
+        init_weights: str | None = None,
     ) -> None:
         super().__init__()
         if max_consecutive_skipped_steps < 0:
@@ -112,6 +129,9 @@ class M4DepthULitModule(L.LightningModule):
         if not isinstance(net, torch.nn.Module):  # a partial network: built in its loss's mode, unless told another
             net = net(**{"uncertainty_mode": loss.uncertainty_mode, **getattr(net, "keywords", {})})
         check_pairing(loss.uncertainty_mode, net.uncertainty_mode, f"loss {type(loss).__name__}")
+        if init_weights:  # fine-tuning: the weights of a checkpoint, a fresh optimizer and schedule
+            load_initial_weights(net, init_weights)
+        self.init_weights = str(init_weights) if init_weights else None
         self.net = net
         self.loss = loss
         self.optimizer_factory = optimizer
@@ -331,4 +351,7 @@ class M4DepthULitModule(L.LightningModule):
         size = getattr(datamodule, "image_size", None) or ((self.run_config or {}).get("data") or {}).get("image_size")
         if size is not None:
             meta["input_size"] = [int(v) for v in size]
+        spacing = frame_spacing(getattr(datamodule, "source_options", None))
+        if spacing is not None:
+            meta["frame_spacing"] = spacing
         checkpoint["m4depthu"] = meta

@@ -10,14 +10,19 @@ from typing import Any
 
 import hydra
 import lightning as L
+from hydra.errors import InstantiationException
 from omegaconf import DictConfig, OmegaConf
 
 import m4depthu.config_resolvers  # noqa: F401 - resolvers of conf/hydra
 from m4depthu.cpu_threads import DEFAULT_CPU_THREADS, configure_cpu_threads, parse_cpu_threads, threads_for_device
+from m4depthu.errors import UserError
+from m4depthu.evaluation.constant_baseline import constant_depth_baseline, constant_label, stream_depths
+from m4depthu.evaluation.protocol import EvaluationRules
 from m4depthu.loggers import configure_wandb_mode, finish_loggers, hparam_metric_names, hparam_metrics, instantiate_list
 from m4depthu.metrics.tables import markdown_table, plain_metrics, print_table
 from m4depthu.result_files import write_json
 from m4depthu.result_files import write_text as write_text_atomic
+from m4depthu.training.calibrate_best import calibrate_best_checkpoint
 from m4depthu.training.checkpoint_io import AtomicCheckpointIO
 from m4depthu.training.config_checks import check_training_config
 from m4depthu.training.cpu_threads_callback import ThreadGovernorCallback
@@ -28,6 +33,7 @@ from m4depthu.training.module import TrainingDiverged
 from m4depthu.training.quiet import quiet_lightning
 from m4depthu.training.resume import resolve_ckpt_path
 from m4depthu.training.run_record_callback import RunRecordCallback
+from m4depthu.training.schedule_notice import schedule_notice
 from m4depthu.training.trainer_options import (
     check_trainer_options,
     honour_display_switches,
@@ -42,11 +48,26 @@ def offline_by_default(cfg: DictConfig | None = None) -> None:
     configure_wandb_mode(cfg.get("logger") if cfg is not None else None)
 
 
+def instantiate_reporting_user_errors(node: Any, **kwargs: Any) -> Any:
+    """``hydra.utils.instantiate``, but a problem with what the user gave (a :class:`UserError` raised
+    inside a ``_target_``: a bad ``model.init_weights``, a data key the kind does not take) comes out
+    as itself, not wrapped in Hydra's InstantiationException, so that train.py prints its one line."""
+    try:
+        return hydra.utils.instantiate(node, **kwargs)
+    except InstantiationException as error:
+        cause = error.__cause__
+        while isinstance(cause, InstantiationException):
+            cause = cause.__cause__
+        if isinstance(cause, UserError):
+            raise cause from None
+        raise
+
+
 def build_module(cfg: DictConfig, run_config: dict | None = None):
     """The LightningModule of ``cfg`` (network, loss, partial optimizer), with the ``trainer.*``
     options it applies itself (gradient clipping, accumulation: training/trainer_options.py)."""
     loss = hydra.utils.instantiate(cfg.loss)
-    module = hydra.utils.instantiate(
+    module = instantiate_reporting_user_errors(
         cfg.model, loss=loss, **module_options(cfg.trainer), global_batch_size=cfg.data.get("global_batch_size")
     )
     module.run_config = run_config  # not through instantiate: it would build the _target_s inside
@@ -195,7 +216,7 @@ def build_run(cfg: DictConfig, batch: GlobalBatch) -> TrainingRun:
     are created."""
     output_dir = Path(cfg.paths.output_dir)
     run_config = OmegaConf.to_container(cfg, resolve=True)
-    datamodule = hydra.utils.instantiate(cfg.data)
+    datamodule = instantiate_reporting_user_errors(cfg.data)
     module = build_module(cfg, run_config)
     ckpt_path = resolve_ckpt_path(
         cfg.get("ckpt_path"),
@@ -216,7 +237,8 @@ def build_run(cfg: DictConfig, batch: GlobalBatch) -> TrainingRun:
     trainer = build_trainer(cfg, callbacks, loggers)
     if trainer.world_size != batch.devices:
         raise RuntimeError(f"the Trainer runs {trainer.world_size} processes, the global batch assumed {batch.devices}")
-    # The seed's initial weights, for the untrained row of the test table (test_baselines).
+    # The weights the run starts from (the seed's untrained network, or model.init_weights), for the
+    # test table's baseline row (test_baselines).
     initial_weights = copy.deepcopy(module.net.state_dict()) if cfg.get("test_baselines") else None
     return TrainingRun(
         cfg, output_dir, datamodule, module, trainer, ckpt_path, record_callback, monitor, initial_weights
@@ -224,8 +246,11 @@ def build_run(cfg: DictConfig, batch: GlobalBatch) -> TrainingRun:
 
 
 def record_start(run: TrainingRun, batch: GlobalBatch) -> None:
-    """Print how the batch is split and what trains; write the resolved config.yaml into the run folder."""
+    """Print how the batch is split, what trains and on which schedule; write the resolved
+    config.yaml into the run folder."""
     print("\n".join(startup_lines(batch, run.cfg)))
+    if (notice := schedule_notice(run.cfg)) is not None:
+        print(notice)
     write_text_atomic(run.output_dir / "config.yaml", OmegaConf.to_yaml(run.cfg, resolve=True))
 
 
@@ -244,19 +269,76 @@ def fit(run: TrainingRun) -> None:
         raise TrainingDiverged(f"{error}; {checkpoints_written(folder)}") from error
 
 
+def initial_weights_label(init_weights: str | None, seed: int) -> str:
+    """The test table's row of the weights the run started from: the seed's untrained network, or
+    the checkpoint that ``model.init_weights`` loaded (what a fine-tuned model is compared with)."""
+    if init_weights:
+        return f"initial weights ({Path(init_weights).name}, before fine-tuning)"
+    return f"untrained network (seed {seed})"
+
+
 def evaluate_test_split(run: TrainingRun) -> CheckpointTestResults:
     """The data's test split through the best checkpoint (the final weights where none was
-    saved), then, with ``test_baselines``, through the seed's untrained network."""
+    saved), then, with ``test_baselines``, through the weights the run started from (the seed's
+    untrained network, or ``model.init_weights``); with ``constant_baseline``, a constant depth on
+    the same frames; with ``calibrate``, the best checkpoint calibrated on the validation split."""
     cfg, trainer = run.cfg, run.trainer
     best = run.best_checkpoint
     results = trainer.test(run.module, datamodule=run.datamodule, ckpt_path=best or None, verbose=False)
     metrics = plain_metrics(results[0] if results else {}, prefix="test/")
-    table = {f"{cfg.task_name} ({cfg.loss.uncertainty_mode}), {best_label(best)}": metrics}
+    label = f"{cfg.task_name} ({cfg.loss.uncertainty_mode}), {best_label(best)}"
+    table = {label: metrics}
+    if cfg.get("calibrate") and best:
+        table.update(test_calibrated(run, best, label))
     if cfg.get("test_baselines"):
         run.module.net.load_state_dict(run.initial_weights)
         results = trainer.test(run.module, datamodule=run.datamodule, verbose=False)
-        table[f"untrained network (seed {cfg.seed})"] = plain_metrics(results[0] if results else {}, prefix="test/")
+        table[initial_weights_label(run.module.init_weights, cfg.seed)] = plain_metrics(
+            results[0] if results else {}, prefix="test/"
+        )
+    if cfg.get("constant_baseline"):
+        dataset = run.datamodule.test_dataset
+        frames = test_frame_count(cfg.trainer.get("limit_test_batches"), len(dataset))
+        constant = constant_depth_baseline(stream_depths(dataset, frames), EvaluationRules.of_source(dataset.source))
+        if constant.get("AbsRel") is not None:
+            table[constant_label(constant["depth_m"])] = {k: v for k, v in constant.items() if k != "depth_m"}
     return CheckpointTestResults(metrics, table)
+
+
+def test_frame_count(limit: float | int | None, total: int) -> int:
+    """The test frames Lightning streams under ``trainer.limit_test_batches`` (batches of one frame)."""
+    if limit is None:
+        return total
+    if isinstance(limit, int) and not isinstance(limit, bool):
+        return min(total, limit)
+    return min(total, int(total * float(limit)))
+
+
+def test_calibrated(run: TrainingRun, best: str, label: str) -> dict[str, dict[str, float]]:
+    """``calibrate=true``: fit the best checkpoint's calibration on the validation split, write
+    ``<best>.calibrated.ckpt`` and test it (one process only: under DDP, run eval.py calibrate=true)."""
+    if run.trainer.world_size > 1:
+        print(f"calibrate=true is skipped under DDP: run python eval.py calibrate=true ckpt_path={best}")
+        return {}
+    options = run.cfg.get("calibration") or {}
+    try:
+        path, calibration = calibrate_best_checkpoint(
+            best,
+            run.datamodule,
+            str(options.get("method", "monotone")),
+            int(options.get("bins", 10)),
+            run.module.val_protocol.ause_stride,
+        )
+    except ValueError as error:  # too few validation pixels: the run's results stand, without a calibration
+        print(f"calibrate=true: no calibration written ({error})")
+        return {}
+    print(f"calibrated on the validation split: {path}")
+    run.module.net.set_uncertainty_calibration(calibration)
+    try:
+        results = run.trainer.test(run.module, datamodule=run.datamodule, ckpt_path=best, verbose=False)
+    finally:
+        run.module.net.set_uncertainty_calibration(None)
+    return {f"{label}, calibrated on validation": plain_metrics(results[0] if results else {}, prefix="test/")}
 
 
 def write_test_results(run: TrainingRun, results: CheckpointTestResults) -> None:

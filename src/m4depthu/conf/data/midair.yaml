@@ -18,3 +18,4 @@ val_trajectories: [traj_0001, traj_0013]
 test_split: midair/test_data
 image_size: [384, 384]
 # augmentations: null = Mid-Air's default (flips, transpose, colour, inversion)
+schedule: midair  # the training schedule (conf/schedule/midair.yaml; train.yaml)

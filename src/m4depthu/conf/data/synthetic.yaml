@@ -38,3 +38,4 @@ synthetic:              # keyword arguments of generate_synthetic_midair
 # Decoded 64x64 frames kept in memory (MiB per split): the default run reads its 16 training flights
 # many times over, and decoding them again each time was most of the loader's time (docs/data.md).
 frame_cache_mb: 256
+schedule: synthetic  # the training schedule (conf/schedule/synthetic.yaml; train.yaml)

@@ -20,6 +20,10 @@ net:
   use_level_memory: true
   straight_through_log_clip: false  # training only: gradient through the heads' log clamp (outputs unchanged)
   zero_init_heads: false  # initialisation only: each decoder head's last conv starts at 0 (the reference: He-normal)
+# Fine-tuning: start from the network weights of this checkpoint (training checkpoint, save_network
+# file, converted TF weights; the same network keys and uncertainty mode) with a fresh optimizer and
+# schedule. ckpt_path, not this, resumes a run. null = the network's own initialisation.
+init_weights: null
 val_dataset_name: ${data.val_kind}  # null = same rules as the test set
 test_dataset_name: ${data.kind}
 picture_every_n_steps: 500

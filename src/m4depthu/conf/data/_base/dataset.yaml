@@ -28,3 +28,4 @@ split_hint: null        # text appended to a "split folder not found" error (how
 synthetic: null
 pin_memory: false
 persistent_workers: false
+schedule: null          # the training schedule this set declares (conf/schedule/<name>.yaml); null = schedule/default.yaml
