@@ -131,6 +131,8 @@ SMOKE: dict[str, tuple[str, list[str]]] = {
 }
 #: training_seeds.py trains for minutes: its smoke run re-reads a fake finished run (--check-only).
 SEEDS_SCRIPT = "training_seeds.py"
+#: Fine-tuning on a recording: smoke-run on the real sample the tests carry, from a small checkpoint.
+RECORDING_SCRIPT = "real_recordings.py"
 #: Scripts of bench/ that the smoke runs do not start, and why.
 NOT_RUN = {
     "bench_common.py": "the shared helpers: every smoke run goes through them",
@@ -192,7 +194,7 @@ def _valid_result() -> dict:
 
 def test_every_script_of_bench_is_smoke_run_or_listed_with_its_reason():
     scripts = {p.name for p in BENCH.iterdir() if p.suffix in (".py", ".sh")}
-    covered = set(SMOKE) | {SEEDS_SCRIPT} | set(NOT_RUN)
+    covered = set(SMOKE) | {SEEDS_SCRIPT, RECORDING_SCRIPT} | set(NOT_RUN)
     assert scripts == covered, (
         f"not covered: {sorted(scripts - covered)}; listed but absent: {sorted(covered - scripts)}"
     )
@@ -389,3 +391,26 @@ def test_training_seeds_check_only_scores_finished_runs_against_the_criteria(tmp
     assert (
         code == 1 and result["split"] == "test" and result["spread"]["AuSE_Delta_ratio"]["worst"] == pytest.approx(0.9)
     )
+
+
+@pytest.mark.slow
+def test_the_recording_bench_fine_tunes_judges_on_validation_and_reads_test_once(tmp_path):
+    from m4depthu.model.checkpoint import save_network
+    from m4depthu.model.network import M4DepthU
+    from tests.data.recordings import SAMPLE, SAMPLE_INTRINSICS
+
+    save_network(M4DepthU(), tmp_path / "start.ckpt")
+    results = tmp_path / "results"
+    args = [
+        "--recording", str(SAMPLE), "--intrinsics", *map(str, SAMPLE_INTRINSICS),
+        "--init", str(tmp_path / "start.ckpt"),
+        "--label", "sample", "--height", "64", "--width", "64", "--threads", "1", "--work", str(tmp_path / "work"),
+        "--recipe", "tiny", "trainer.max_steps=2 trainer.val_check_interval=1 data.min_baseline=0 data.train_offsets=1",
+        "--test", "tiny",
+    ]  # fmt: skip
+    done = _run(RECORDING_SCRIPT, args, results)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    recipe = _single_result(results, "real_recording_sample", RECORDING_SCRIPT, args)["results"]["recipes"]["tiny"]
+    assert recipe["fine_tune_seconds"] > 0 and set(recipe["val"]) == {"zero_shot", "fine_tuned", "constant"}
+    assert {"zero_shot_calibrated", "fine_tuned_calibrated"} <= set(recipe["test"])
+    assert recipe["val"]["constant"]["num_images"] == 3  # the 4 validation frames, the first unscored

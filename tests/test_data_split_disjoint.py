@@ -13,13 +13,14 @@ from m4depthu.data.datamodule import M4DepthDataModule, check_disjoint_splits
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.windows import StreamingDataset
 from tests.fake_datasets import write_fake_midair
+from tests.data.recordings import SAMPLE_OPTIONS
 from tests.helpers import CONF, REPO, compose_config
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))
 
 
 def data_config(name: str):
-    cfg = compose_config("train", [f"data={name}"])
+    cfg = compose_config("train", [f"data={name}", *(SAMPLE_OPTIONS if name == "tum_rgbd" else [])])
     with open_dict(cfg):
         cfg.paths.output_dir = "unused"
         cfg.paths.cache_dir = str(REPO / "data_cache")
@@ -39,6 +40,13 @@ def test_every_data_config_keeps_train_val_and_test_disjoint(name):
         datamodule.prepare_data()  # the synthetic splits exist once the set is generated
     elif cfg.data.train_split is None and cfg.data.val_split is None:
         assert cfg.data.test_split is not None  # test-only sets (robustness, TartanAir)
+        return
+    if not datamodule.source_class.reads_split_csvs:  # a recording cut in time: no frame in two parts
+        datamodule.check()
+        datasets = {"train": datamodule.train_dataset, "val": datamodule.val_dataset, "test": datamodule.test_dataset}
+        frames = {k: {p for t in d.source.trajectories for p in t.table["camera_l"]} for k, d in datasets.items()}
+        for a, b in (("train", "val"), ("train", "test"), ("val", "test")):
+            assert frames[a] and not (frames[a] & frames[b]), f"data={name}: {a} and {b} share frames"
         return
     files = datamodule.split_files()
     assert set(files) == {"train", "val", "test"}, f"{name}: every training set has a validation split"

@@ -20,7 +20,10 @@ dataset".
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import sys
 from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
 from m4depthu.errors import UserError
@@ -96,11 +99,16 @@ def register_source(kind: str) -> Callable[[SourceClass], SourceClass]:
 
 
 def import_source_module(module: str | None) -> None:
-    """Import ``module`` (a dotted name, e.g. ``my_pkg.my_source``) so that the sources it defines register.
+    """Import ``module`` so that the sources it defines register: a dotted name of an importable
+    module (``my_pkg.my_source``: installed, or its folder on ``PYTHONPATH``), or the path of a
+    ``.py`` file (``/abs/path/my_source.py``, or relative to the working folder), which needs neither.
 
     None or "" does nothing. Raises :class:`SourceModuleError` naming ``data.source_module``.
     """
     if not module:
+        return
+    if str(module).endswith(".py"):
+        _import_file(Path(str(module)).expanduser())
         return
     try:
         importlib.import_module(str(module))
@@ -110,6 +118,24 @@ def import_source_module(module: str | None) -> None:
             f"dotted name of an importable module that registers a frame source "
             f"(docs/data.md, 'Adding a dataset')"
         ) from error
+
+
+def _import_file(path: Path) -> None:
+    """Import the source file ``path`` once (as module ``m4depthu_source_<stem>``)."""
+    if not path.is_file():
+        raise SourceModuleError(f"data.source_module={str(path)!r}: no such file (a .py file, or a dotted module name)")
+    name = f"m4depthu_source_{path.stem}"
+    if name in sys.modules and getattr(sys.modules[name], "__file__", None) == str(path.resolve()):
+        return
+    spec = importlib.util.spec_from_file_location(name, path.resolve())
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as error:
+        del sys.modules[name]
+        raise SourceModuleError(f"data.source_module={str(path)!r} failed to import: {error!r}") from error
 
 
 def get_source(kind: str) -> type[FrameSource]:
