@@ -12,8 +12,8 @@ from m4depthu.data.csv_split import SplitError, trajectory_name
 from m4depthu.data.datamodule import M4DepthDataModule, check_disjoint_splits
 from m4depthu.data.midair_splits import generate_training_splits
 from m4depthu.data.windows import StreamingDataset
-from tests.fake_datasets import write_fake_midair
 from tests.data.recordings import SAMPLE_OPTIONS
+from tests.fake_datasets import write_fake_midair
 from tests.helpers import CONF, REPO, compose_config
 
 DATA_CONFIGS = sorted(p.stem for p in (CONF / "data").glob("*.yaml"))

@@ -116,7 +116,7 @@ def test_the_real_sample_round_trips(tmp_path):
     [
         ("fewer_depths", "holds 6 images but --depth .* holds 5"),
         ("out_inside", "lies inside the input"),
-        ("eight_bit", "must be single-channel 16-bit"),
+        ("eight_bit", "d002.png: expected a single-channel 16-bit PNG"),
         ("too_deep", "does not fit a 16-bit PNG"),
         ("pose_count", "holds 4 poses for 6 images"),
         ("not_rigid", "not a rigid transform.*--orthonormalize"),

@@ -230,6 +230,38 @@ def read_uint16_png(path: Path) -> np.ndarray:
     return image
 
 
+def read_depth_map(path: Path, depth_scale: float, invalid_value: int | None = None) -> np.ndarray:
+    """A recording's depth map in metres (H, W) float32, 0 where there is no measurement.
+
+    ``.png``: single-channel 16-bit, divided by ``depth_scale`` (``invalid_value``: a raw value
+    that also means no measurement, e.g. 7-Scenes' 65535); ``.npy``: (H, W) metres, where
+    non-finite and negative values become 0.
+
+    Raises:
+        FileNotFoundError: missing file. DecodeError: another type or shape (naming the file).
+    """
+    if path.suffix.lower() == ".npy":
+        if not path.is_file():
+            raise FileNotFoundError(f"data file not found: {path}")
+        try:
+            depth = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as error:
+            raise DecodeError(f"cannot read depth map {path}: {error}") from error
+        if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
+            raise DecodeError(f"{path}: expected a (H, W) float array of metres, got {depth.dtype} {depth.shape}")
+        depth = depth.astype(np.float32)
+        depth[~np.isfinite(depth) | (depth < 0)] = 0.0
+        return depth
+    if path.suffix.lower() != ".png":
+        decode_image_file(path, -1)  # a missing or corrupt file says so first
+        raise DecodeError(f"{path}: a depth map must be a 16-bit PNG or a .npy array of metres")
+    raw = read_uint16_png(path)
+    depth = raw.astype(np.float32) / np.float32(depth_scale)
+    if invalid_value is not None:
+        depth[raw == invalid_value] = 0.0
+    return depth
+
+
 def _resize(array: np.ndarray, size: tuple[int, int], interpolation: int) -> np.ndarray:
     height, width = size
     array = np.ascontiguousarray(array, dtype=np.float32)

@@ -35,7 +35,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from m4depthu.data.decode import DecodeError
+from m4depthu.data.decode import DecodeError, decode_image_file, read_depth_map
 from m4depthu.data.tum_recording import DEPTH_LIST, RGB_LIST, TRAJECTORY
 from m4depthu.errors import USER_ERROR_STATUS, UserError
 from m4depthu.poses.files import (
@@ -80,32 +80,6 @@ def _files(folder: Path, pattern: str | None, suffixes: Sequence[str], what: str
             f"in {folder}"
         )
     return found
-
-
-def read_depth_metres(path: Path, scale: float, invalid: int | None = None) -> np.ndarray:
-    """A depth map (16-bit PNG / ``scale``, or ``.npy`` metres) in metres, 0 where invalid
-    (``invalid``: a raw PNG value that also means no measurement, e.g. 7-Scenes' 65535)."""
-    if path.suffix.lower() == ".npy":
-        try:
-            depth = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as error:
-            raise ConversionError(f"cannot read depth map {path}: {error}") from error
-        if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
-            raise ConversionError(f"{path}: expected a (H, W) float array of metres, got {depth.dtype} {depth.shape}")
-        depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
-        return depth.astype(np.float64)
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise ConversionError(f"cannot decode depth map {path} (corrupt or not an image)")
-    if image.dtype != np.uint16 or image.ndim != 2:
-        raise ConversionError(
-            f"{path}: a depth PNG must be single-channel 16-bit, got {image.dtype} with shape {image.shape} "
-            "(an 8-bit or colour image holds no metric depth)"
-        )
-    depth = image.astype(np.float64) / scale
-    if invalid is not None:
-        depth[image == invalid] = 0.0
-    return depth
 
 
 def read_matrix_file(path: Path) -> np.ndarray:
@@ -222,10 +196,8 @@ def convert(args: argparse.Namespace) -> Path:
     rgb_lines, depth_lines = ["# timestamp filename"], ["# timestamp filename"]
     try:
         for index, (image, depth_path, stamp) in enumerate(zip(images, depths, stamps)):
-            decoded = cv2.imread(str(image), cv2.IMREAD_COLOR)
-            if decoded is None:
-                raise ConversionError(f"cannot decode image {image} (corrupt or not an image)")
-            depth = read_depth_metres(depth_path, float(args.depth_scale), args.invalid_depth_value)
+            decoded = decode_image_file(image, cv2.IMREAD_COLOR)  # refuses truncated and corrupt files
+            depth = read_depth_map(depth_path, float(args.depth_scale), args.invalid_depth_value).astype(np.float64)
             if depth.shape != decoded.shape[:2]:
                 raise ConversionError(
                     f"{depth_path} is {depth.shape[1]}x{depth.shape[0]} but its image {image} is "

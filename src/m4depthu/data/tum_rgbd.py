@@ -20,7 +20,7 @@ import pandas as pd
 
 from m4depthu.data.base import AugmentationFlags, FrameSource, SourceOptionError
 from m4depthu.data.csv_split import SplitError, Trajectory
-from m4depthu.data.decode import DecodeError, check_same_size, decode_image_file, read_color, read_uint16_png
+from m4depthu.data.decode import DecodeError, check_same_size, read_color, read_depth_map
 from m4depthu.data.frame_fit import FrameFit
 from m4depthu.data.recording_parts import STAGES, cut_in_time, part_trajectories
 from m4depthu.data.registry import register_source
@@ -29,33 +29,6 @@ from m4depthu.poses.rigid import CAMERA_AXES, relative_motions
 
 #: TUM RGB-D's depth PNG units per metre.
 TUM_DEPTH_SCALE: float = 5000.0
-
-
-def read_depth_map(path: Path, depth_scale: float) -> np.ndarray:
-    """A recording's depth map in metres (H, W) float32, 0 where there is no measurement.
-
-    ``.png``: single-channel 16-bit, divided by ``depth_scale``; ``.npy``: (H, W) metres, where
-    non-finite and negative values become 0.
-
-    Raises:
-        FileNotFoundError: missing file. DecodeError: another type or shape (naming the file).
-    """
-    if path.suffix.lower() == ".npy":
-        if not path.is_file():
-            raise FileNotFoundError(f"data file not found: {path}")
-        try:
-            depth = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as error:
-            raise DecodeError(f"cannot read depth map {path}: {error}") from error
-        if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
-            raise DecodeError(f"{path}: expected a (H, W) float array of metres, got {depth.dtype} {depth.shape}")
-        depth = depth.astype(np.float32)
-        depth[~np.isfinite(depth) | (depth < 0)] = 0.0
-        return depth
-    if path.suffix.lower() != ".png":
-        decode_image_file(path, -1)  # a missing or corrupt file says so first
-        raise DecodeError(f"{path}: a depth map must be a 16-bit PNG or a .npy array of metres")
-    return read_uint16_png(path).astype(np.float32) / np.float32(depth_scale)
 
 
 @register_source("tum_rgbd")
