@@ -28,7 +28,10 @@ PARAMETERS: dict[str, tuple[str, str]] = {
     "input_size": ("", "network input [H, W]; empty: the checkpoint's training size"),
     "precision": ("fp32", "fp32 | bf16 | int8 | fp16 (CUDA) | auto"),
     "interval_coverage": ("0.9", "nominal coverage of depth_lower / depth_upper"),
-    "min_translation": ("0.001", "metres moved since the last estimated frame, else skipped"),
+    "min_translation": (
+        "auto",
+        "metres moved since the last estimated frame, else skipped; auto: the checkpoint's training spacing",
+    ),
     "max_pose_delay": ("0.05", "seconds between an image stamp and the poses it is interpolated from"),
     "pose_type": ("pose", "pose (geometry_msgs/PoseStamped) | odom (nav_msgs/Odometry)"),
     "cpu_threads": ("auto", "auto | number of torch threads"),

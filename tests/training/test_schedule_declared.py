@@ -20,9 +20,11 @@ def test_each_data_option_brings_the_schedule_it_declares():
 def test_a_set_without_a_schedule_gets_the_default_and_is_told(capsys):
     kitti = compose_config("train", ["data=kitti"])
     assert kitti.data.schedule is None and kitti.model.scheduler._target_.endswith(".constant")
-    notice = schedule_notice(kitti)
-    assert notice is not None and "declares no schedule" in notice and "schedule/default.yaml" in notice
-    assert schedule_notice(compose_config("train")) is None
+    notice = schedule_notice(kitti, "default", "kitti")
+    assert notice is not None and "data=kitti declares no schedule" in notice and "schedule/default.yaml" in notice
+    assert "constant learning rate (0.0001)" in notice
+    assert schedule_notice(compose_config("train"), "synthetic", "synthetic") is None
+    assert schedule_notice(kitti, "finetune", "kitti") is None  # chosen on the command line
     # the command line's schedule wins and needs no notice
     chosen = compose_config("train", ["data=kitti", "schedule=finetune"])
     assert chosen.trainer.max_steps == 400

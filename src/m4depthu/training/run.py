@@ -33,7 +33,7 @@ from m4depthu.training.module import TrainingDiverged
 from m4depthu.training.quiet import quiet_lightning
 from m4depthu.training.resume import resolve_ckpt_path
 from m4depthu.training.run_record_callback import RunRecordCallback
-from m4depthu.training.schedule_notice import schedule_notice
+from m4depthu.training.schedule_notice import hydra_choices, schedule_notice
 from m4depthu.training.trainer_options import (
     check_trainer_options,
     honour_display_switches,
@@ -249,7 +249,8 @@ def record_start(run: TrainingRun, batch: GlobalBatch) -> None:
     """Print how the batch is split, what trains and on which schedule; write the resolved
     config.yaml into the run folder."""
     print("\n".join(startup_lines(batch, run.cfg)))
-    if (notice := schedule_notice(run.cfg)) is not None:
+    choices = hydra_choices()
+    if (notice := schedule_notice(run.cfg, choices.get("schedule"), choices.get("data"))) is not None:
         print(notice)
     write_text_atomic(run.output_dir / "config.yaml", OmegaConf.to_yaml(run.cfg, resolve=True))
 

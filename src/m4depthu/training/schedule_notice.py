@@ -7,22 +7,25 @@ from omegaconf import DictConfig
 from m4depthu.config_resolvers import DEFAULT_SCHEDULE
 
 
-def _choice(group: str) -> str | None:
+def hydra_choices() -> dict[str, str]:
+    """The options of this Hydra run (``runtime.choices``), empty outside one."""
     from hydra.core.hydra_config import HydraConfig
 
-    if not HydraConfig.initialized():
-        return None
-    return HydraConfig.get().runtime.choices.get(group)
+    return dict(HydraConfig.get().runtime.choices) if HydraConfig.initialized() else {}
 
 
-def schedule_notice(cfg: DictConfig) -> str | None:
+def schedule_notice(cfg: DictConfig, chosen: str | None = None, data: str | None = None) -> str | None:
     """One line when the training set declares no schedule (``data.schedule``) and the run trains
-    with schedule/default.yaml; None when it declares one or the command line chose the schedule."""
+    with schedule/default.yaml; None when it declares one or another schedule was chosen.
+
+    Args:
+        chosen, data: the ``schedule`` and ``data`` options the composition chose (train.py: Hydra's
+            ``runtime.choices``, :func:`hydra_choices`); None = unknown (the default schedule).
+    """
     declared = (cfg.get("data") or {}).get("schedule")
-    chosen = _choice("schedule")
     if declared is not None or chosen not in (None, DEFAULT_SCHEDULE):
         return None
-    data = _choice("data") or (cfg.get("data") or {}).get("kind")
+    data = data or (cfg.get("data") or {}).get("kind")
     steps = (cfg.get("trainer") or {}).get("max_steps")
     lr = ((cfg.get("model") or {}).get("optimizer") or {}).get("lr")
     return (
