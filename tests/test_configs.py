@@ -76,12 +76,14 @@ def fast_dev_run_config(tmp_path: Path, name: str) -> DictConfig:
     ]
     if not torch.cuda.is_available():
         overrides.append("trainer.accelerator=cpu")
-    if choices([f"experiment={name}", *SAMPLE_OPTIONS]).data == "tum_rgbd":  # the sample, a small start
+    if choices([f"experiment={name}"]).data == "tum_rgbd":  # the sample, a small start
         from m4depthu.model.checkpoint import save_network
         from m4depthu.model.network import M4DepthU
 
-        save_network(M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)), tmp_path / "start.ckpt")
-        overrides += [*SAMPLE_OPTIONS, f"model.init_weights={tmp_path / 'start.ckpt'}"]
+        start = tmp_path.parent / f"{tmp_path.name}_start.ckpt"  # outside the run folder, which must hold no .ckpt
+        save_network(M4DepthU(levels=4, encoder_channels=(8, 8, 8, 16)), start)
+        # the sample's 48 frames barely move: every frame, so that each part has several
+        overrides += [*SAMPLE_OPTIONS, f"model.init_weights={start}", "data.min_baseline=0"]
     cfg = compose_train(tmp_path, *overrides)
     on_synthetic_flights(cfg, choices([f"experiment={name}"]).data)
     return cfg

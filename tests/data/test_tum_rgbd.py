@@ -89,6 +89,7 @@ def test_several_recordings_named_by_part(tmp_path):
         ({"camera_axes": "enu"}, SourceOptionError, "data.camera_axes"),
         ({"split_fractions": [1, 0]}, ValueError, "data.split_fractions"),
         ({"split_fractions": [0, 0, 1]}, SplitError, "the train part of .* has no frame"),
+        ({"min_baseline": 0.5}, SplitError, "fewer than .*a smaller data.min_baseline"),
         (
             {"intrinsics": [1, 1, 1, 1], "colour": 3},
             SourceOptionError,

@@ -90,6 +90,8 @@ class FrameSource:
     default_size: tuple[int, int] = (384, 384)
     options: Mapping[str, Any] = {}
     reads_split_csvs: bool = True
+    #: What to do about a trajectory too short for its split (the error of data/flight_lengths.py).
+    short_trajectory_hint: str = "remove it from the split (or join it to a longer one)"
 
     @classmethod
     def check_options(cls, options: Mapping[str, Any]) -> dict[str, Any]:

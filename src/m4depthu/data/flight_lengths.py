@@ -36,5 +36,5 @@ def check_flight_lengths(source: FrameSource, needed: int, split: str, why: str)
     raise SplitError(
         f"the {split} split {source.split}:{every} flight {first.csv_path} has {len(first)} "
         f"frame{'s' if len(first) != 1 else ''}, fewer than the {needed} {why}{others}; "
-        "remove it from the split (or join it to a longer one)"
+        f"{source.short_trajectory_hint}"
     )

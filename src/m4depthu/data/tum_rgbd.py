@@ -45,6 +45,10 @@ class TumRgbdSource(FrameSource):
     )
     default_size = (128, 192)
     reads_split_csvs = False
+    short_trajectory_hint = (
+        "give that part a larger share (data.split_fractions) or keep more of its frames "
+        "(a smaller data.min_baseline or data.frame_stride)"
+    )
     options: ClassVar[dict[str, Any]] = {
         "intrinsics": None,
         "depth_scale": TUM_DEPTH_SCALE,

@@ -15,7 +15,10 @@ model:
   init_weights: ???  # the checkpoint to start from (e.g. the default run's best .ckpt)
 data:
   image_size: [128, 192]
-  min_baseline: 0.05
+  # Frames 2 cm apart (the camera centres of consecutive frames), the rule started again at each of
+  # the first 4 training frames: chosen on the validation parts of two real recordings against every
+  # 4th frame (docs/data.md, "What fine-tuning reaches on public recordings").
+  min_baseline: 0.02
   train_offsets: 4
   augmentations: {horizontal_flip: true, color: true}
 calibrate: true
