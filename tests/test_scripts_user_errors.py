@@ -128,8 +128,10 @@ def test_help_lists_the_scripts_own_options_only(script, config, tmp_path):
     result = run_script(script, "--help", cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-2000:]
     options = result.stdout.split("== Options ==")[1].split("== Config")[0]
-    for foreign in ("loss: urho", "experiment:", "model/optimizer", "schedule:"):
+    for foreign in ("loss: urho", "experiment:", "model/optimizer"):
         assert foreign not in result.stdout
+    # train.py's schedule group; data.schedule (a key of the data option, indented) is eval.py's too
+    assert not re.search(r"^schedule:", result.stdout, re.MULTILINE)
     # Every key the help names exists in the script's configuration (the text cannot drift away).
     named = set(re.findall(r"(?<![\w.+<>])([a-z_]+)=", options))
     keys = set(
