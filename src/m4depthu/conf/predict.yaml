@@ -14,7 +14,7 @@ camera_from_body: null  # the poses are of a body (IMU): T_cam_body, X_cam = T @
 body_from_camera: null  # or its inverse T_body_cam (EuRoC's cam0/sensor.yaml T_BS); set at most one of the two
 time_offset: 0.0      # seconds added to the pose stamps to get camera-clock stamps (t_cam = t_pose + time_offset)
 max_pose_delay: 0.05  # seconds: the poses a frame is interpolated from must both lie this close to its stamp
-min_baseline: auto    # metres the camera moves between estimated frames; auto: 1.25 when associated by time (docs/predict.md), else 0 (every frame)
+min_baseline: auto    # metres the camera moves between estimated frames; auto: the spacing the checkpoint was trained with where it records one, else 1.25 when associated by time (docs/predict.md), else 0 (every frame)
 frame_stride: null    # N: estimate every N-th frame with a pose instead of min_baseline
 intrinsics: ???       # [fx, fy, cx, cy] in pixels of the input images (pixel centres at +0.5); cx in [0, W], cy in [0, H]
 intrinsics_scale_with_size: false  # frames of different sizes: false = refused; true = one camera, intrinsics (of the first frame) scaled to each frame's size
