@@ -125,3 +125,14 @@ def test_the_config_option_composes_and_builds_the_recordings_parts():
     dm = instantiate(cfg.data)
     dm.check()
     assert len(dm.test_dataset) == 10
+
+
+def test_an_edited_recording_is_read_again(tmp_path):
+    folder = copy_sample(tmp_path)
+    first = _module(folder, intrinsics=SAMPLE_INTRINSICS, split_fractions=[0, 0, 1], train_split=None, val_split=None)
+    first.setup("test")
+    lines = (folder / "rgb.txt").read_text().splitlines()
+    (folder / "rgb.txt").write_text("\n".join(lines[:-10]) + "\n")  # the last 10 frames dropped
+    again = _module(folder, intrinsics=SAMPLE_INTRINSICS, split_fractions=[0, 0, 1], train_split=None, val_split=None)
+    again.setup("test")
+    assert len(first.test_dataset) == 48 and len(again.test_dataset) == 38

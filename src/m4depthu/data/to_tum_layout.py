@@ -36,7 +36,7 @@ import cv2
 import numpy as np
 
 from m4depthu.data.decode import DecodeError, decode_image_file, read_depth_map
-from m4depthu.data.tum_recording import DEPTH_LIST, RGB_LIST, TRAJECTORY
+from m4depthu.data.tum_recording import DEPTH_LIST, RGB_LIST, TRAJECTORY, TUM_DEPTH_SCALE
 from m4depthu.errors import USER_ERROR_STATUS, UserError
 from m4depthu.poses.files import (
     ALL_POSE_FORMATS,
@@ -58,8 +58,6 @@ from m4depthu.poses.rigid import (
     orthonormalize_poses,
 )
 
-#: TUM RGB-D's depth PNG units per metre.
-TUM_DEPTH_SCALE: float = 5000.0
 IMAGE_SUFFIXES: tuple[str, ...] = (".png", ".jpg", ".jpeg")
 
 

@@ -30,6 +30,8 @@ from m4depthu.poses.files import PoseFileError, load_tum_timed, parse_stamp_ns, 
 
 #: The files of a recording.
 RGB_LIST, DEPTH_LIST, TRAJECTORY = "rgb.txt", "depth.txt", "groundtruth.txt"
+#: TUM RGB-D's depth PNG units per metre (the layout's default ``data.depth_scale``).
+TUM_DEPTH_SCALE: float = 5000.0
 #: Seconds: a colour image and a depth map further apart than this are not one frame (TUM's associate.py).
 DEFAULT_MAX_DIFFERENCE: float = 0.02
 

@@ -24,11 +24,19 @@ from m4depthu.data.decode import DecodeError, check_same_size, read_color, read_
 from m4depthu.data.frame_fit import FrameFit
 from m4depthu.data.recording_parts import STAGES, cut_in_time, part_trajectories
 from m4depthu.data.registry import register_source
-from m4depthu.data.tum_recording import DEFAULT_MAX_DIFFERENCE, Recording, associate_recording, recording_folders
+from m4depthu.data.tum_recording import (
+    DEFAULT_MAX_DIFFERENCE,
+    DEPTH_LIST,
+    RGB_LIST,
+    TRAJECTORY,
+    TUM_DEPTH_SCALE,
+    Recording,
+    associate_recording,
+    recording_folders,
+)
 from m4depthu.poses.rigid import CAMERA_AXES, relative_motions
 
-#: TUM RGB-D's depth PNG units per metre.
-TUM_DEPTH_SCALE: float = 5000.0
+LISTS: tuple[str, ...] = (RGB_LIST, DEPTH_LIST, TRAJECTORY)
 
 
 @register_source("tum_rgbd")
@@ -92,7 +100,15 @@ class TumRgbdSource(FrameSource):
 
     def _recording(self, folder: Path) -> Recording:
         options = self.option_values
-        key = (str(folder.resolve()), options["max_difference"], options["max_pose_delay"], options["camera_axes"])
+        # the lists' modification times too: an edited recording is read again, not taken from the cache
+        stamps = tuple((folder / name).stat().st_mtime_ns if (folder / name).exists() else 0 for name in LISTS)
+        key = (
+            str(folder.resolve()),
+            stamps,
+            options["max_difference"],
+            options["max_pose_delay"],
+            options["camera_axes"],
+        )
         if key not in self._recordings:
             recording = associate_recording(
                 folder,
