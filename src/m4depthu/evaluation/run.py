@@ -129,7 +129,8 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     results = {m.label: plain_metrics(m.protocol.compute()) for m in models}
     table = dict(results)
     constant = None
-    if wants_constant_baseline(cfg.get("constant_baseline", "auto"), num_frames):
+    # not for a benchmark, whose own frame selection (configure_protocol) the rules do not hold
+    if benchmark is None and wants_constant_baseline(cfg.get("constant_baseline", "auto"), num_frames):
         constant = constant_depth_baseline(stream_depths(dataset, num_frames), rules)
         if constant.get("AbsRel") is not None:
             table[constant_label(constant["depth_m"])] = {k: v for k, v in constant.items() if k != "depth_m"}
