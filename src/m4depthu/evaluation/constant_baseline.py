@@ -40,15 +40,6 @@ def constant_label(depth_m: float) -> str:
     return f"constant depth {depth_m:.3g} m (the split's median)"
 
 
-def _scored_frames(depths: Iterable[tuple[torch.Tensor, bool]], rules: EvaluationRules) -> Iterable[torch.Tensor]:
-    """The ground truth (1, 1, H, W) of the frames the protocol of ``rules`` scores."""
-    selector = EvaluationProtocol.for_source(rules)
-    for i, (depth, new_traj) in enumerate(depths):
-        scored, _ = selector._select_frame(i, bool(new_traj))
-        if scored:
-            yield depth
-
-
 def constant_depth_baseline(
     depths: Iterable[tuple[torch.Tensor, bool]] | list[tuple[torch.Tensor, bool]], rules: EvaluationRules
 ) -> dict[str, float]:
@@ -63,21 +54,19 @@ def constant_depth_baseline(
         ``{"depth_m": the constant, "AbsRel": ..., ...}`` (:data:`CONSTANT_METRICS`); ``depth_m`` NaN
         and no metrics when no pixel is scored.
     """
-    kwargs = rules.protocol_kwargs()
-    low, high = float(kwargs.get("min_depth", 1e-3)), float(kwargs.get("max_depth", 80.0))
+    protocol = EvaluationProtocol.for_source(rules)  # its frame selection and depth range, then its metrics
     samples = []
-    for depth in _scored_frames(depths, rules):
-        values = depth[(depth > low) & (depth < high)]
-        step = max(1, values.numel() // MEDIAN_PIXELS_PER_FRAME)
-        samples.append(values[::step].float())
+    for i, (depth, new_traj) in enumerate(depths):
+        scored, _ = protocol._select_frame(i, bool(new_traj))
+        if scored:
+            values = depth[(depth > protocol.min_depth) & (depth < protocol.max_depth)]
+            samples.append(values[:: max(1, values.numel() // MEDIAN_PIXELS_PER_FRAME)].float())
     pooled = torch.cat(samples) if samples else torch.empty(0)
     if pooled.numel() == 0:
         return {"depth_m": float("nan")}
     constant = float(pooled.median())
-    protocol = EvaluationProtocol.for_source(rules)
     for depth, new_traj in depths:
-        estimate = torch.full_like(depth, constant)
-        protocol.update(estimate, torch.ones_like(depth), depth, bool(new_traj))
+        protocol.update(torch.full_like(depth, constant), torch.ones_like(depth), depth, bool(new_traj))
     metrics = plain_metrics(protocol.compute())
     return {"depth_m": constant, **{k: metrics[k] for k in CONSTANT_METRICS if k in metrics}}
 
