@@ -54,3 +54,16 @@ def test_the_predictor_and_the_node_default_to_the_trained_spacing(tmp_path):
     )
     assert parse_parameters({"checkpoint": "c"}).min_translation is None  # auto
     assert parse_parameters({"checkpoint": "c", "min_translation": 0.1}).min_translation == 0.1
+
+
+def test_predict_reads_the_spacing_from_the_checkpoint(tmp_path):
+    from omegaconf import OmegaConf
+
+    from m4depthu.inference.predict_inputs import checkpoint_spacing
+
+    spacing = {"min_baseline": 0.02, "frame_stride": None}
+    save_network(tiny_net(), tmp_path / "tuned.ckpt", extra={"frame_spacing": spacing})
+    save_network(tiny_net(), tmp_path / "plain.ckpt")
+    assert checkpoint_spacing(OmegaConf.create({"ckpt_path": str(tmp_path / "tuned.ckpt")})) == spacing
+    assert checkpoint_spacing(OmegaConf.create({"ckpt_path": str(tmp_path / "plain.ckpt")})) is None
+    assert checkpoint_spacing(OmegaConf.create({"ckpt_path": str(tmp_path / "none.ckpt")})) is None

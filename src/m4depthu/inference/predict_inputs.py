@@ -35,7 +35,7 @@ from m4depthu.inference.video_frames import (
     frame_stamps,
     is_video_input,
 )
-from m4depthu.model.checkpoint import CheckpointError, read_checkpoint, trained_frame_spacing
+from m4depthu.model.checkpoint import CheckpointError, load_checkpoint_file, trained_frame_spacing
 from m4depthu.poses import files as pose_files
 from m4depthu.poses.association import PoseAssociationError, associate_poses
 from m4depthu.poses.keyframes import select_keyframes
@@ -351,7 +351,8 @@ def read_inputs(cfg: DictConfig, options: CheckedOptions) -> PredictInputs:
 def checkpoint_spacing(cfg: DictConfig) -> dict | None:
     """The frame spacing ``ckpt_path`` was trained with (None where it records none or cannot be
     read: loading the network reports an unreadable checkpoint, naming ckpt_path)."""
-    try:
-        return trained_frame_spacing(read_checkpoint(cfg.ckpt_path))
+    try:  # memory-mapped: only the metadata is read here, the network loads later
+        checkpoint = load_checkpoint_file(cfg.ckpt_path, mmap=True)
     except CheckpointError:
         return None
+    return trained_frame_spacing(checkpoint) if isinstance(checkpoint, dict) else None
